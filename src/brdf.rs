@@ -1,0 +1,159 @@
+//! The paper's reflection model (section 4.1): `fr = ρd/π + ρs fg(α)`, with
+//! `fg = (α+2)/(8π) cos^α θm / (cos θi cos θr) sh(θi, θr)` (Blinn's facet distribution in a
+//! simplified Torrance-Sparrow lobe) and `sh` clamping to 0 past a horizon bound.
+//! Also: directional albedo for the importer's energy check, and band limiting (section 4.3).
+
+use std::f32::consts::PI;
+
+use glam::Vec3;
+
+/// The glossy lobe `fg` of section 4.1 for unit directions `wi` (towards the light) and `wr`
+/// (towards the viewer) about unit normal `n`; zero past `theta_bound` or below the horizon.
+pub fn glossy_lobe(n: Vec3, wi: Vec3, wr: Vec3, exponent: f32, theta_bound: f32) -> f32 {
+    let ci = n.dot(wi);
+    let cr = n.dot(wr);
+    let cb = theta_bound.cos();
+    if ci <= cb.max(0.0) || cr <= cb.max(0.0) {
+        return 0.0;
+    }
+    let h = (wi + wr).normalize_or_zero();
+    let cm = n.dot(h).max(0.0);
+    (exponent + 2.0) / (8.0 * PI) * cm.powf(exponent) / (ci * cr)
+}
+
+/// Directional albedo of `fg` alone, `∫ fg(θi, wr) cos θr dwr`, for incidence `theta_i`.
+///
+/// Integrates over the half vector with the substitution `u = cos^(α+1) θm`, which puts the
+/// quadrature points where the lobe is, so the same grid serves α = 1 and α = 10^6.
+pub fn glossy_albedo(theta_i: f32, exponent: f32, theta_bound: f32) -> f32 {
+    if theta_i >= theta_bound || theta_i >= 0.5 * PI {
+        return 0.0;
+    }
+    let (n_u, n_phi) = (96usize, 192usize);
+    let wi = Vec3::new(theta_i.sin(), 0.0, theta_i.cos());
+    let cb = theta_bound.cos().max(0.0);
+    let mut sum = 0.0f64;
+    for a in 0..n_u {
+        let u = (a as f32 + 0.5) / n_u as f32;
+        let cm = u.powf(1.0 / (exponent + 1.0));
+        let sm = (1.0 - cm * cm).max(0.0).sqrt();
+        for b in 0..n_phi {
+            let phi = 2.0 * PI * (b as f32 + 0.5) / n_phi as f32;
+            let m = Vec3::new(sm * phi.cos(), sm * phi.sin(), cm);
+            let im = wi.dot(m);
+            if im <= 0.0 {
+                continue;
+            }
+            let wr = 2.0 * im * m - wi;
+            if wr.z <= cb {
+                continue;
+            }
+            sum += im as f64;
+        }
+    }
+    // ∫ cos^α θm g dωm = (1/(α+1)) ∫∫ g du dφ, and dωr = 4 (wi·m) dωm.
+    let integral = sum as f32 * (2.0 * PI / n_phi as f32) / n_u as f32 / (exponent + 1.0);
+    (exponent + 2.0) / (8.0 * PI * theta_i.cos()) * 4.0 * integral
+}
+
+/// The largest directional albedo of `fg` over incidence angles up to the horizon bound.
+pub fn max_glossy_albedo(exponent: f32, theta_bound: f32) -> f32 {
+    let top = theta_bound.min(0.5 * PI);
+    let steps = 120;
+    (0..steps)
+        .map(|s| {
+            // Denser towards grazing, where the lobe's albedo peaks.
+            let t = 1.0 - (1.0 - s as f32 / steps as f32).powi(2);
+            glossy_albedo(t * top * 0.9999, exponent, theta_bound)
+        })
+        .fold(0.0, f32::max)
+}
+
+/// Band limiting (section 4.3): the exponent that spreads the lobe over a cone of half-angle
+/// `cone` (the lobe falls to half at the cone's edge), never sharper than `exponent`.
+/// The lobe's own `(α+2)/8π` factor renormalises it, so blurring does not amplify.
+pub fn band_limited_exponent(exponent: f32, cone: f32) -> f32 {
+    if cone <= 0.0 {
+        return exponent;
+    }
+    if cone >= 0.5 * PI {
+        return exponent.min(1.0);
+    }
+    let alpha_cone = 0.5f32.ln() / cone.cos().ln();
+    exponent.min(alpha_cone.max(1.0))
+}
+
+/// Interval of a quantity over a cone: `(min, max)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub min: f32,
+    /// Upper end.
+    pub max: f32,
+}
+
+impl Interval {
+    /// Half the width: the paper's error of a midpoint estimate.
+    pub fn half_width(self) -> f32 {
+        0.5 * (self.max - self.min)
+    }
+}
+
+/// The range of `sec θ` for angles to the normal in `[theta_lo, theta_hi]`, clipped to the
+/// horizon bound (past it `sh` is zero, so larger secants never weigh). `None` when the whole
+/// range lies past the bound: no light is carried.
+pub fn secant_range(theta_lo: f32, theta_hi: f32, theta_bound: f32) -> Option<Interval> {
+    if theta_lo >= theta_bound {
+        return None;
+    }
+    let hi = theta_hi.min(theta_bound);
+    Some(Interval { min: 1.0 / theta_lo.max(0.0).cos(), max: 1.0 / hi.cos() })
+}
+
+/// The range of `cos^α θm` for `θm` in `[theta_lo, theta_hi]`.
+pub fn facet_range(theta_lo: f32, theta_hi: f32, exponent: f32) -> Interval {
+    let c = |t: f32| if t >= 0.5 * PI { 0.0 } else { t.max(0.0).cos().powf(exponent) };
+    Interval { min: c(theta_hi), max: c(theta_lo) }
+}
+
+/// Half-angle bound of the half-vector cone (appendix):
+/// `γm ≤ arcsin(min((sin(γi/2) + sin(γr/2)) / (wi·wm), 1))`.
+pub fn half_vector_cone(gamma_i: f32, gamma_r: f32, wi_dot_wm: f32) -> f32 {
+    if wi_dot_wm <= 0.0 {
+        return 0.5 * PI;
+    }
+    let s = ((0.5 * gamma_i.min(PI)).sin() + (0.5 * gamma_r.min(PI)).sin()) / wi_dot_wm;
+    s.clamp(0.0, 1.0).asin()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn albedo_matches_design_figures() {
+        // DESIGN.md: about 1.26 at α = 25, θ = 84° with the 85° bound; up to 3.9 at α = 1.
+        let b = 85f32.to_radians();
+        let a25 = glossy_albedo(84f32.to_radians(), 25.0, b);
+        assert!((a25 - 1.26).abs() < 0.05, "albedo(α=25, 84°) = {a25}");
+        let a1 = max_glossy_albedo(1.0, b);
+        assert!((a1 - 3.9).abs() < 0.3, "max albedo(α=1) = {a1}");
+    }
+
+    #[test]
+    fn albedo_at_normal_incidence_is_about_one_for_sharp_lobes() {
+        // Away from grazing the normalised Blinn lobe reflects nearly all it receives.
+        let a = glossy_albedo(0.0, 1000.0, 85f32.to_radians());
+        assert!((a - 1.0).abs() < 0.03, "albedo = {a}");
+    }
+
+    #[test]
+    fn band_limiting_never_sharpens() {
+        for &a in &[1.0, 25.0, 1e6] {
+            for &c in &[0.0, 0.01, 0.3, 1.5, 3.0] {
+                assert!(band_limited_exponent(a, c) <= a);
+            }
+        }
+        assert!(band_limited_exponent(1e6, 0.05) < 1e3);
+    }
+}

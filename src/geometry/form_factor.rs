@@ -1,0 +1,124 @@
+//! Form factors: the paper's differential-area-to-disk estimate (section 4.2) and the exact
+//! unoccluded point-to-polygon form factor (Lambert's contour integral).
+
+use std::f32::consts::PI;
+
+use glam::Vec3;
+
+/// `Fd`: form factor from a differential area at `p` (normal `n`) to a disk of area `area`
+/// centred at `c` with normal `nc` facing `p`: `A cos θp cos θc / (π r² + A)`.
+/// Bounded by 1 however close the disk is, so touching patches do not blow up.
+pub fn form_factor_disk(p: Vec3, n: Vec3, c: Vec3, nc: Vec3, area: f32) -> f32 {
+    let d = c - p;
+    let r2 = d.length_squared();
+    if r2 <= 0.0 {
+        return 0.0;
+    }
+    let r = r2.sqrt();
+    let cos_p = n.dot(d) / r;
+    let cos_c = -nc.dot(d) / r;
+    if cos_p <= 0.0 || cos_c <= 0.0 {
+        return 0.0;
+    }
+    let f = area * cos_p * cos_c / (PI * r2 + area);
+    f.min(1.0)
+}
+
+/// Exact form factor from a differential area at `p` (normal `n`) to the planar polygon
+/// `corners` whose front normal is `nc`, ignoring occlusion. Only the polygon's front emits, and
+/// only the part above `p`'s tangent plane counts (the polygon is clipped to it).
+pub fn form_factor_point_polygon(p: Vec3, n: Vec3, corners: &[Vec3], nc: Vec3) -> f32 {
+    if corners.len() < 3 || nc.dot(p - corners[0]) <= 0.0 {
+        return 0.0;
+    }
+    // Clip against the tangent plane at p (Sutherland-Hodgman, one plane).
+    let mut clipped = [Vec3::ZERO; 8];
+    let mut m = 0;
+    let h = |q: Vec3| n.dot(q - p);
+    for i in 0..corners.len() {
+        let a = corners[i];
+        let b = corners[(i + 1) % corners.len()];
+        let (ha, hb) = (h(a), h(b));
+        if ha > 0.0 {
+            clipped[m] = a;
+            m += 1;
+        }
+        if (ha > 0.0) != (hb > 0.0) {
+            let t = ha / (ha - hb);
+            clipped[m] = a + (b - a) * t;
+            m += 1;
+        }
+    }
+    if m < 3 {
+        return 0.0;
+    }
+    let mut sum = 0.0f32;
+    for i in 0..m {
+        let a = (clipped[i] - p).normalize_or_zero();
+        let b = (clipped[(i + 1) % m] - p).normalize_or_zero();
+        let cross = a.cross(b);
+        let len = cross.length();
+        if len <= 1e-12 {
+            continue;
+        }
+        let angle = len.atan2(a.dot(b));
+        sum += angle * n.dot(cross) / len;
+    }
+    (sum.abs() / (2.0 * PI)).min(1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Analytic form factor between two directly opposed unit... parallel rectangles
+    /// (Howell's catalogue, C-11): a × b rectangles a distance c apart.
+    pub(crate) fn parallel_rectangles(a: f64, b: f64, c: f64) -> f64 {
+        let x = a / c;
+        let y = b / c;
+        let t1 = ((1.0 + x * x) * (1.0 + y * y) / (1.0 + x * x + y * y)).sqrt().ln();
+        let t2 = x * (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan();
+        let t3 = y * (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan();
+        let t4 = x * x.atan() + y * y.atan();
+        2.0 / (std::f64::consts::PI * x * y) * (t1 + t2 + t3 - t4)
+    }
+
+    #[test]
+    fn point_to_square_above_centre_matches_closed_form() {
+        // Unit square at height h above a differential area at its centre:
+        // F = (2/π) * (a/√(a²+h²))·atan(a/√(a²+h²)) with a = 1/2 ... per side symmetry:
+        // F = 4 * (1/(2π)) * (x/√(1+x²) atan(y/√(1+x²)) + y/√(1+y²) atan(x/√(1+y²))) for the
+        // corner formula with x = y = a/h.
+        let h = 0.7f32;
+        let sq = [
+            Vec3::new(-0.5, -0.5, h),
+            Vec3::new(-0.5, 0.5, h),
+            Vec3::new(0.5, 0.5, h),
+            Vec3::new(0.5, -0.5, h),
+        ];
+        let f = form_factor_point_polygon(Vec3::ZERO, Vec3::Z, &sq, -Vec3::Z);
+        let x = 0.5 / h as f64;
+        let corner = 1.0 / (2.0 * std::f64::consts::PI)
+            * (2.0 * x / (1.0 + x * x).sqrt() * (x / (1.0 + x * x).sqrt()).atan());
+        assert!((f as f64 - 4.0 * corner).abs() < 1e-5, "{f} vs {}", 4.0 * corner);
+    }
+
+    #[test]
+    fn back_of_a_polygon_sends_nothing() {
+        let sq = [Vec3::new(-1.0, -1.0, 1.0), Vec3::new(1.0, -1.0, 1.0), Vec3::new(1.0, 1.0, 1.0), Vec3::new(-1.0, 1.0, 1.0)];
+        assert_eq!(form_factor_point_polygon(Vec3::ZERO, Vec3::Z, &sq, Vec3::Z), 0.0);
+        assert!(form_factor_point_polygon(Vec3::ZERO, Vec3::Z, &sq, -Vec3::Z) > 0.0);
+    }
+
+    #[test]
+    fn disk_estimate_is_bounded_when_touching() {
+        let f = form_factor_disk(Vec3::ZERO, Vec3::Z, Vec3::new(0.0, 0.0, 1e-9), -Vec3::Z, 1.0);
+        assert!(f <= 1.0 && f > 0.99);
+    }
+
+    #[test]
+    fn parallel_formula_sanity() {
+        // Tabulated: unit squares one unit apart, F = 0.1998.
+        assert!((parallel_rectangles(1.0, 1.0, 1.0) - 0.19982).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,10 @@
+//! Geometry: quadtree patches over the input polygons, bounding spheres and cones, form-factor
+//! estimates, and ray casting through a BVH for visibility.
+
+pub mod cone;
+pub mod form_factor;
+pub mod patch;
+pub mod tracer;
+
+pub use patch::{PatchGeom, PatchKey};
+pub use tracer::{Hit, Tracer};

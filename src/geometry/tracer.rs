@@ -1,0 +1,94 @@
+//! Ray casting against the input polygons through a compressed wide BVH (`obvhs`).
+
+use std::time::Duration;
+
+use glam::{Vec3, Vec3A};
+use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::cwbvh::CwBvh;
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+use obvhs::BvhBuildParams;
+
+use crate::scene::Scene;
+
+/// The nearest surface a ray meets.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    /// Index of the input polygon.
+    pub polygon: u32,
+    /// Distance along the (unit) ray direction.
+    pub t: f32,
+    /// The hit point.
+    pub point: Vec3,
+    /// True when the ray met the polygon's front face.
+    pub front: bool,
+}
+
+/// Visibility and nearest-hit queries over a scene's polygons.
+pub struct Tracer {
+    bvh: CwBvh,
+    /// Triangles in BVH primitive order.
+    triangles: Vec<Triangle>,
+    /// Input polygon of each triangle, in BVH primitive order.
+    owner: Vec<u32>,
+    normals: Vec<Vec3>,
+    /// Offset that keeps a ray from meeting the surface it leaves: a small fraction of the
+    /// scene's size, so it scales with the scene.
+    epsilon: f32,
+}
+
+impl Tracer {
+    /// Build the BVH over every polygon of `scene` (quads as two triangles).
+    pub fn new(scene: &Scene) -> Tracer {
+        let mut tris = Vec::with_capacity(scene.polygons.len() * 2);
+        let mut owner = Vec::with_capacity(scene.polygons.len() * 2);
+        for (i, p) in scene.polygons.iter().enumerate() {
+            let v: Vec<Vec3A> = p.corners().iter().map(|c| Vec3A::from(*c)).collect();
+            tris.push(Triangle { v0: v[0], v1: v[1], v2: v[2] });
+            owner.push(i as u32);
+            if v.len() == 4 {
+                tris.push(Triangle { v0: v[0], v1: v[2], v2: v[3] });
+                owner.push(i as u32);
+            }
+        }
+        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let owner: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owner[i as usize]).collect();
+        let normals = scene.polygons.iter().map(|p| p.normal).collect();
+        Tracer { bvh, triangles, owner, normals, epsilon: 1e-5 * scene.scale() }
+    }
+
+    /// The ray offset used to leave a surface, in scene units.
+    pub fn epsilon(&self) -> f32 {
+        self.epsilon
+    }
+
+    /// The nearest hit along `dir` (unit) from `origin`, beyond `tmin`.
+    pub fn intersect(&self, origin: Vec3, dir: Vec3, tmin: f32) -> Option<Hit> {
+        if self.triangles.is_empty() {
+            return None;
+        }
+        let ray = Ray::new(origin.into(), dir.into(), tmin, f32::INFINITY);
+        let mut hit = RayHit::none();
+        if self.bvh.ray_traverse(ray, &mut hit, |r, id| self.triangles[id].intersect(r)) {
+            let polygon = self.owner[hit.primitive_id as usize];
+            let front = self.normals[polygon as usize].dot(dir) < 0.0;
+            Some(Hit { polygon, t: hit.t, point: origin + dir * hit.t, front })
+        } else {
+            None
+        }
+    }
+
+    /// True when the open segment from `a` to `b` meets no polygon. Both ends are pulled in by
+    /// the surface offset so the surfaces they lie on do not count.
+    pub fn visible(&self, a: Vec3, b: Vec3) -> bool {
+        let d = b - a;
+        let len = d.length();
+        if !(len > 2.0 * self.epsilon) || self.triangles.is_empty() {
+            return true;
+        }
+        let dir = d / len;
+        let ray = Ray::new(a.into(), dir.into(), self.epsilon, len - self.epsilon);
+        self.bvh.ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+    }
+}

@@ -1,0 +1,261 @@
+//! The internal scene: input polygons, materials, emitters and a camera, as imported from glTF.
+//!
+//! Everything downstream (geometry, solver, render, reference) reads only these types; the glTF
+//! specifics live in [`gltf_import`]. Conventions are those of `DESIGN.md` ("Scene conventions").
+
+pub mod gltf_import;
+
+use std::collections::BTreeMap;
+
+use glam::Vec3;
+use serde::Serialize;
+
+use crate::rgb::Rgb;
+
+pub use gltf_import::{load_path, load_slice};
+
+/// Index of a material in [`Scene::materials`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub struct MaterialId(pub u32);
+
+/// A planar convex input patch: a triangle or a quad (`vertices[3]` unused for triangles).
+///
+/// The front face is the side the normal points to (counter-clockwise winding, glTF's rule).
+/// A double-sided glTF surface is imported as two polygons back to back, so every polygon here
+/// is one-sided.
+#[derive(Clone, Debug)]
+pub struct Polygon {
+    /// Corners in counter-clockwise order seen from the front; for a quad, `v0 v1 v2 v3`
+    /// bilinearly parameterised as `(0,0) (1,0) (1,1) (0,1)`.
+    pub vertices: [Vec3; 4],
+    /// 3 or 4.
+    pub corner_count: u8,
+    /// Unit normal of the front face.
+    pub normal: Vec3,
+    /// Surface area.
+    pub area: f32,
+    /// The material of this polygon.
+    pub material: MaterialId,
+    /// Emitted radiance of the front face (uniform, diffuse).
+    pub emission: Rgb,
+    /// Name of the glTF node the polygon came from ("" when unnamed).
+    pub node_name: String,
+}
+
+impl Polygon {
+    /// A polygon from its corners (3 or 4), computing normal and area. `None` when degenerate.
+    pub fn new(corners: &[Vec3], material: MaterialId, emission: Rgb, node_name: String) -> Option<Polygon> {
+        if !(3..=4).contains(&corners.len()) || corners.iter().any(|c| !c.is_finite()) {
+            return None;
+        }
+        let mut vertices = [corners[0]; 4];
+        vertices[..corners.len()].copy_from_slice(corners);
+        let mut cross = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
+        if corners.len() == 4 {
+            cross += (corners[2] - corners[0]).cross(corners[3] - corners[0]);
+        }
+        let area = 0.5 * cross.length();
+        if !(area.is_finite() && area > 0.0) {
+            return None;
+        }
+        let scale = corners.iter().map(|c| (*c - corners[0]).length()).fold(0.0, f32::max);
+        // A sliver whose area is negligible against its extent is as good as degenerate.
+        if area <= 1e-12 * scale * scale {
+            return None;
+        }
+        Some(Polygon {
+            vertices,
+            corner_count: corners.len() as u8,
+            normal: cross / (2.0 * area),
+            area,
+            material,
+            emission,
+            node_name,
+        })
+    }
+
+    /// The corners actually used (3 or 4).
+    pub fn corners(&self) -> &[Vec3] {
+        &self.vertices[..self.corner_count as usize]
+    }
+
+    /// True for a triangle, false for a quad.
+    pub fn is_triangle(&self) -> bool {
+        self.corner_count == 3
+    }
+
+    /// Centroid of the corners.
+    pub fn centroid(&self) -> Vec3 {
+        self.corners().iter().copied().sum::<Vec3>() / self.corner_count as f32
+    }
+}
+
+/// A surface material: the paper's BRDF `fr = ρd/π + ρs fg(α)` (section 4.1).
+#[derive(Clone, Debug, Serialize)]
+pub struct Material {
+    /// glTF material name ("" when unnamed).
+    pub name: String,
+    /// Lambertian reflectance ρd per channel, in [0, 1].
+    pub diffuse: Rgb,
+    /// Glossy reflectance ρs per channel (after the energy scaling of DESIGN.md).
+    pub specular: Rgb,
+    /// Blinn facet-distribution exponent α of the glossy lobe.
+    pub exponent: f32,
+    /// Horizon bound of the self-shadowing term, in radians (default 85°).
+    pub theta_bound: f32,
+}
+
+impl Material {
+    /// A Lambertian material of reflectance `diffuse`.
+    pub fn lambertian(name: &str, diffuse: Rgb) -> Material {
+        Material {
+            name: name.to_string(),
+            diffuse,
+            specular: Rgb::BLACK,
+            exponent: 0.0,
+            theta_bound: 85f32.to_radians(),
+        }
+    }
+
+    /// True when the glossy lobe carries any light: the reflector then needs three-point triples.
+    pub fn is_glossy(&self) -> bool {
+        self.specular.max_channel() > 0.0
+    }
+
+    /// True when the material reflects any light at all.
+    pub fn reflects(&self) -> bool {
+        self.diffuse.max_channel() > 0.0 || self.is_glossy()
+    }
+}
+
+/// A perspective pinhole camera looking down its local -Z with Y up.
+#[derive(Clone, Debug, Serialize)]
+pub struct Camera {
+    /// Eye position.
+    pub position: Vec3,
+    /// Unit viewing direction.
+    pub forward: Vec3,
+    /// Unit up vector, orthogonal to `forward`.
+    pub up: Vec3,
+    /// Vertical field of view in radians.
+    pub yfov: f32,
+}
+
+impl Camera {
+    /// A camera at `position` looking at `target`, with `up` as a hint.
+    pub fn look_at(position: Vec3, target: Vec3, up: Vec3, yfov: f32) -> Camera {
+        let forward = (target - position).normalize_or(Vec3::NEG_Z);
+        let right = forward.cross(up).normalize_or(Vec3::X);
+        Camera { position, forward, up: right.cross(forward), yfov }
+    }
+
+    /// Unit right vector.
+    pub fn right(&self) -> Vec3 {
+        self.forward.cross(self.up).normalize_or(Vec3::X)
+    }
+
+    /// The unit direction of the ray through image-plane point `(sx, sy)` in [0, 1]^2
+    /// (x to the right, y downwards) for an image of aspect `width / height`.
+    pub fn ray_direction(&self, sx: f32, sy: f32, aspect: f32) -> Vec3 {
+        let h = (0.5 * self.yfov).tan();
+        let w = h * aspect;
+        let x = (2.0 * sx - 1.0) * w;
+        let y = (1.0 - 2.0 * sy) * h;
+        (self.forward + self.right() * x + self.up * y).normalize()
+    }
+}
+
+/// An imported scene, ready for the solver.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The input patches (k of them).
+    pub polygons: Vec<Polygon>,
+    /// Materials, indexed by [`MaterialId`].
+    pub materials: Vec<Material>,
+    /// The camera (from the file, or a default view of the bounding box).
+    pub camera: Camera,
+    /// Triangles dropped as degenerate at import.
+    pub degenerate_dropped: usize,
+    /// Sentences for the user: default camera used, ρs scaled for energy, ...
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// The material of polygon `p`.
+    pub fn material_of(&self, p: &Polygon) -> &Material {
+        &self.materials[p.material.0 as usize]
+    }
+
+    /// Axis-aligned bounds of all polygons, `(min, max)`.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for c in self.polygons.iter().flat_map(|p| p.corners().iter()) {
+            lo = lo.min(*c);
+            hi = hi.max(*c);
+        }
+        if self.polygons.is_empty() {
+            (Vec3::ZERO, Vec3::ZERO)
+        } else {
+            (lo, hi)
+        }
+    }
+
+    /// Length of the bounding-box diagonal: the scene's length scale.
+    pub fn scale(&self) -> f32 {
+        let (lo, hi) = self.bounds();
+        (hi - lo).length().max(f32::MIN_POSITIVE)
+    }
+
+    /// True when some polygon emits light.
+    pub fn has_emitter(&self) -> bool {
+        self.polygons.iter().any(|p| !p.emission.is_black())
+    }
+
+    /// Replace emitted radiance by name: each key is a material name or a node name; every
+    /// polygon of that material or node that emits in the imported scene gets the new radiance.
+    /// Apply overrides to a freshly imported scene (an emitter set to black no longer matches).
+    /// Returns the keys that matched nothing.
+    pub fn override_lights(&mut self, lights: &BTreeMap<String, Rgb>) -> Vec<String> {
+        let mut unmatched = Vec::new();
+        for (name, radiance) in lights {
+            let mut matched = false;
+            for p in &mut self.polygons {
+                let mat = &self.materials[p.material.0 as usize];
+                if (&mat.name == name || &p.node_name == name) && !p.emission.is_black() {
+                    p.emission = *radiance;
+                    matched = true;
+                }
+            }
+            if !matched {
+                unmatched.push(name.clone());
+            }
+        }
+        unmatched
+    }
+}
+
+/// Why a scene could not be imported. Every message names the offending item.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {reason}")]
+    Io {
+        /// The path as given.
+        path: String,
+        /// The operating system's reason.
+        reason: String,
+    },
+    /// The bytes are not glTF 2.0 (JSON or GLB) or fail glTF validation.
+    #[error("not a valid glTF file: {0}")]
+    Format(String),
+    /// A buffer, accessor, index, number or reference is unusable.
+    #[error("{0}")]
+    Invalid(String),
+    /// The scene is larger than the configured limits.
+    #[error("scene too large: {0}")]
+    TooLarge(String),
+    /// Nothing to render.
+    #[error("the scene has no surface geometry (no triangle primitives in the default scene)")]
+    Empty,
+}
