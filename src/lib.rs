@@ -6,7 +6,10 @@
 
 pub mod brdf;
 pub mod geometry;
+pub mod reference;
+pub mod render;
 pub mod rgb;
+pub mod sampling;
 pub mod scene;
 
 pub use rgb::Rgb;

@@ -4,6 +4,7 @@
 //! specifics live in [`gltf_import`]. Conventions are those of `DESIGN.md` ("Scene conventions").
 
 pub mod gltf_import;
+pub mod samples;
 
 use std::collections::BTreeMap;
 

@@ -1,0 +1,1 @@
+//! Monte Carlo path-traced reference (placeholder until it lands).

@@ -1,0 +1,128 @@
+//! Linear RGB images and their PNG (sRGB, 8 bit) and EXR (linear float32) encodings.
+
+use std::path::Path;
+
+use crate::rgb::Rgb;
+
+/// A linear-radiance image, row-major from the top-left corner.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height` pixels, row-major, top row first.
+    pub pixels: Vec<Rgb>,
+}
+
+/// Why an image could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The output file name does not end in `.png` or `.exr`.
+    #[error("output {0}: the name must end in .png or .exr")]
+    UnknownFormat(String),
+    /// Encoding or writing failed.
+    #[error("cannot write {path}: {reason}")]
+    Write {
+        /// The path as given.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The sRGB transfer function of a linear value in [0, 1].
+pub fn srgb_encode(v: f32) -> f32 {
+    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+impl Image {
+    /// A black image.
+    pub fn new(width: u32, height: u32) -> Image {
+        Image { width, height, pixels: vec![Rgb::BLACK; width as usize * height as usize] }
+    }
+
+    /// The pixel at column `x`, row `y`.
+    pub fn get(&self, x: u32, y: u32) -> Rgb {
+        self.pixels[y as usize * self.width as usize + x as usize]
+    }
+
+    /// Mean luminance over all pixels.
+    pub fn mean_luminance(&self) -> f32 {
+        if self.pixels.is_empty() {
+            return 0.0;
+        }
+        (self.pixels.iter().map(|p| p.luminance() as f64).sum::<f64>() / self.pixels.len() as f64) as f32
+    }
+
+    /// 8-bit sRGB RGB bytes (clamped to [0, 1] radiance).
+    pub fn to_srgb8(&self) -> Vec<u8> {
+        self.pixels
+            .iter()
+            .flat_map(|p| p.to_array().map(|c| (srgb_encode(c) * 255.0 + 0.5) as u8))
+            .collect()
+    }
+
+    /// PNG bytes (sRGB, 8 bit).
+    pub fn png_bytes(&self) -> Result<Vec<u8>, ImageError> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        image::RgbImage::from_raw(self.width, self.height, self.to_srgb8())
+            .ok_or_else(|| ImageError::Write { path: "png".into(), reason: "size mismatch".into() })?
+            .write_to(&mut out, image::ImageFormat::Png)
+            .map_err(|e| ImageError::Write { path: "png".into(), reason: e.to_string() })?;
+        Ok(out.into_inner())
+    }
+
+    /// OpenEXR bytes (linear RGB, float32).
+    pub fn exr_bytes(&self) -> Result<Vec<u8>, ImageError> {
+        let data: Vec<f32> = self.pixels.iter().flat_map(|p| p.to_array()).collect();
+        let mut out = std::io::Cursor::new(Vec::new());
+        image::Rgb32FImage::from_raw(self.width, self.height, data)
+            .ok_or_else(|| ImageError::Write { path: "exr".into(), reason: "size mismatch".into() })?
+            .write_to(&mut out, image::ImageFormat::OpenExr)
+            .map_err(|e| ImageError::Write { path: "exr".into(), reason: e.to_string() })?;
+        Ok(out.into_inner())
+    }
+
+    /// Write to `path`, choosing PNG or EXR by its extension.
+    pub fn save(&self, path: &Path) -> Result<(), ImageError> {
+        let name = path.display().to_string();
+        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+        let bytes = match ext.as_deref() {
+            Some("png") => self.png_bytes()?,
+            Some("exr") => self.exr_bytes()?,
+            _ => return Err(ImageError::UnknownFormat(name)),
+        };
+        std::fs::write(path, bytes).map_err(|e| ImageError::Write { path: name, reason: e.to_string() })
+    }
+
+    /// Read a linear EXR back (used by tests and the benchmarks).
+    pub fn load_exr(path: &Path) -> Result<Image, ImageError> {
+        let err = |e: String| ImageError::Write { path: path.display().to_string(), reason: e };
+        let img = image::open(path).map_err(|e| err(e.to_string()))?.into_rgb32f();
+        let (width, height) = img.dimensions();
+        let pixels = img.pixels().map(|p| Rgb::new(p[0], p[1], p[2])).collect();
+        Ok(Image { width, height, pixels })
+    }
+}
+
+/// Relative RMSE of `image` against `reference`: RMSE over the reference's mean, both clamped to
+/// radiance 1 (the measure the project's accuracy targets use). Channels are averaged.
+pub fn relative_rmse(image: &Image, reference: &Image) -> f32 {
+    assert_eq!((image.width, image.height), (reference.width, reference.height));
+    let mut se = 0.0f64;
+    let mut mean = 0.0f64;
+    for (a, b) in image.pixels.iter().zip(&reference.pixels) {
+        let (a, b) = (a.min_scalar(1.0), b.min_scalar(1.0));
+        let d = a - b;
+        se += ((d.r * d.r + d.g * d.g + d.b * d.b) / 3.0) as f64;
+        mean += b.mean() as f64;
+    }
+    let n = image.pixels.len().max(1) as f64;
+    ((se / n).sqrt() / (mean / n).max(1e-30)) as f32
+}
