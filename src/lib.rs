@@ -13,3 +13,4 @@ pub mod sampling;
 pub mod scene;
 
 pub use rgb::Rgb;
+pub mod solver;

@@ -1,15 +1,1060 @@
-//! glTF 2.0 import (placeholder until the importer lands).
+//! glTF 2.0 import (`.gltf` with data URIs or side files, and `.glb`) into a [`Scene`], with the
+//! conventions of `DESIGN.md` ("Scene conventions").
+//!
+//! # What is read
+//! - Geometry: every triangle primitive (modes 4, 5, 6) of every mesh under the default scene
+//!   (or scene 0), with the node transforms applied. Points and lines are skipped with a
+//!   warning. Consecutive triangles of one primitive that share an edge and form a coplanar
+//!   convex quad become one 4-corner [`Polygon`]; degenerate triangles are dropped and counted.
+//!   A mirroring transform (negative determinant) flips the winding so normals stay outward.
+//! - Materials: the paper's BRDF from `extras.glossy`, or from the metallic-roughness factors
+//!   (see [`load_slice`] for the mapping), with ρs scaled down where the lobe would reflect
+//!   more than it receives. The base colour texture contributes its mean (linear RGB, texture
+//!   coordinates ignored); a texture that cannot be had is a warning.
+//! - Emission: `emissiveFactor * KHR_materials_emissive_strength`, front face only. A
+//!   `doubleSided` surface gets a back-to-back twin that reflects but does not emit.
+//! - Camera: the first node (depth-first, in scene order) with a perspective camera; without
+//!   one, a default view of the bounding box.
+//!
+//! # What is refused
+//! Input is untrusted: every failure is a [`SceneError`] naming the item, never a panic. The
+//! gltf crate's parser runs under `catch_unwind`; accessors are bounds-checked against their
+//! buffers before anything is allocated from their counts; indices are checked against the
+//! vertex count; node cycles, node trees deeper than [`MAX_NODE_DEPTH`], non-finite numbers,
+//! reflectances outside [0, 1] and scenes over [`MAX_TRIANGLES`] are errors.
 
+use std::collections::HashMap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
-use super::{Scene, SceneError};
+use glam::{Mat4, Vec3};
+use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
+use gltf::mesh::Mode;
 
-/// Import a `.gltf` or `.glb` file; external `uri`s resolve inside the file's own folder only.
+use super::{Camera, Material, MaterialId, Polygon, Scene, SceneError};
+use crate::brdf::max_glossy_albedo;
+use crate::rgb::Rgb;
+
+/// Most triangles a scene may have, counting every instance (degenerate ones included).
+pub const MAX_TRIANGLES: usize = 2_000_000;
+/// Deepest node tree accepted (the root is level 1).
+pub const MAX_NODE_DEPTH: usize = 64;
+/// Most node instances visited (a node reached along several paths counts each time).
+pub const MAX_NODE_INSTANCES: usize = 1_000_000;
+/// Most elements in one accessor.
+const MAX_ACCESSOR_COUNT: usize = 16 * 1024 * 1024;
+/// Largest scene, buffer or image file read from disk.
+const MAX_FILE_BYTES: u64 = 1 << 31;
+/// Largest texture side decoded for the base colour mean.
+const MAX_TEXTURE_SIDE: u32 = 8192;
+/// Largest exponent accepted (DESIGN: "Exponent from 1 to 10^6").
+const MAX_EXPONENT: f32 = 1e6;
+/// Derived lobes broader than this exponent are modelled as Lambertian.
+const LAMBERTIAN_EXPONENT: f32 = 2.0;
+/// Largest exponent a metallic-roughness material maps to (DESIGN).
+const MAX_DERIVED_EXPONENT: f32 = 1e4;
+/// Two triangles merge into a quad only when their unit normals differ by less than this.
+const MERGE_NORMAL_TOLERANCE: f32 = 1e-4;
+
+/// Import a `.gltf` or `.glb` file.
+///
+/// External buffer and image `uri`s resolve inside the file's own folder only: absolute paths,
+/// `..` components, `file:` and any other scheme are refused (data URIs are fine).
 pub fn load_path(path: &Path) -> Result<Scene, SceneError> {
-    Err(SceneError::Io { path: path.display().to_string(), reason: "importer not written yet".into() })
+    let io = |e: std::io::Error| SceneError::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(SceneError::TooLarge(format!(
+            "{} is {len} bytes",
+            path.display()
+        )));
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    let folder = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    import(&bytes, Origin::Folder(folder))
 }
 
-/// Import a self-contained glTF (`.glb`, or JSON with data URIs) from memory.
-pub fn load_slice(_bytes: &[u8]) -> Result<Scene, SceneError> {
-    Err(SceneError::Format("importer not written yet".into()))
+/// Import a self-contained glTF (`.glb`, or JSON with data URIs) from memory; any external
+/// `uri` is an error (a texture one only a warning), and the filesystem is never touched.
+///
+/// # Material mapping
+/// - `extras.glossy = {"exponent", "specular", "diffuse"?, "theta_bound_deg"?}`: the paper's
+///   BRDF as given (`diffuse` defaults to baseColor · (1 − metallic), the bound to 85°).
+/// - Otherwise metallic 0 with roughness 1: Lambertian, ρd = baseColor.
+/// - Otherwise the derived lobe: a = roughness², α = 2/a² − 2 clamped to [0, 10^4],
+///   ρs = 0.04 (1 − metallic) + baseColor · metallic, ρd = baseColor · (1 − metallic). Where
+///   α < 2 (roughness above about 0.84, glTF's default material included) the lobe is as
+///   broad as a Lambertian one and is modelled as Lambertian with ρd + ρs (at most 1), said in
+///   the warnings.
+/// - Where `max over θi of (ρd + ρs · albedo(θi))` exceeds 1 in some channel, ρs is scaled by
+///   one factor for all channels (keeping its hue) until it does not, said in the warnings.
+pub fn load_slice(bytes: &[u8]) -> Result<Scene, SceneError> {
+    import(bytes, Origin::Upload)
+}
+
+/// Where external `uri`s may come from.
+#[derive(Clone, Copy)]
+enum Origin<'a> {
+    /// Nowhere: the document must be self-contained.
+    Upload,
+    /// Files inside this folder (and its subfolders).
+    Folder(&'a Path),
+}
+
+fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
+    let gltf = match catch_unwind(|| gltf::Gltf::from_slice(bytes)) {
+        Ok(Ok(gltf)) => gltf,
+        Ok(Err(e)) => return Err(SceneError::Format(e.to_string())),
+        Err(_) => {
+            return Err(SceneError::Format(
+                "malformed file (the glTF parser gave up on it)".into(),
+            ))
+        }
+    };
+    let gltf::Gltf { document, blob } = gltf;
+    // The gltf crate's accessors unwrap internally; the document is validated, but a panic must
+    // still never escape to the caller.
+    catch_unwind(AssertUnwindSafe(|| {
+        Importer::new(&document, blob, origin).and_then(Importer::run)
+    }))
+    .unwrap_or_else(|_| {
+        Err(SceneError::Invalid(
+            "malformed file (the importer gave up on it)".into(),
+        ))
+    })
+}
+
+/// `kind "name"` or `kind index` for messages.
+fn label(kind: &str, index: usize, name: Option<&str>) -> String {
+    match name {
+        Some(n) if !n.is_empty() => format!("{kind} \"{n}\""),
+        _ => format!("{kind} {index}"),
+    }
+}
+
+fn invalid(msg: String) -> SceneError {
+    SceneError::Invalid(msg)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Buffers, images and external files
+// ---------------------------------------------------------------------------------------------
+
+fn load_buffers(
+    doc: &gltf::Document,
+    mut blob: Option<Vec<u8>>,
+    origin: Origin,
+) -> Result<Vec<Vec<u8>>, SceneError> {
+    let mut out = Vec::new();
+    for buffer in doc.buffers() {
+        let what = label("buffer", buffer.index(), buffer.name());
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                invalid(format!(
+                    "{what}: the GLB binary chunk it refers to is missing"
+                ))
+            })?,
+            gltf::buffer::Source::Uri(uri) => fetch_uri(uri, origin, &what)?,
+        };
+        if data.len() < buffer.length() {
+            return Err(invalid(format!(
+                "{what}: {} bytes, but its byteLength says {}",
+                data.len(),
+                buffer.length()
+            )));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+/// The bytes of a data URI, or of a file inside the scene's folder.
+fn fetch_uri(uri: &str, origin: Origin, what: &str) -> Result<Vec<u8>, SceneError> {
+    if uri.starts_with("data:") {
+        // With no base path the gltf crate only decodes data URIs: it never reads files.
+        return gltf::buffer::Data::from_source(gltf::buffer::Source::Uri(uri), None)
+            .map(|d| d.0)
+            .map_err(|e| invalid(format!("{what}: bad data URI: {e}")));
+    }
+    let folder = match origin {
+        Origin::Folder(folder) => folder,
+        Origin::Upload => {
+            return Err(invalid(format!(
+                "{what}: external uri \"{}\" in an upload; uploads must be self-contained (.glb or data URIs)",
+                short(uri)
+            )))
+        }
+    };
+    let relative = percent_decode(uri)
+        .ok_or_else(|| invalid(format!("{what}: bad uri \"{}\"", short(uri))))?;
+    let refuse = |why: &str| invalid(format!("{what}: uri \"{}\" refused: {why}", short(uri)));
+    if relative.is_empty() {
+        return Err(refuse("empty"));
+    }
+    if relative.contains(':') {
+        return Err(refuse("only data URIs and paths inside the scene's folder are allowed (no file: or other schemes)"));
+    }
+    if relative.starts_with('/') || relative.starts_with('\\') || Path::new(&relative).is_absolute()
+    {
+        return Err(refuse("absolute paths are not allowed"));
+    }
+    if relative.split(['/', '\\']).any(|c| c == "..") {
+        return Err(refuse(
+            "\"..\" is not allowed: files must be inside the scene's folder",
+        ));
+    }
+    let io = |e: std::io::Error| SceneError::Io {
+        path: format!("{what} \"{}\"", short(uri)),
+        reason: e.to_string(),
+    };
+    let file = folder.join(&relative);
+    let (root, real) = (
+        folder.canonicalize().map_err(io)?,
+        file.canonicalize().map_err(io)?,
+    );
+    if !real.starts_with(&root) {
+        return Err(refuse("it leads outside the scene's folder"));
+    }
+    let len = std::fs::metadata(&real).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(SceneError::TooLarge(format!(
+            "{what}: \"{}\" is {len} bytes",
+            short(uri)
+        )));
+    }
+    std::fs::read(&real).map_err(io)
+}
+
+/// A uri cut to a length fit for a message.
+fn short(uri: &str) -> String {
+    if uri.chars().count() <= 80 {
+        uri.to_string()
+    } else {
+        format!("{}...", uri.chars().take(77).collect::<String>())
+    }
+}
+
+/// `%XX` decoding of a relative uri; `None` when malformed or not UTF-8.
+fn percent_decode(uri: &str) -> Option<String> {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+/// Mean linear RGB of a base colour texture (sRGB-encoded, texture coordinates ignored).
+fn texture_mean(
+    info: &gltf::texture::Info,
+    buffers: &[Vec<u8>],
+    origin: Origin,
+) -> Result<Rgb, String> {
+    let image = info.texture().source();
+    let what = label("image", image.index(), image.name());
+    let encoded = match image.source() {
+        gltf::image::Source::View { view, .. } => view_slice(&view, buffers, &what)
+            .map_err(|e| e.to_string())?
+            .to_vec(),
+        gltf::image::Source::Uri { uri, .. } => {
+            fetch_uri(uri, origin, &what).map_err(|e| e.to_string())?
+        }
+    };
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_TEXTURE_SIDE);
+    limits.max_image_height = Some(MAX_TEXTURE_SIDE);
+    limits.max_alloc = Some(512 << 20);
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(encoded))
+        .with_guessed_format()
+        .map_err(|e| format!("{what}: {e}"))?;
+    reader.limits(limits);
+    let decoded = reader
+        .decode()
+        .map_err(|e| format!("{what}: {e}"))?
+        .into_rgb8();
+    let lut: Vec<f64> = (0..256)
+        .map(|v| {
+            let c = v as f64 / 255.0;
+            if c <= 0.04045 {
+                c / 12.92
+            } else {
+                ((c + 0.055) / 1.055).powf(2.4)
+            }
+        })
+        .collect();
+    let mut sum = [0f64; 3];
+    for p in decoded.pixels() {
+        for (s, &v) in sum.iter_mut().zip(p.0.iter()) {
+            *s += lut[v as usize];
+        }
+    }
+    let n = (decoded.width() as f64 * decoded.height() as f64).max(1.0);
+    Ok(Rgb::new(
+        (sum[0] / n) as f32,
+        (sum[1] / n) as f32,
+        (sum[2] / n) as f32,
+    ))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Accessors
+// ---------------------------------------------------------------------------------------------
+
+fn view_slice<'b>(
+    view: &gltf::buffer::View,
+    buffers: &'b [Vec<u8>],
+    what: &str,
+) -> Result<&'b [u8], SceneError> {
+    let index = view.buffer().index();
+    let buffer = buffers
+        .get(index)
+        .ok_or_else(|| invalid(format!("{what}: buffer {index} is missing")))?;
+    let end = view.offset().checked_add(view.length());
+    end.and_then(|end| buffer.get(view.offset()..end))
+        .ok_or_else(|| {
+            invalid(format!(
+            "{what}: buffer view {} (bytes {} + {}) runs past the end of buffer {index} ({} bytes)",
+            view.index(),
+            view.offset(),
+            view.length(),
+            buffer.len()
+        ))
+        })
+}
+
+/// `count` elements of `size` bytes every `stride` bytes from `offset`, checked before reading.
+fn strided<T>(
+    bytes: &[u8],
+    offset: usize,
+    count: usize,
+    stride: usize,
+    size: usize,
+    what: &str,
+    decode: &dyn Fn(&[u8]) -> T,
+) -> Result<Vec<T>, SceneError> {
+    if count == 0 {
+        return Ok(Vec::new());
+    }
+    let needed = (count - 1)
+        .checked_mul(stride)
+        .and_then(|n| n.checked_add(size))
+        .and_then(|n| n.checked_add(offset));
+    match needed {
+        Some(n) if n <= bytes.len() => {}
+        _ => {
+            return Err(invalid(format!(
+                "{what}: {count} elements of {size} bytes (stride {stride}, offset {offset}) do not fit in its {} byte buffer view",
+                bytes.len()
+            )))
+        }
+    }
+    Ok((0..count)
+        .map(|i| decode(&bytes[offset + i * stride..offset + i * stride + size]))
+        .collect())
+}
+
+/// The elements of an accessor (dense or sparse), each `size` bytes decoded by `decode`.
+fn read_accessor<T: Copy>(
+    accessor: &gltf::Accessor,
+    buffers: &[Vec<u8>],
+    what: &str,
+    size: usize,
+    zero: T,
+    decode: &dyn Fn(&[u8]) -> T,
+) -> Result<Vec<T>, SceneError> {
+    let count = accessor.count();
+    if count > MAX_ACCESSOR_COUNT {
+        return Err(SceneError::TooLarge(format!(
+            "{what}: accessor {} has {count} elements",
+            accessor.index()
+        )));
+    }
+    let mut out = match accessor.view() {
+        Some(view) => {
+            let stride = view.stride().unwrap_or(size);
+            if stride < size {
+                return Err(invalid(format!(
+                    "{what}: byteStride {stride} is shorter than one {size} byte element"
+                )));
+            }
+            strided(
+                view_slice(&view, buffers, what)?,
+                accessor.offset(),
+                count,
+                stride,
+                size,
+                what,
+                decode,
+            )?
+        }
+        None => vec![zero; count],
+    };
+    if let Some(sparse) = accessor.sparse() {
+        let n = sparse.count();
+        if n > count {
+            return Err(invalid(format!(
+                "{what}: {n} sparse substitutes for {count} elements"
+            )));
+        }
+        let indices = sparse.indices();
+        let (isize, idecode) = index_decoder(match indices.index_type() {
+            IndexType::U8 => 1,
+            IndexType::U16 => 2,
+            IndexType::U32 => 4,
+        });
+        let at = strided(
+            view_slice(&indices.view(), buffers, what)?,
+            indices.offset(),
+            n,
+            isize,
+            isize,
+            what,
+            &idecode,
+        )?;
+        let values = sparse.values();
+        let vals = strided(
+            view_slice(&values.view(), buffers, what)?,
+            values.offset(),
+            n,
+            size,
+            size,
+            what,
+            decode,
+        )?;
+        for (i, v) in at.into_iter().zip(vals) {
+            *out.get_mut(i as usize).ok_or_else(|| {
+                invalid(format!("{what}: sparse index {i} past {count} elements"))
+            })? = v;
+        }
+    }
+    Ok(out)
+}
+
+/// Element size and little-endian decoder of unsigned indices of `size` bytes (1, 2 or 4).
+fn index_decoder(size: usize) -> (usize, fn(&[u8]) -> u32) {
+    match size {
+        1 => (1, |b| b[0] as u32),
+        2 => (2, |b| u16::from_le_bytes([b[0], b[1]]) as u32),
+        _ => (4, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+    }
+}
+
+fn le_f32(b: &[u8], at: usize) -> f32 {
+    f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+/// A primitive's triangles in its own space, read once and shared by all instances.
+struct LocalPrimitive {
+    positions: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// Reads one primitive; `Ok(None)` (with a warning) when it is not a surface.
+fn read_primitive(
+    prim: &gltf::Primitive,
+    buffers: &[Vec<u8>],
+    what: &str,
+    warnings: &mut Vec<String>,
+) -> Result<Option<LocalPrimitive>, SceneError> {
+    let mode = prim.mode();
+    if !matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    ) {
+        warnings.push(format!("{what}: mode {mode:?} is not a surface; skipped"));
+        return Ok(None);
+    }
+    let Some(pos) = prim.get(&gltf::Semantic::Positions) else {
+        warnings.push(format!("{what}: no POSITION attribute; skipped"));
+        return Ok(None);
+    };
+    if pos.data_type() != DataType::F32 || pos.dimensions() != Dimensions::Vec3 {
+        return Err(invalid(format!(
+            "{what}: POSITION must be VEC3 of FLOAT, found {:?} of {:?}",
+            pos.dimensions(),
+            pos.data_type()
+        )));
+    }
+    let positions = read_accessor(&pos, buffers, what, 12, Vec3::ZERO, &|b| {
+        Vec3::new(le_f32(b, 0), le_f32(b, 4), le_f32(b, 8))
+    })?;
+    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(invalid(format!(
+            "{what}: vertex {i} has a non-finite position"
+        )));
+    }
+    let indices = match prim.indices() {
+        Some(acc) => {
+            let (size, decode) = index_decoder(match (acc.dimensions(), acc.data_type()) {
+                (Dimensions::Scalar, DataType::U8) => 1,
+                (Dimensions::Scalar, DataType::U16) => 2,
+                (Dimensions::Scalar, DataType::U32) => 4,
+                (d, t) => {
+                    return Err(invalid(format!(
+                        "{what}: indices must be SCALAR unsigned integers, found {d:?} of {t:?}"
+                    )))
+                }
+            });
+            let indices = read_accessor(&acc, buffers, what, size, 0, &decode)?;
+            if let Some(&i) = indices.iter().find(|&&i| i as usize >= positions.len()) {
+                return Err(invalid(format!(
+                    "{what}: index {i} past {} vertices",
+                    positions.len()
+                )));
+            }
+            indices
+        }
+        None => (0..positions.len() as u32).collect(),
+    };
+    let n = match mode {
+        Mode::Triangles => indices.len() / 3,
+        _ => indices.len().saturating_sub(2),
+    };
+    if n > MAX_TRIANGLES {
+        return Err(SceneError::TooLarge(format!(
+            "{what}: {n} triangles (at most {MAX_TRIANGLES})"
+        )));
+    }
+    let v = &indices;
+    let triangles = (0..n)
+        .map(|i| match mode {
+            Mode::Triangles => [v[3 * i], v[3 * i + 1], v[3 * i + 2]],
+            // glTF 2.0, 3.7.2.1: strip triangle i is (i, i + 1 + i%2, i + 2 - i%2); fan is (i+1, i+2, 0).
+            Mode::TriangleStrip => [v[i], v[i + 1 + i % 2], v[i + 2 - i % 2]],
+            _ => [v[i + 1], v[i + 2], v[0]],
+        })
+        .collect();
+    Ok(Some(LocalPrimitive {
+        positions,
+        triangles,
+    }))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Quads
+// ---------------------------------------------------------------------------------------------
+
+/// The quad two consecutive triangles make when they share an edge, are coplanar and their
+/// union is convex; corners counter-clockwise from the front, starting at `a[0]`.
+fn merge_quad(a: &Polygon, b: &Polygon) -> Option<[Vec3; 4]> {
+    if (a.normal - b.normal).length() > MERGE_NORMAL_TOLERANCE {
+        return None;
+    }
+    let (ta, tb) = (a.corners(), b.corners());
+    for i in 0..3 {
+        let (p, q, r) = (ta[i], ta[(i + 1) % 3], ta[(i + 2) % 3]);
+        for j in 0..3 {
+            // Consistently wound neighbours run their shared edge in opposite directions.
+            if tb[j] == q && tb[(j + 1) % 3] == p {
+                let s = tb[(j + 2) % 3];
+                let mut quad = [p, s, q, r];
+                quad.rotate_left([0, 3, 2][i]);
+                return is_convex(&quad, a.normal).then_some(quad);
+            }
+        }
+    }
+    None
+}
+
+/// Every corner turns left about `n` by a clear margin (no reflex or straight corners).
+fn is_convex(quad: &[Vec3; 4], n: Vec3) -> bool {
+    (0..4).all(|k| {
+        let e1 = quad[(k + 1) % 4] - quad[k];
+        let e2 = quad[(k + 2) % 4] - quad[(k + 1) % 4];
+        e1.cross(e2).dot(n) > 1e-5 * e1.length() * e2.length()
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Materials
+// ---------------------------------------------------------------------------------------------
+
+/// `material.extras.glossy`.
+struct GlossyExtras {
+    exponent: f64,
+    specular: [f64; 3],
+    diffuse: Option<[f64; 3]>,
+    theta_bound_deg: Option<f64>,
+}
+
+impl GlossyExtras {
+    /// Reads the object, naming the field that is missing or of the wrong type.
+    fn parse(g: &serde_json::Value, what: &str) -> Result<GlossyExtras, SceneError> {
+        let bad = |field: &str, expected: &str| {
+            invalid(format!("{what}: extras.glossy.{field} must be {expected}"))
+        };
+        let number = |field: &str| -> Result<Option<f64>, SceneError> {
+            match g.get(field) {
+                None => Ok(None),
+                Some(v) => v.as_f64().map(Some).ok_or_else(|| bad(field, "a number")),
+            }
+        };
+        let triple = |field: &str| -> Result<Option<[f64; 3]>, SceneError> {
+            let Some(v) = g.get(field) else {
+                return Ok(None);
+            };
+            match v
+                .as_array()
+                .map(|a| a.iter().map(|c| c.as_f64()).collect::<Option<Vec<f64>>>())
+            {
+                Some(Some(c)) if c.len() == 3 => Ok(Some([c[0], c[1], c[2]])),
+                _ => Err(bad(field, "an array of three numbers [r, g, b]")),
+            }
+        };
+        if !g.is_object() {
+            return Err(invalid(format!("{what}: extras.glossy must be an object")));
+        }
+        Ok(GlossyExtras {
+            exponent: number("exponent")?.ok_or_else(|| bad("exponent", "given"))?,
+            specular: triple("specular")?.ok_or_else(|| bad("specular", "given"))?,
+            diffuse: triple("diffuse")?,
+            theta_bound_deg: number("theta_bound_deg")?,
+        })
+    }
+}
+
+/// An imported material with what the polygons need besides the BRDF.
+struct MaterialInfo {
+    id: MaterialId,
+    emission: Rgb,
+    double_sided: bool,
+}
+
+fn reflectance(v: [f64; 3], what: &str, field: &str) -> Result<Rgb, SceneError> {
+    if v.iter().any(|c| !c.is_finite() || *c < 0.0 || *c > 1.0) {
+        return Err(invalid(format!(
+            "{what}: {field} {v:?} is not a reflectance in [0, 1]"
+        )));
+    }
+    Ok(Rgb::new(v[0] as f32, v[1] as f32, v[2] as f32))
+}
+
+fn widen(v: [f32; 3]) -> [f64; 3] {
+    v.map(f64::from)
+}
+
+/// The BRDF of a glTF material (see [`load_slice`] for the mapping) and its emission.
+fn convert_material(
+    m: &gltf::Material,
+    what: &str,
+    buffers: &[Vec<u8>],
+    origin: Origin,
+    warnings: &mut Vec<String>,
+) -> Result<(Material, Rgb), SceneError> {
+    let pbr = m.pbr_metallic_roughness();
+    let f = pbr.base_color_factor();
+    let mut base = reflectance(widen([f[0], f[1], f[2]]), what, "baseColorFactor")?;
+    if let Some(info) = pbr.base_color_texture() {
+        match texture_mean(&info, buffers, origin) {
+            Ok(mean) => base = base * mean,
+            Err(why) => warnings.push(format!("{what}: base colour texture ignored ({why})")),
+        }
+    }
+    let (metallic, roughness) = (pbr.metallic_factor(), pbr.roughness_factor());
+    for (name, v) in [("metallicFactor", metallic), ("roughnessFactor", roughness)] {
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return Err(invalid(format!("{what}: {name} {v} is not in [0, 1]")));
+        }
+    }
+    let name = m.name().unwrap_or("");
+    let explicit = match m.extras().as_ref() {
+        Some(raw) => {
+            let extras: serde_json::Value = serde_json::from_str(raw.get())
+                .map_err(|e| invalid(format!("{what}: extras: {e}")))?;
+            match extras.get("glossy") {
+                Some(g) => Some(GlossyExtras::parse(g, what)?),
+                None => None,
+            }
+        }
+        None => None,
+    };
+    let material = if let Some(g) = explicit {
+        if !(g.exponent.is_finite() && (0.0..=MAX_EXPONENT as f64).contains(&g.exponent)) {
+            return Err(invalid(format!(
+                "{what}: extras.glossy.exponent {} is not in [0, 1e6]",
+                g.exponent
+            )));
+        }
+        let bound = g.theta_bound_deg.unwrap_or(85.0);
+        if !(bound.is_finite() && bound > 0.0 && bound <= 90.0) {
+            return Err(invalid(format!(
+                "{what}: extras.glossy.theta_bound_deg {bound} is not in (0, 90]"
+            )));
+        }
+        let diffuse = match g.diffuse {
+            Some(d) => reflectance(d, what, "extras.glossy.diffuse")?,
+            None => base * (1.0 - metallic),
+        };
+        Material {
+            name: name.to_string(),
+            diffuse,
+            specular: reflectance(g.specular, what, "extras.glossy.specular")?,
+            exponent: g.exponent as f32,
+            theta_bound: (bound as f32).to_radians(),
+        }
+    } else if metallic == 0.0 && roughness == 1.0 {
+        Material::lambertian(name, base)
+    } else {
+        let a = roughness * roughness;
+        let exponent = (2.0 / (a * a) - 2.0).clamp(0.0, MAX_DERIVED_EXPONENT);
+        let specular = Rgb::splat(0.04 * (1.0 - metallic)) + base * metallic;
+        let diffuse = base * (1.0 - metallic);
+        if pbr.metallic_roughness_texture().is_some() {
+            warnings.push(format!(
+                "{what}: metallic-roughness texture ignored (factors used)"
+            ));
+        }
+        if exponent < LAMBERTIAN_EXPONENT {
+            let d = (diffuse + specular).min_scalar(1.0);
+            warnings.push(format!(
+                "{what}: metallic-roughness lobe (roughness {roughness}, metallic {metallic}, α = {exponent:.2}) is as broad as a Lambertian one: modelled as Lambertian with ρd = {:.3}, {:.3}, {:.3}",
+                d.r, d.g, d.b
+            ));
+            Material::lambertian(name, d)
+        } else {
+            Material {
+                name: name.to_string(),
+                diffuse,
+                specular,
+                exponent,
+                theta_bound: 85f32.to_radians(),
+            }
+        }
+    };
+    let e = m.emissive_factor();
+    let strength = m.emissive_strength().unwrap_or(1.0);
+    let emission = Rgb::from_array(e) * strength;
+    if e.iter().any(|c| !c.is_finite() || *c < 0.0)
+        || !(strength.is_finite() && strength >= 0.0)
+        || !emission.is_finite()
+    {
+        return Err(invalid(format!(
+            "{what}: emission {e:?} x strength {strength} is not a finite non-negative radiance"
+        )));
+    }
+    if m.emissive_texture().is_some() {
+        warnings.push(format!(
+            "{what}: emissive texture ignored (emissiveFactor used)"
+        ));
+    }
+    Ok((material, emission))
+}
+
+/// Scale ρs so that `max over θi of (ρd + ρs albedo(θi))` is at most 1 in every channel.
+fn conserve_energy(m: &mut Material, what: &str, albedo: f32, warnings: &mut Vec<String>) {
+    let (d, s) = (m.diffuse.to_array(), m.specular.to_array());
+    let peak = (0..3).map(|c| d[c] + s[c] * albedo).fold(0.0, f32::max);
+    if peak <= 1.0 {
+        return;
+    }
+    let factor = (0..3)
+        .filter(|&c| s[c] > 0.0)
+        .map(|c| (1.0 - d[c]) / (s[c] * albedo))
+        .fold(1.0, f32::min)
+        .max(0.0);
+    m.specular *= factor;
+    warnings.push(format!(
+        "{what}: glossy reflectance ρs scaled by {factor:.4} to conserve energy (α = {}, peak directional albedo {peak:.3} > 1)",
+        m.exponent
+    ));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The walk over the scene
+// ---------------------------------------------------------------------------------------------
+
+struct Importer<'a> {
+    doc: &'a gltf::Document,
+    buffers: Vec<Vec<u8>>,
+    origin: Origin<'a>,
+    materials: Vec<Material>,
+    material_ids: HashMap<Option<usize>, MaterialInfo>,
+    albedo_cache: HashMap<(u32, u32), f32>,
+    primitives: HashMap<(usize, usize), Option<LocalPrimitive>>,
+    on_path: Vec<bool>,
+    instances: usize,
+    triangles: usize,
+    polygons: Vec<Polygon>,
+    camera: Option<Camera>,
+    degenerate_dropped: usize,
+    warnings: Vec<String>,
+}
+
+impl<'a> Importer<'a> {
+    fn new(
+        doc: &'a gltf::Document,
+        blob: Option<Vec<u8>>,
+        origin: Origin<'a>,
+    ) -> Result<Self, SceneError> {
+        Ok(Importer {
+            doc,
+            buffers: load_buffers(doc, blob, origin)?,
+            origin,
+            materials: Vec::new(),
+            material_ids: HashMap::new(),
+            albedo_cache: HashMap::new(),
+            primitives: HashMap::new(),
+            on_path: vec![false; doc.nodes().len()],
+            instances: 0,
+            triangles: 0,
+            polygons: Vec::new(),
+            camera: None,
+            degenerate_dropped: 0,
+            warnings: Vec::new(),
+        })
+    }
+
+    fn run(mut self) -> Result<Scene, SceneError> {
+        let scene = self
+            .doc
+            .default_scene()
+            .or_else(|| self.doc.scenes().next())
+            .ok_or(SceneError::Empty)?;
+        for node in scene.nodes() {
+            self.visit(&node, Mat4::IDENTITY, 1)?;
+        }
+        if self.polygons.is_empty() {
+            return Err(SceneError::Empty);
+        }
+        let mut scene = Scene {
+            polygons: self.polygons,
+            materials: self.materials,
+            camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
+            degenerate_dropped: self.degenerate_dropped,
+            warnings: self.warnings,
+        };
+        scene.camera = match self.camera {
+            Some(camera) => camera,
+            None => {
+                scene
+                    .warnings
+                    .push("no camera in the scene: default view of the bounding box used".into());
+                let (lo, hi) = scene.bounds();
+                let centre = 0.5 * (lo + hi);
+                let yfov = 45f32.to_radians();
+                let radius = (0.5 * (hi - lo).length()).max(f32::MIN_POSITIVE);
+                Camera::look_at(
+                    centre + Vec3::Z * (radius / (0.5 * yfov).sin()),
+                    centre,
+                    Vec3::Y,
+                    yfov,
+                )
+            }
+        };
+        if !scene.has_emitter() {
+            scene
+                .warnings
+                .push("no emitter: nothing in the scene emits light, so the image is black".into());
+        }
+        Ok(scene)
+    }
+
+    fn visit(
+        &mut self,
+        node: &gltf::Node<'a>,
+        parent: Mat4,
+        depth: usize,
+    ) -> Result<(), SceneError> {
+        let what = label("node", node.index(), node.name());
+        if self.on_path[node.index()] {
+            return Err(invalid(format!("node cycle: {what} is its own ancestor")));
+        }
+        if depth > MAX_NODE_DEPTH {
+            return Err(invalid(format!(
+                "node tree deeper than {MAX_NODE_DEPTH} levels at {what}"
+            )));
+        }
+        self.instances += 1;
+        if self.instances > MAX_NODE_INSTANCES {
+            return Err(SceneError::TooLarge(format!(
+                "more than {MAX_NODE_INSTANCES} node instances"
+            )));
+        }
+        let local = Mat4::from_cols_array_2d(&node.transform().matrix());
+        let world = parent * local;
+        if !world.is_finite() {
+            return Err(invalid(format!("{what}: non-finite transform")));
+        }
+        if self.camera.is_none() {
+            if let Some(cam) = node.camera() {
+                self.take_camera(&cam, world, &what)?;
+            }
+        }
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                self.instance(&mesh, &prim, world, node.name().unwrap_or(""), &what)?;
+            }
+        }
+        self.on_path[node.index()] = true;
+        for child in node.children() {
+            self.visit(&child, world, depth + 1)?;
+        }
+        self.on_path[node.index()] = false;
+        Ok(())
+    }
+
+    fn take_camera(
+        &mut self,
+        cam: &gltf::Camera,
+        world: Mat4,
+        node: &str,
+    ) -> Result<(), SceneError> {
+        let what = label("camera", cam.index(), cam.name());
+        let gltf::camera::Projection::Perspective(p) = cam.projection() else {
+            self.warnings
+                .push(format!("{what} on {node} is orthographic: ignored"));
+            return Ok(());
+        };
+        let yfov = p.yfov();
+        if !(yfov.is_finite() && yfov > 0.0 && yfov < std::f32::consts::PI) {
+            return Err(invalid(format!("{what}: yfov {yfov} is not in (0, π)")));
+        }
+        let position = world.transform_point3(Vec3::ZERO);
+        let forward = world.transform_vector3(Vec3::NEG_Z).normalize_or_zero();
+        let up = world.transform_vector3(Vec3::Y).normalize_or_zero();
+        if forward == Vec3::ZERO || up == Vec3::ZERO || forward.cross(up).length() < 1e-6 {
+            return Err(invalid(format!(
+                "{what} on {node}: degenerate camera transform"
+            )));
+        }
+        self.camera = Some(Camera::look_at(position, position + forward, up, yfov));
+        Ok(())
+    }
+
+    fn material(&mut self, m: &gltf::Material) -> Result<&MaterialInfo, SceneError> {
+        let index = m.index();
+        if !self.material_ids.contains_key(&index) {
+            let what = match index {
+                Some(i) => label("material", i, m.name()),
+                None => "the default material".to_string(),
+            };
+            let (mut material, emission) =
+                convert_material(m, &what, &self.buffers, self.origin, &mut self.warnings)?;
+            if material.is_glossy() {
+                let key = (material.exponent.to_bits(), material.theta_bound.to_bits());
+                let albedo = *self
+                    .albedo_cache
+                    .entry(key)
+                    .or_insert_with(|| max_glossy_albedo(material.exponent, material.theta_bound));
+                conserve_energy(&mut material, &what, albedo, &mut self.warnings);
+            }
+            let id = MaterialId(self.materials.len() as u32);
+            self.materials.push(material);
+            self.material_ids.insert(
+                index,
+                MaterialInfo {
+                    id,
+                    emission,
+                    double_sided: m.double_sided(),
+                },
+            );
+        }
+        self.material_ids
+            .get(&index)
+            .ok_or_else(|| invalid("material table".into()))
+    }
+
+    fn instance(
+        &mut self,
+        mesh: &gltf::Mesh,
+        prim: &gltf::Primitive,
+        world: Mat4,
+        node_name: &str,
+        node: &str,
+    ) -> Result<(), SceneError> {
+        let key = (mesh.index(), prim.index());
+        let what = format!(
+            "{}, primitive {}",
+            label("mesh", mesh.index(), mesh.name()),
+            prim.index()
+        );
+        if !self.primitives.contains_key(&key) {
+            let local = read_primitive(prim, &self.buffers, &what, &mut self.warnings)?;
+            self.primitives.insert(key, local);
+        }
+        let Some(Some(local)) = self.primitives.get(&key) else {
+            return Ok(());
+        };
+        let count = local.triangles.len();
+        self.triangles += count;
+        if self.triangles > MAX_TRIANGLES {
+            return Err(SceneError::TooLarge(format!(
+                "more than {MAX_TRIANGLES} triangles ({what} under {node} brings the total to {})",
+                self.triangles
+            )));
+        }
+        let info = self.material(&prim.material())?;
+        let (id, emission, double_sided) = (info.id, info.emission, info.double_sided);
+        let Some(Some(local)) = self.primitives.get(&key) else {
+            return Ok(());
+        };
+        let world_pos: Vec<Vec3> = local
+            .positions
+            .iter()
+            .map(|p| world.transform_point3(*p))
+            .collect();
+        if world_pos.iter().any(|p| !p.is_finite()) {
+            return Err(invalid(format!(
+                "{what} under {node}: a vertex position overflows under the node transform"
+            )));
+        }
+        let mirrored = world.determinant() < 0.0;
+        let triangles = &local.triangles;
+        let tri = |t: &[u32; 3]| {
+            let [a, b, c] = t.map(|i| world_pos[i as usize]);
+            let corners = if mirrored { [a, c, b] } else { [a, b, c] };
+            Polygon::new(&corners, id, emission, node_name.to_string())
+        };
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < triangles.len() {
+            let Some(a) = tri(&triangles[i]) else {
+                self.degenerate_dropped += 1;
+                i += 1;
+                continue;
+            };
+            let quad = triangles
+                .get(i + 1)
+                .and_then(tri)
+                .and_then(|b| merge_quad(&a, &b))
+                .and_then(|q| Polygon::new(&q, id, emission, node_name.to_string()));
+            match quad {
+                Some(q) => {
+                    out.push(q);
+                    i += 2;
+                }
+                None => {
+                    out.push(a);
+                    i += 1;
+                }
+            }
+        }
+        if double_sided {
+            let backs: Vec<Polygon> = out
+                .iter()
+                .filter_map(|p| {
+                    let mut corners = p.corners().to_vec();
+                    corners[1..].reverse();
+                    Polygon::new(&corners, id, Rgb::BLACK, node_name.to_string())
+                })
+                .collect();
+            out.extend(backs);
+        }
+        self.polygons.extend(out);
+        Ok(())
+    }
 }

@@ -1,0 +1,296 @@
+//! The eye as an object (section 3): triples through glossy reflectors toward the eye are
+//! refined with the view, and each pixel gathers over the links into the element it sees:
+//! form-factor links for the Lambertian part, eye triples for the glossy part, both evaluated
+//! at the pixel's own point so the image is smooth within elements.
+
+use std::collections::HashMap;
+use std::f32::consts::PI;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::brdf::glossy_lobe;
+use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
+use crate::geometry::patch::{locate_child, polygon_uv};
+use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use crate::render::Image;
+use crate::rgb::Rgb;
+use crate::sampling::{hash_words, Rng};
+use crate::scene::{Camera, Scene};
+use crate::solver::{Hierarchy, Phase, Progress, RefineContext, SolveError, SolverParams, Target};
+
+/// A triple link toward the eye, resolved against a solved hierarchy.
+#[derive(Clone, Debug)]
+struct EyeLink {
+    src: PatchGeom,
+    radiance: Rgb,
+    alpha: f32,
+    vis: f32,
+}
+
+/// The view: eye triples grouped by reflector patch.
+#[derive(Clone, Debug)]
+pub struct View {
+    camera: Camera,
+    links: Vec<EyeLink>,
+    by_patch: HashMap<PatchKey, (u32, u32)>,
+    /// Deepest level of eye-tree patches per input (for the mesh picture).
+    eye_patches: HashMap<PatchKey, ()>,
+    /// Number of triples toward the eye.
+    pub triples: usize,
+}
+
+impl View {
+    /// Refine the eye triples of `camera` and resolve their source radiance in `h`.
+    pub fn build(
+        scene: &Scene,
+        tracer: &Tracer,
+        h: &Hierarchy,
+        camera: &Camera,
+        params: &SolverParams,
+        progress: &dyn Progress,
+    ) -> Result<View, SolveError> {
+        let ctx = RefineContext::new(scene, tracer, params);
+        let mut raw = ctx.refine_eye(camera.position, progress)?;
+        raw.sort_by_key(|l| l.j);
+        let mut links = Vec::with_capacity(raw.len());
+        let mut by_patch: HashMap<PatchKey, (u32, u32)> = HashMap::new();
+        let mut eye_patches = HashMap::new();
+        for t in &raw {
+            let src_idx = h.find_patch(t.src);
+            let j_idx = h.find_patch(t.j);
+            let node = h.find_node(src_idx, Target::Patch(j_idx));
+            let radiance = h.source_radiance(src_idx, node.unwrap_or(u32::MAX));
+            let poly = &scene.polygons[t.src.input as usize];
+            let start = links.len() as u32;
+            links.push(EyeLink { src: PatchGeom::of_key(t.src, poly), radiance, alpha: t.alpha, vis: t.vis });
+            let e = by_patch.entry(t.j).or_insert((start, start));
+            e.1 = start + 1;
+            let mut k = t.j;
+            loop {
+                eye_patches.insert(k, ());
+                match k.parent() {
+                    Some(p) => k = p,
+                    None => break,
+                }
+            }
+        }
+        Ok(View { camera: camera.clone(), triples: links.len(), links, by_patch, eye_patches })
+    }
+}
+
+/// What a pixel sample needs to know about the surface it sees.
+struct SurfacePoint {
+    input: u32,
+    uv: Vec2,
+    point: Vec3,
+    normal: Vec3,
+}
+
+/// Form factor from a differential area at `x` to patch `src`: the exact polygon formula where
+/// the patch is near, the disk estimate where it is far enough for the two to agree to 0.1%.
+fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
+    let d2 = (src.center - x).length_squared();
+    if src.radius * src.radius < 2e-3 * d2 {
+        form_factor_disk(x, n, src.center, src.normal, src.area)
+    } else {
+        let count = if src.triangle { 3 } else { 4 };
+        form_factor_point_polygon(x, n, &src.corners[..count], src.normal)
+    }
+}
+
+/// Render the image of `view` over the solved hierarchy `h`.
+#[allow(clippy::too_many_arguments)]
+pub fn render_image(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    view: &View,
+    width: u32,
+    height: u32,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<Image, SolveError> {
+    let aspect = width as f32 / height as f32;
+    let side = params.spp_side.max(1);
+    let cam = &view.camera;
+    let rows: Vec<Option<Vec<Rgb>>> = (0..height)
+        .into_par_iter()
+        .map(|y| {
+            if progress.cancelled() {
+                return None;
+            }
+            let row = (0..width)
+                .map(|x| {
+                    let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
+                    let mut sum = Rgb::BLACK;
+                    for s in 0..side * side {
+                        let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
+                        let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
+                        let dir = cam.ray_direction(sx, sy, aspect);
+                        sum += shade(scene, tracer, h, view, cam.position, dir, &mut rng);
+                    }
+                    sum / (side * side) as f32
+                })
+                .collect();
+            if y % 16 == 0 {
+                progress.report(Phase::Image, y as f32 / height as f32);
+            }
+            Some(row)
+        })
+        .collect();
+    let mut img = Image::new(width, height);
+    for (y, row) in rows.into_iter().enumerate() {
+        let row = row.ok_or(SolveError::Cancelled)?;
+        img.pixels[y * width as usize..(y + 1) * width as usize].copy_from_slice(&row);
+    }
+    Ok(img)
+}
+
+fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
+    let hit = tracer.intersect(origin, dir, 0.0)?;
+    if !hit.front {
+        return None;
+    }
+    let poly = &scene.polygons[hit.polygon as usize];
+    Some(SurfacePoint { input: hit.polygon, uv: polygon_uv(poly, hit.point), point: hit.point, normal: poly.normal })
+}
+
+/// Radiance along one eye ray.
+fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, dir: Vec3, rng: &mut Rng) -> Rgb {
+    let Some(sp) = surface_point(scene, tracer, eye, dir) else {
+        return Rgb::BLACK;
+    };
+    let eps = tracer.epsilon();
+    let x = sp.point + sp.normal * eps;
+    let mut out = h.emission[sp.input as usize];
+    let visible = |link_vis: f32, src: &PatchGeom, rng: &mut Rng| -> f32 {
+        if link_vis >= 1.0 {
+            return 1.0;
+        }
+        let q = src.point(Vec2::new(rng.next_f32(), rng.next_f32())) + src.normal * eps;
+        if tracer.visible(x, q) {
+            1.0
+        } else {
+            0.0
+        }
+    };
+    // Lambertian part: the form-factor links into the element and its ancestors.
+    let rho_d = h.rho_d[sp.input as usize];
+    if rho_d.max_channel() > 0.0 {
+        let mut p = h.roots[sp.input as usize];
+        let mut uv = sp.uv;
+        let tri = scene.polygons[sp.input as usize].is_triangle();
+        let mut gathered = Rgb::BLACK;
+        loop {
+            let (s, e) = (h.dlink_start[p as usize] as usize, h.dlink_start[p as usize + 1] as usize);
+            for l in &h.dlinks[s..e] {
+                let src = &h.patches[l.src as usize].geom;
+                let f = point_form_factor(x, sp.normal, src);
+                if f > 0.0 {
+                    let v = visible(l.vis, src, rng);
+                    if v > 0.0 {
+                        gathered += h.source_radiance(l.src, l.src_node) * (f * v);
+                    }
+                }
+            }
+            let patch = &h.patches[p as usize];
+            if patch.is_leaf() {
+                break;
+            }
+            let (c, local) = locate_child(tri, uv);
+            p = patch.children[c as usize];
+            uv = local;
+        }
+        out += gathered * rho_d;
+    }
+    // Glossy part: the eye triples into the reflector's patches along the path to the point.
+    let mat = scene.material_of(&scene.polygons[sp.input as usize]);
+    if mat.is_glossy() && !view.by_patch.is_empty() {
+        let wr = (eye - sp.point).normalize_or_zero();
+        let tri = scene.polygons[sp.input as usize].is_triangle();
+        let mut key = PatchKey::root(sp.input);
+        let mut uv = sp.uv;
+        let mut gathered = Rgb::BLACK;
+        loop {
+            if let Some(&(s, e)) = view.by_patch.get(&key) {
+                for l in &view.links[s as usize..e as usize] {
+                    let f = point_form_factor(x, sp.normal, &l.src);
+                    if f <= 0.0 {
+                        continue;
+                    }
+                    let wi = (l.src.center - sp.point).normalize_or_zero();
+                    let fg = glossy_lobe(sp.normal, wi, wr, l.alpha, mat.theta_bound);
+                    if fg <= 0.0 {
+                        continue;
+                    }
+                    let v = visible(l.vis, &l.src, rng);
+                    gathered += l.radiance * (PI * f * fg * v);
+                }
+            }
+            if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {
+                break;
+            }
+            let (c, local) = locate_child(tri, uv);
+            key = key.child(c);
+            uv = local;
+        }
+        out += gathered * mat.specular;
+    }
+    out
+}
+
+/// The element mesh drawn over an image: leaf edges of the patch quadtrees (and of the eye
+/// refinement on glossy reflectors) in white, so the meshing of highlights shows.
+pub fn render_mesh(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, base: &Image) -> Image {
+    let (width, height) = (base.width, base.height);
+    let aspect = width as f32 / height as f32;
+    let cam = &view.camera;
+    let pixel_angle = 2.0 * (0.5 * cam.yfov).tan() / height as f32;
+    let rows: Vec<Vec<Rgb>> = (0..height)
+        .into_par_iter()
+        .map(|y| {
+            (0..width)
+                .map(|x| {
+                    let base_px = base.get(x, y);
+                    let dir = cam.ray_direction((x as f32 + 0.5) / width as f32, (y as f32 + 0.5) / height as f32, aspect);
+                    let Some(sp) = surface_point(scene, tracer, cam.position, dir) else {
+                        return base_px;
+                    };
+                    let t = (sp.point - cam.position).length();
+                    let footprint = t * pixel_angle / dir.dot(-sp.normal).abs().max(0.2);
+                    let tri = scene.polygons[sp.input as usize].is_triangle();
+                    // Walk the deeper of the patch tree and the eye tree.
+                    let mut p = h.roots[sp.input as usize];
+                    let mut key = PatchKey::root(sp.input);
+                    let mut uv = sp.uv;
+                    let mut in_patch_tree = true;
+                    loop {
+                        let deeper_patch = in_patch_tree && !h.patches[p as usize].is_leaf();
+                        let deeper_eye = view.eye_patches.contains_key(&key.child(locate_child(tri, uv).0))
+                            && key.depth < crate::geometry::patch::MAX_DEPTH;
+                        if !deeper_patch && !deeper_eye {
+                            break;
+                        }
+                        let (c, local) = locate_child(tri, uv);
+                        if deeper_patch {
+                            p = h.patches[p as usize].children[c as usize];
+                        } else {
+                            in_patch_tree = false;
+                        }
+                        key = key.child(c);
+                        uv = local;
+                    }
+                    let edge_len = PatchGeom::of_key(key, &scene.polygons[sp.input as usize]).area.sqrt();
+                    let d = if tri { uv.x.min(uv.y).min(1.0 - uv.x - uv.y) } else { uv.x.min(uv.y).min(1.0 - uv.x).min(1.0 - uv.y) };
+                    if d * edge_len < 0.6 * footprint {
+                        Rgb::new(1.0, 1.0, 1.0)
+                    } else {
+                        base_px
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    Image { width, height, pixels: rows.into_iter().flatten().collect() }
+}

@@ -1,0 +1,434 @@
+//! The refined hierarchy as flat arenas: patches (one quadtree per input polygon), glossy
+//! interactions (one tree per reflector/receiver input pair), and the links between them in
+//! compressed rows by receiver, ready for gathering.
+
+use std::collections::HashMap;
+
+use super::estimate::{canonical_split, Side};
+use super::refine::{DiffuseLink, TripleLink};
+use crate::geometry::{PatchGeom, PatchKey};
+use crate::rgb::Rgb;
+use crate::scene::Scene;
+
+/// "No index" in the arenas.
+pub const NONE: u32 = u32::MAX;
+
+/// A node of a patch quadtree.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    /// Its geometry and name.
+    pub geom: PatchGeom,
+    /// Parent index, [`NONE`] for a root.
+    pub parent: u32,
+    /// Child indices, all [`NONE`] for a leaf (element); all four exist otherwise.
+    pub children: [u32; 4],
+    /// Direction-independent radiance: emission plus the Lambertian part.
+    pub b: Rgb,
+    /// Radiance gathered in the current iteration.
+    pub bg: Rgb,
+}
+
+impl Patch {
+    /// True for an element (a leaf).
+    pub fn is_leaf(&self) -> bool {
+        self.children[0] == NONE
+    }
+}
+
+/// The receiving end of a glossy interaction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Target {
+    /// A patch (index into the patch arena).
+    Patch(u32),
+    /// The eye.
+    Eye,
+}
+
+/// A glossy interaction `jk` (section 3): the glossy radiance of patch `from` toward `to`.
+#[derive(Clone, Debug)]
+pub struct Node {
+    /// The reflecting patch `j`.
+    pub from: u32,
+    /// The receiver `k`.
+    pub to: Target,
+    /// Parent index, [`NONE`] for a root.
+    pub parent: u32,
+    /// Children (all [`NONE`] for a leaf), made by splitting `split`.
+    pub children: [u32; 4],
+    /// Which end the children split.
+    pub split: Side,
+    /// Glossy radiance `L` toward `to`.
+    pub l: Rgb,
+    /// Radiance gathered in the current iteration.
+    pub lg: Rgb,
+}
+
+/// A diffuse link in index form.
+#[derive(Clone, Copy, Debug)]
+pub struct DLink {
+    /// Source patch.
+    pub src: u32,
+    /// Source's glossy interaction toward the receiver, or [`NONE`].
+    pub src_node: u32,
+    /// Receiving patch.
+    pub dst: u32,
+    /// Form factor times visibility.
+    pub ff: f32,
+    /// Visible fraction.
+    pub vis: f32,
+}
+
+/// A triple link in index form.
+#[derive(Clone, Copy, Debug)]
+pub struct TLink {
+    /// Source patch `i`.
+    pub src: u32,
+    /// Glossy interaction `ij` of the source, or [`NONE`] when `i` is not glossy.
+    pub src_node: u32,
+    /// Receiving interaction `jk`.
+    pub dst: u32,
+    /// Area reflectance `R_kji`.
+    pub r: Rgb,
+    /// Exponent after band limiting.
+    pub alpha: f32,
+    /// Visible fraction between `i` and `j`.
+    pub vis: f32,
+}
+
+/// The refined interaction hierarchy and its radiances.
+#[derive(Clone, Debug)]
+pub struct Hierarchy {
+    /// Patch arena.
+    pub patches: Vec<Patch>,
+    /// Root patch of each input polygon.
+    pub roots: Vec<u32>,
+    /// Interaction arena.
+    pub nodes: Vec<Node>,
+    /// Root interaction of each (reflector input, receiver input or `u32::MAX` for the eye).
+    pub node_roots: HashMap<(u32, u32), u32>,
+    /// Diffuse links sorted by receiver.
+    pub dlinks: Vec<DLink>,
+    /// `dlinks[dlink_start[p]..dlink_start[p + 1]]` are the links into patch `p`.
+    pub dlink_start: Vec<u32>,
+    /// Diffuse links expanded to the elements under their receivers, with the form factor
+    /// recomputed from each element: what the gather iterates over (see [`Hierarchy::assemble`]).
+    pub leaf_links: Vec<DLink>,
+    /// `leaf_links[leaf_start[p]..leaf_start[p + 1]]` are the expanded links into patch `p`.
+    pub leaf_start: Vec<u32>,
+    /// Triple links sorted by receiving interaction.
+    pub tlinks: Vec<TLink>,
+    /// `tlinks[tlink_start[n]..tlink_start[n + 1]]` are the links into interaction `n`.
+    pub tlink_start: Vec<u32>,
+    /// Emitted radiance of each input polygon.
+    pub emission: Vec<Rgb>,
+    /// Lambertian reflectance of each input polygon.
+    pub rho_d: Vec<Rgb>,
+    /// Aeps in scene units, as refined.
+    pub aeps_abs: f32,
+}
+
+impl Hierarchy {
+    /// Assemble the arenas from the refinement's links.
+    pub fn assemble(scene: &Scene, aeps_abs: f32, diffuse: &[DiffuseLink], triples: &[TripleLink]) -> Hierarchy {
+        let mut h = Hierarchy {
+            patches: Vec::new(),
+            roots: Vec::new(),
+            nodes: Vec::new(),
+            node_roots: HashMap::new(),
+            dlinks: Vec::new(),
+            dlink_start: Vec::new(),
+            leaf_links: Vec::new(),
+            leaf_start: Vec::new(),
+            tlinks: Vec::new(),
+            tlink_start: Vec::new(),
+            emission: scene.polygons.iter().map(|p| p.emission).collect(),
+            rho_d: scene.polygons.iter().map(|p| scene.material_of(p).diffuse).collect(),
+            aeps_abs,
+        };
+        for (i, p) in scene.polygons.iter().enumerate() {
+            h.roots.push(h.patches.len() as u32);
+            h.patches.push(Patch {
+                geom: PatchGeom::root(i as u32, p),
+                parent: NONE,
+                children: [NONE; 4],
+                b: p.emission,
+                bg: Rgb::BLACK,
+            });
+        }
+        // Receivers of triples first: they define the interaction trees.
+        let mut tl: Vec<TLink> = Vec::with_capacity(triples.len());
+        for t in triples {
+            let j = h.ensure_patch(t.j);
+            let to = match t.k {
+                Some(k) => Target::Patch(h.ensure_patch(k)),
+                None => Target::Eye,
+            };
+            let dst = h.ensure_node(j, to);
+            let src = h.ensure_patch(t.src);
+            tl.push(TLink { src, src_node: NONE, dst, r: t.r, alpha: t.alpha, vis: t.vis });
+        }
+        for (link, t) in tl.iter_mut().zip(triples) {
+            let j = h.find_patch(t.j);
+            link.src_node = h.find_node(link.src, Target::Patch(j)).unwrap_or(NONE);
+        }
+        let mut dl: Vec<DLink> = Vec::with_capacity(diffuse.len());
+        for d in diffuse {
+            let dst = h.ensure_patch(d.dst);
+            let src = h.ensure_patch(d.src);
+            dl.push(DLink { src, src_node: NONE, dst, ff: d.ff, vis: d.vis });
+        }
+        for link in &mut dl {
+            link.src_node = h.find_node(link.src, Target::Patch(link.dst)).unwrap_or(NONE);
+        }
+        dl.sort_by_key(|l| l.dst);
+        tl.sort_by_key(|l| l.dst);
+        h.dlink_start = row_starts(dl.iter().map(|l| l.dst), h.patches.len());
+        h.tlink_start = row_starts(tl.iter().map(|l| l.dst), h.nodes.len());
+        h.dlinks = dl;
+        h.tlinks = tl;
+        h.expand_to_leaves();
+        h
+    }
+
+    /// Expand every diffuse link to the elements under its receiver, recomputing `F` from each
+    /// element. Pushing a coarse link's gathered radiance down unchanged (section 3.4) gives
+    /// every element the receiver's *average* form factor; near a corner or a contact the
+    /// elements' true form factors differ from that average, and the sum over an element's
+    /// links then misses what it really sees (up to 30% in a closed box at normal quality).
+    /// Evaluated per element, the sources of the links along an element's ancestor chain
+    /// partition what it sees, so the sum is right however coarse the links: refinement still
+    /// chooses the sources, the elements receive.
+    fn expand_to_leaves(&mut self) {
+        use rayon::prelude::*;
+        let leaves: Vec<u32> = (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
+        let per_leaf: Vec<Vec<DLink>> = leaves
+            .par_iter()
+            .map(|&e| {
+                let eg = &self.patches[e as usize].geom;
+                let mut out = Vec::new();
+                let mut q = e;
+                loop {
+                    let (s, t) = (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
+                    for l in &self.dlinks[s..t] {
+                        let ff = if q == e {
+                            l.ff
+                        } else {
+                            super::estimate::patch_form_factor(eg, &self.patches[l.src as usize].geom).0 * l.vis
+                        };
+                        if ff > 0.0 {
+                            out.push(DLink { dst: e, ff, ..*l });
+                        }
+                    }
+                    q = self.patches[q as usize].parent;
+                    if q == NONE {
+                        break;
+                    }
+                }
+                out
+            })
+            .collect();
+        let links: Vec<DLink> = per_leaf.into_iter().flatten().collect();
+        let mut sorted = links;
+        sorted.sort_by_key(|l| l.dst);
+        self.leaf_start = row_starts(sorted.iter().map(|l| l.dst), self.patches.len());
+        self.leaf_links = sorted;
+    }
+
+    /// Index of patch `key`, creating it, its ancestors and their siblings as needed.
+    pub fn ensure_patch(&mut self, key: PatchKey) -> u32 {
+        let mut idx = self.roots[key.input as usize];
+        for level in 1..=key.depth {
+            if self.patches[idx as usize].is_leaf() {
+                self.split_patch(idx);
+            }
+            idx = self.patches[idx as usize].children[key.child_at(level) as usize];
+        }
+        idx
+    }
+
+    fn split_patch(&mut self, idx: u32) {
+        let geom = self.patches[idx as usize].geom;
+        let b = self.patches[idx as usize].b;
+        let first = self.patches.len() as u32;
+        for (c, g) in geom.children().into_iter().enumerate() {
+            self.patches.push(Patch { geom: g, parent: idx, children: [NONE; 4], b, bg: Rgb::BLACK });
+            self.patches[idx as usize].children[c] = first + c as u32;
+        }
+    }
+
+    /// The deepest existing patch that is `key` or contains it.
+    pub fn find_patch(&self, key: PatchKey) -> u32 {
+        let mut idx = self.roots[key.input as usize];
+        for level in 1..=key.depth {
+            let p = &self.patches[idx as usize];
+            if p.is_leaf() {
+                break;
+            }
+            idx = p.children[key.child_at(level) as usize];
+        }
+        idx
+    }
+
+    fn target_input(&self, to: Target) -> u32 {
+        match to {
+            Target::Patch(p) => self.patches[p as usize].geom.key.input,
+            Target::Eye => u32::MAX,
+        }
+    }
+
+    fn target_geom(&self, to: Target) -> Option<&PatchGeom> {
+        match to {
+            Target::Patch(p) => Some(&self.patches[p as usize].geom),
+            Target::Eye => None,
+        }
+    }
+
+    /// Index of interaction `(from, to)`, created with its ancestors by descending from the
+    /// root along the canonical splits. Should the canonical path not reach it, the deepest
+    /// interaction that contains it.
+    pub fn ensure_node(&mut self, from: u32, to: Target) -> u32 {
+        let from_key = self.patches[from as usize].geom.key;
+        let root_key = (from_key.input, self.target_input(to));
+        let mut n = match self.node_roots.get(&root_key) {
+            Some(&n) => n,
+            None => {
+                let root_from = self.roots[from_key.input as usize];
+                let root_to = match to {
+                    Target::Patch(_) => Target::Patch(self.roots[root_key.1 as usize]),
+                    Target::Eye => Target::Eye,
+                };
+                let idx = self.new_node(root_from, root_to, NONE);
+                self.node_roots.insert(root_key, idx);
+                idx
+            }
+        };
+        loop {
+            let node = &self.nodes[n as usize];
+            if node.from == from && node.to == to {
+                return n;
+            }
+            let Some(c) = self.descend_index(n, from, to) else {
+                return n;
+            };
+            if self.nodes[n as usize].children[0] == NONE {
+                self.split_node(n);
+            }
+            n = self.nodes[n as usize].children[c];
+        }
+    }
+
+    /// The deepest existing interaction containing `(from, to)`, if its tree exists.
+    pub fn find_node(&self, from: u32, to: Target) -> Option<u32> {
+        let from_key = self.patches[from as usize].geom.key;
+        let mut n = *self.node_roots.get(&(from_key.input, self.target_input(to)))?;
+        loop {
+            let node = &self.nodes[n as usize];
+            if (node.from == from && node.to == to) || node.children[0] == NONE {
+                return Some(n);
+            }
+            match self.descend_index(n, from, to) {
+                Some(c) => n = node.children[c],
+                None => return Some(n),
+            }
+        }
+    }
+
+    /// Which child of interaction `n` leads toward `(from, to)`, when one does.
+    fn descend_index(&self, n: u32, from: u32, to: Target) -> Option<usize> {
+        let node = &self.nodes[n as usize];
+        let side = if node.children[0] == NONE {
+            let fg = &self.patches[node.from as usize].geom;
+            canonical_split(fg, self.target_geom(node.to), self.aeps_abs)
+        } else {
+            node.split
+        };
+        let fk = self.patches[node.from as usize].geom.key;
+        let want_from = self.patches[from as usize].geom.key;
+        match side {
+            Side::From if fk.depth < want_from.depth && fk.contains(want_from) => {
+                Some(want_from.child_at(fk.depth + 1) as usize)
+            }
+            Side::To => {
+                let (Target::Patch(t), Target::Patch(want)) = (node.to, to) else { return None };
+                let tk = self.patches[t as usize].geom.key;
+                let want_to = self.patches[want as usize].geom.key;
+                (tk.depth < want_to.depth && tk.contains(want_to)).then(|| want_to.child_at(tk.depth + 1) as usize)
+            }
+            _ => None,
+        }
+    }
+
+    fn new_node(&mut self, from: u32, to: Target, parent: u32) -> u32 {
+        self.nodes.push(Node {
+            from,
+            to,
+            parent,
+            children: [NONE; 4],
+            split: Side::None,
+            l: Rgb::BLACK,
+            lg: Rgb::BLACK,
+        });
+        (self.nodes.len() - 1) as u32
+    }
+
+    fn split_node(&mut self, n: u32) {
+        let (from, to) = (self.nodes[n as usize].from, self.nodes[n as usize].to);
+        let side = canonical_split(&self.patches[from as usize].geom, self.target_geom(to), self.aeps_abs);
+        let mut kids = [NONE; 4];
+        match side {
+            Side::From => {
+                if self.patches[from as usize].is_leaf() {
+                    self.split_patch(from);
+                }
+                let pc = self.patches[from as usize].children;
+                for c in 0..4 {
+                    kids[c] = self.new_node(pc[c], to, n);
+                }
+            }
+            Side::To => {
+                let Target::Patch(t) = to else { return };
+                if self.patches[t as usize].is_leaf() {
+                    self.split_patch(t);
+                }
+                let pc = self.patches[t as usize].children;
+                for c in 0..4 {
+                    kids[c] = self.new_node(from, Target::Patch(pc[c]), n);
+                }
+            }
+            Side::None => return,
+        }
+        let node = &mut self.nodes[n as usize];
+        node.children = kids;
+        node.split = side;
+    }
+
+    /// Elements: leaf patches.
+    pub fn element_count(&self) -> usize {
+        self.patches.iter().filter(|p| p.is_leaf()).count()
+    }
+
+    /// Bytes held by the hierarchy's arenas.
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.patches.capacity() * size_of::<Patch>()
+            + self.nodes.capacity() * size_of::<Node>()
+            + (self.dlinks.capacity() + self.leaf_links.capacity()) * size_of::<DLink>()
+            + self.leaf_start.capacity() * 4
+            + self.tlinks.capacity() * size_of::<TLink>()
+            + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
+            + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)
+            + (self.emission.capacity() + self.rho_d.capacity()) * size_of::<Rgb>()
+    }
+}
+
+/// Compressed-row starts for sorted row indices.
+fn row_starts(rows: impl Iterator<Item = u32>, n: usize) -> Vec<u32> {
+    let mut counts = vec![0u32; n + 1];
+    for r in rows {
+        counts[r as usize + 1] += 1;
+    }
+    for i in 0..n {
+        counts[i + 1] += counts[i];
+    }
+    counts
+}

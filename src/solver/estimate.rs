@@ -1,0 +1,227 @@
+//! Error estimates (section 2.3, 4.2 and the appendix) and visibility estimates (section 4.3).
+
+use glam::{Vec2, Vec3};
+
+use crate::brdf::{facet_range, half_vector_cone, secant_range};
+use crate::geometry::cone::{angle_range, sphere_cone};
+use crate::geometry::form_factor::form_factor_disk;
+use crate::geometry::patch::MAX_DEPTH;
+use crate::geometry::{PatchGeom, Tracer};
+use crate::sampling::{hash_words, Rng};
+
+/// Which end of an interaction a split divides.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// Split the `from` patch.
+    From,
+    /// Split the `to` patch.
+    To,
+    /// Neither end may be split (Aeps, or the eye).
+    None,
+}
+
+/// True when a patch of this geometry may still be split: area above Aeps (section 3.2).
+pub fn splittable(p: &PatchGeom, aeps_abs: f32) -> bool {
+    p.area > aeps_abs && p.key.depth < MAX_DEPTH
+}
+
+/// How interaction `(from, to)` is split, whoever asks: the end of larger area, that is the end
+/// with the larger form factor seen from the other (`Fd` to a disk grows with the disk's area),
+/// among the ends that may be split. Being a function of the interaction alone, every
+/// refinement that meets the interaction splits it the same way (section 3.2). `to == None` is
+/// the eye, which is never split.
+pub fn canonical_split(from: &PatchGeom, to: Option<&PatchGeom>, aeps_abs: f32) -> Side {
+    let f = splittable(from, aeps_abs);
+    let t = to.is_some_and(|t| splittable(t, aeps_abs));
+    match (f, t) {
+        (false, false) => Side::None,
+        (true, false) => Side::From,
+        (false, true) => Side::To,
+        (true, true) => {
+            let to_area = to.map_or(0.0, |t| t.area);
+            if from.area >= to_area {
+                Side::From
+            } else {
+                Side::To
+            }
+        }
+    }
+}
+
+/// Radiance weights of the error estimates: an error in `R` matters in proportion to the
+/// radiance it multiplies and to how much of it reaches the eye.
+#[derive(Clone, Debug)]
+pub struct Weights {
+    /// Estimated outgoing radiance of each input polygon (max channel).
+    pub radiance: Vec<f32>,
+    /// The radiance scale errors are measured against (a typical reflected radiance).
+    pub reference: f32,
+}
+
+/// Paper's geometric and reflection error estimates of one triple `(i, j, k)`.
+#[derive(Clone, Copy, Debug)]
+pub struct TripleEstimate {
+    /// `π ΔF S`: the form-factor part (appendix, first term).
+    pub geometric: f32,
+    /// `π ΔS F`: the reflection part (appendix, cosine and secant terms).
+    pub reflection: f32,
+    /// Half-angle of the half-vector cone, for band limiting.
+    pub gamma_m: f32,
+    /// `Fd_ji`, the disk estimate of the form factor from `j` to `i`.
+    pub fd_ji: f32,
+    /// `Fd_jk`, the disk estimate from `j` to `k` (0 for the eye).
+    pub fd_jk: f32,
+}
+
+/// The far end of a triple: a patch, or the eye (a point).
+#[derive(Clone, Copy, Debug)]
+pub enum Far<'a> {
+    /// A receiving patch.
+    Patch(&'a PatchGeom),
+    /// The eye position.
+    Eye(Vec3),
+}
+
+impl Far<'_> {
+    /// Centre and bounding radius.
+    pub fn sphere(&self) -> (Vec3, f32) {
+        match self {
+            Far::Patch(p) => (p.center, p.radius),
+            Far::Eye(e) => (*e, 0.0),
+        }
+    }
+}
+
+/// `ΔF` from the disk estimate: proportional to `Fd²` (section 4.2) when the pair sees each
+/// other fully; a partly occluded pair is uncertain by half its form factor.
+pub fn form_factor_error(fd: f32, visibility: f32) -> f32 {
+    if visibility > 0.0 && visibility < 1.0 {
+        fd.max(fd * fd) * 0.5
+    } else {
+        fd * fd
+    }
+}
+
+/// Estimates for triple `(i, j, k)` with reflector `j` of glossy reflectance `rho_s` (max
+/// channel), exponent `alpha` and horizon bound `theta_bound`. `None` when the cones show
+/// that no light can be carried (past the horizon bound).
+pub fn triple_estimate(
+    i: &PatchGeom,
+    j: &PatchGeom,
+    k: Far<'_>,
+    rho_s: f32,
+    alpha: f32,
+    theta_bound: f32,
+    vis_ij: f32,
+) -> Option<TripleEstimate> {
+    let n = j.normal;
+    let fd_ji = form_factor_disk(j.center, n, i.center, i.normal, i.area);
+    let (kc, kr) = k.sphere();
+    let fd_jk = match k {
+        Far::Patch(p) => form_factor_disk(j.center, n, p.center, p.normal, p.area),
+        Far::Eye(_) => 0.0,
+    };
+    let ci = sphere_cone(j.center, j.radius, i.center, i.radius);
+    let cr = sphere_cone(j.center, j.radius, kc, kr);
+    let (ti_lo, ti_hi) = angle_range(n, &ci);
+    let (tr_lo, tr_hi) = angle_range(n, &cr);
+    let sec_i = secant_range(ti_lo, ti_hi, theta_bound)?;
+    let sec_r = secant_range(tr_lo, tr_hi, theta_bound)?;
+    let wm = (ci.axis + cr.axis).normalize_or(n);
+    let theta_m = n.dot(wm).clamp(-1.0, 1.0).acos();
+    let gamma_m = half_vector_cone(ci.half_angle, cr.half_angle, ci.axis.dot(wm));
+    let cos_m = facet_range(theta_m - gamma_m, theta_m + gamma_m, alpha);
+    let c = rho_s * (alpha + 2.0) / 8.0;
+    // ΔF from the larger of the two disk estimates: a coarse j near a small i is coarse too.
+    let df = form_factor_error(fd_ji.max(form_factor_disk(i.center, i.normal, j.center, n, j.area)), vis_ij);
+    let geometric = c * df * cos_m.max * sec_i.max * sec_r.max;
+    let reflection = c
+        * fd_ji
+        * (cos_m.half_width() * sec_i.max * sec_r.max
+            + sec_i.half_width() * cos_m.max * sec_r.max
+            + sec_r.half_width() * cos_m.max * sec_i.max);
+    Some(TripleEstimate { geometric, reflection, gamma_m, fd_ji, fd_jk })
+}
+
+/// True when some corner of `p` lies strictly in front of the plane of `q`.
+pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
+    let n = if p.triangle { 3 } else { 4 };
+    p.corners[..n].iter().any(|c| q.normal.dot(*c - q.center) > eps)
+}
+
+/// Fraction of `rays` jittered segments between `a` and `b` that reach unoccluded: stratified
+/// points on both patches, seeded by the pair's names so the estimate is reproducible.
+pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed: u64) -> f32 {
+    let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
+    let n = side * side;
+    let mut rng = Rng::new(hash_words(&[
+        seed,
+        u64::from(a.key.input),
+        a.key.path ^ (u64::from(a.key.depth) << 58),
+        u64::from(b.key.input),
+        b.key.path ^ (u64::from(b.key.depth) << 58),
+    ]));
+    let eps = tracer.epsilon();
+    let mut seen = 0u32;
+    for s in 0..n {
+        let (sx, sy) = ((s % side) as f32, (s / side) as f32);
+        // Stratified on the first end, uniform on the second.
+        let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
+        let ub = Vec2::new(rng.next_f32(), rng.next_f32());
+        let pa = a.point(ua) + a.normal * eps;
+        let pb = b.point(ub) + b.normal * eps;
+        if tracer.visible(pa, pb) {
+            seen += 1;
+        }
+    }
+    seen as f32 / n as f32
+}
+
+/// Visibility between patch `a` and a point (the eye).
+pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
+    let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
+    let n = side * side;
+    let mut rng = Rng::new(hash_words(&[seed, u64::from(a.key.input), a.key.path ^ (u64::from(a.key.depth) << 58), 0xE7E]));
+    let eps = tracer.epsilon();
+    let mut seen = 0u32;
+    for s in 0..n {
+        let (sx, sy) = ((s % side) as f32, (s / side) as f32);
+        let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
+        if tracer.visible(a.point(ua) + a.normal * eps, p) {
+            seen += 1;
+        }
+    }
+    seen as f32 / n as f32
+}
+
+/// `F_ji`: the form factor from patch `j` to patch `i`, unoccluded, as the average over `j` of
+/// the exact point-to-polygon form factor at a few quadrature points (2x2 Gauss points on a
+/// quad, the three-point rule on a triangle). Averaging over the receiver keeps the sum over a
+/// patch's links equal, on the average, to what the patch sees, however coarse the link.
+/// Returns `(mean, spread)`: the spread (max - min over the points) measures how much the form
+/// factor varies across `j`, which is what a constant-radiance element cannot represent.
+pub fn patch_form_factor(j: &PatchGeom, i: &PatchGeom) -> (f32, f32) {
+    use crate::geometry::form_factor::form_factor_point_polygon;
+    let ci = &i.corners[..if i.triangle { 3 } else { 4 }];
+    let f = |uv: Vec2| form_factor_point_polygon(j.point(uv), j.normal, ci, i.normal);
+    let (a, b) = (0.5 - 0.5 / 3f32.sqrt(), 0.5 + 0.5 / 3f32.sqrt());
+    let quad = [Vec2::new(a, a), Vec2::new(b, a), Vec2::new(a, b), Vec2::new(b, b)];
+    let tri = [Vec2::new(1.0 / 6.0, 1.0 / 6.0), Vec2::new(2.0 / 3.0, 1.0 / 6.0), Vec2::new(1.0 / 6.0, 2.0 / 3.0)];
+    let pts: &[Vec2] = if j.triangle { &tri } else { &quad };
+    let (mut sum, mut lo, mut hi) = (0.0f32, f32::INFINITY, 0.0f32);
+    for &p in pts {
+        let v = f(p);
+        sum += v;
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    (sum / pts.len() as f32, hi - lo)
+}
+
+/// The geometric size of an interaction for its error estimate: the larger of the two disk
+/// form factors, so that a large receiver near a small source counts as coarse too.
+pub fn pair_disk_form_factor(i: &PatchGeom, j: &PatchGeom) -> f32 {
+    let ji = form_factor_disk(j.center, j.normal, i.center, i.normal, i.area);
+    let ij = form_factor_disk(i.center, i.normal, j.center, j.normal, j.area);
+    ji.max(ij)
+}

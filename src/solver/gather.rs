@@ -1,0 +1,181 @@
+//! Gathering (section 3.3) and radiance within the hierarchy (section 3.4): Jacobi gathers
+//! over the links, then push (unchanged, to the leaves) and pull (area-averaged, to the roots).
+
+use rayon::prelude::*;
+
+use super::assemble::{Hierarchy, Target, NONE};
+use super::estimate::Side;
+use super::{Phase, Progress, SolveError};
+use crate::rgb::Rgb;
+
+/// How an iteration ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IterationReport {
+    /// Gathers done.
+    pub iterations: u32,
+    /// Relative change of the last gather.
+    pub residual: f32,
+}
+
+impl Hierarchy {
+    /// The radiance of patch `src` toward the receiver of a link: its direction-independent
+    /// part plus, for a glossy source, its interaction's glossy radiance.
+    #[inline]
+    pub fn source_radiance(&self, src: u32, src_node: u32) -> Rgb {
+        let b = self.patches[src as usize].b;
+        if src_node == NONE {
+            b
+        } else {
+            b + self.nodes[src_node as usize].l
+        }
+    }
+
+    /// Reset radiances to the emission alone (for a new solve over the same links).
+    pub fn reset_radiance(&mut self) {
+        for p in &mut self.patches {
+            p.b = self.emission[p.geom.key.input as usize];
+            p.bg = Rgb::BLACK;
+        }
+        for n in &mut self.nodes {
+            n.l = Rgb::BLACK;
+            n.lg = Rgb::BLACK;
+        }
+    }
+
+    /// One Jacobi gather over every link (diffuse links at the elements, triple links at their
+    /// interactions), then push/pull. Returns the relative change.
+    pub fn gather_once(&mut self) -> f32 {
+        let bg: Vec<Rgb> = (0..self.patches.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|p| {
+                let (s, e) = (self.leaf_start[p] as usize, self.leaf_start[p + 1] as usize);
+                if s == e {
+                    return Rgb::BLACK;
+                }
+                let sum: Rgb = self.leaf_links[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.ff).sum();
+                sum * self.rho_d[self.patches[p].geom.key.input as usize]
+            })
+            .collect();
+        let lg: Vec<Rgb> = (0..self.nodes.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|n| {
+                let (s, e) = (self.tlink_start[n] as usize, self.tlink_start[n + 1] as usize);
+                self.tlinks[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.r).sum()
+            })
+            .collect();
+        for (p, g) in self.patches.iter_mut().zip(bg) {
+            p.bg = g;
+        }
+        for (n, g) in self.nodes.iter_mut().zip(lg) {
+            n.lg = g;
+        }
+        let mut change = 0.0f64;
+        let mut total = 0.0f64;
+        for r in 0..self.roots.len() {
+            let root = self.roots[r];
+            let (c, t) = self.push_pull_patch(root, Rgb::BLACK);
+            change += c;
+            total += t;
+        }
+        let node_roots: Vec<u32> = {
+            let mut v: Vec<u32> = self.node_roots.values().copied().collect();
+            v.sort_unstable();
+            v
+        };
+        for root in node_roots {
+            let (c, t) = self.push_pull_node(root, Rgb::BLACK);
+            change += c;
+            total += t;
+        }
+        if total > 0.0 {
+            (change / total) as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// Push `down` (gathered radiance of the ancestors) to the leaves, pull area averages back.
+    /// Returns (area-weighted |change|, area-weighted |radiance|) over the leaves.
+    fn push_pull_patch(&mut self, p: u32, down: Rgb) -> (f64, f64) {
+        let here = down + self.patches[p as usize].bg;
+        let patch = &self.patches[p as usize];
+        let area = patch.geom.area;
+        if patch.is_leaf() {
+            let new = self.emission[patch.geom.key.input as usize] + here;
+            let change = ((new - patch.b).abs_sum() * area) as f64;
+            let total = (new.abs_sum() * area) as f64;
+            self.patches[p as usize].b = new;
+            return (change, total);
+        }
+        let kids = patch.children;
+        let (mut change, mut total) = (0.0, 0.0);
+        let mut sum = Rgb::BLACK;
+        for c in kids {
+            let (dc, dt) = self.push_pull_patch(c, here);
+            change += dc;
+            total += dt;
+            let child = &self.patches[c as usize];
+            sum += child.b * child.geom.area;
+        }
+        self.patches[p as usize].b = sum / area.max(f32::MIN_POSITIVE);
+        (change, total)
+    }
+
+    fn push_pull_node(&mut self, n: u32, down: Rgb) -> (f64, f64) {
+        let here = down + self.nodes[n as usize].lg;
+        let node = &self.nodes[n as usize];
+        if node.children[0] == NONE {
+            let area = self.patches[node.from as usize].geom.area;
+            let change = ((here - node.l).abs_sum() * area) as f64;
+            let total = (here.abs_sum() * area) as f64;
+            self.nodes[n as usize].l = here;
+            return (change, total);
+        }
+        let kids = node.children;
+        let split = node.split;
+        let (mut change, mut total) = (0.0, 0.0);
+        let mut sum = Rgb::BLACK;
+        let mut weight = 0.0f32;
+        for c in kids {
+            let (dc, dt) = self.push_pull_node(c, here);
+            change += dc;
+            total += dt;
+            let child = &self.nodes[c as usize];
+            // Area average over the end that was split.
+            let a = match (split, child.to) {
+                (Side::To, Target::Patch(t)) => self.patches[t as usize].geom.area,
+                _ => self.patches[child.from as usize].geom.area,
+            };
+            sum += child.l * a;
+            weight += a;
+        }
+        self.nodes[n as usize].l = sum / weight.max(f32::MIN_POSITIVE);
+        (change, total)
+    }
+
+    /// Iterate gathers until the relative change falls under `tolerance` or `max_iterations`.
+    pub fn iterate(
+        &mut self,
+        max_iterations: u32,
+        tolerance: f32,
+        progress: &dyn Progress,
+    ) -> Result<IterationReport, SolveError> {
+        let mut residual = f32::INFINITY;
+        let mut iterations = 0;
+        while iterations < max_iterations {
+            if progress.cancelled() {
+                return Err(SolveError::Cancelled);
+            }
+            residual = self.gather_once();
+            iterations += 1;
+            progress.report(Phase::Gather, iterations as f32 / max_iterations as f32);
+            if residual < tolerance {
+                break;
+            }
+        }
+        progress.report(Phase::Gather, 1.0);
+        Ok(IterationReport { iterations, residual })
+    }
+}

@@ -1,0 +1,119 @@
+//! The hierarchical three-point solver of Aupperle and Hanrahan (sections 2-4).
+//!
+//! Pure and synchronous: no threads of its own beyond rayon's pool, no I/O. The caller passes a
+//! [`Progress`] for progress reports and cancellation.
+//!
+//! What is modelled follows what the scene needs (DESIGN.md, "Model only what a scene
+//! requires"): every patch carries one direction-independent radiance `B` (emission plus its
+//! Lambertian part, gathered through form factors, `R_kji = ρ_j F_ji`), and only a glossy
+//! reflector `j` gets interactions `jk` whose glossy radiance is gathered over three-point
+//! triples (`R_kji = π F_ji S_kji` with `S` the glossy lobe alone).
+
+mod assemble;
+mod estimate;
+mod gather;
+mod params;
+mod refine;
+
+pub use assemble::{Hierarchy, Node, Patch, Target};
+pub use estimate::{canonical_split, Side, Weights};
+pub use params::{Quality, SolverParams};
+pub use refine::{DiffuseLink, RefineContext, TripleLink};
+
+use serde::Serialize;
+
+/// The phases a render goes through, for progress reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// Importing the scene.
+    Load,
+    /// Refining the interaction hierarchy.
+    Refine,
+    /// Gathering and push/pull iterations.
+    Gather,
+    /// Computing the view.
+    Image,
+}
+
+/// Progress reports and cancellation, passed in by the caller.
+pub trait Progress: Sync {
+    /// Work in `phase` is `fraction` (0..=1) done.
+    fn report(&self, _phase: Phase, _fraction: f32) {}
+    /// True when the caller wants the work stopped.
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// A [`Progress`] that reports nowhere and never cancels.
+pub struct Silent;
+
+impl Progress for Silent {}
+
+/// Why solving stopped without a result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// The caller cancelled.
+    #[error("cancelled")]
+    Cancelled,
+    /// Refinement would pass a configured limit.
+    #[error("refinement passed the limit of {limit} {what}: loosen feps/seps or raise aeps")]
+    Limit {
+        /// "elements" or "triples".
+        what: &'static str,
+        /// The limit.
+        limit: usize,
+    },
+    /// Parameters out of range.
+    #[error("invalid solver parameter: {0}")]
+    Invalid(String),
+}
+
+pub use gather::IterationReport;
+
+use std::time::Instant;
+
+use crate::geometry::Tracer;
+use crate::scene::Scene;
+
+/// What a solve did, for the statistics.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SolveReport {
+    /// Seconds spent refining.
+    pub refine_s: f64,
+    /// Seconds spent gathering.
+    pub gather_s: f64,
+    /// Gathers done.
+    pub iterations: u32,
+    /// Relative change of the last gather.
+    pub residual: f32,
+}
+
+/// Refine `scene` into a hierarchy of patches, interactions and links (section 3.2).
+pub fn refine(scene: &Scene, tracer: &Tracer, params: &SolverParams, progress: &dyn Progress) -> Result<Hierarchy, SolveError> {
+    params.validate()?;
+    let ctx = RefineContext::new(scene, tracer, params);
+    let (diffuse, triples) = ctx.refine_all(progress)?;
+    let h = Hierarchy::assemble(scene, ctx.aeps_abs, &diffuse, &triples);
+    let elements = h.element_count();
+    if elements > params.max_elements {
+        return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
+    }
+    Ok(h)
+}
+
+/// Refine and gather to convergence: the whole view-independent solution.
+pub fn solve(
+    scene: &Scene,
+    tracer: &Tracer,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<(Hierarchy, SolveReport), SolveError> {
+    let t0 = Instant::now();
+    let mut h = refine(scene, tracer, params, progress)?;
+    let refine_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let it = h.iterate(params.max_iterations, params.tolerance, progress)?;
+    Ok((h, SolveReport { refine_s, gather_s: t1.elapsed().as_secs_f64(), iterations: it.iterations, residual: it.residual }))
+}

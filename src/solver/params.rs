@@ -1,0 +1,113 @@
+//! Solver parameters and the quality presets.
+
+use serde::{Deserialize, Serialize};
+
+use super::SolveError;
+
+/// The refinement and iteration knobs (section 3.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverParams {
+    /// Bound on the geometric (form-factor) error of a link, `π ΔF S`, radiance-weighted.
+    pub feps: f32,
+    /// Bound on the reflection error of a triple, `π ΔS F`, radiance-weighted.
+    pub seps: f32,
+    /// Smallest patch area that may still be split, as a fraction of the squared scene size
+    /// (bounding-box diagonal), so that the mesh does not change when the scene is scaled.
+    pub aeps: f32,
+    /// Most Jacobi gather iterations.
+    pub max_iterations: u32,
+    /// Stop when the relative change of radiance falls under this.
+    pub tolerance: f32,
+    /// Jittered rays per visibility estimate between two patches.
+    pub visibility_rays: u32,
+    /// Eye samples per pixel side (the pixel gets `spp_side²` samples, box filtered).
+    pub spp_side: u32,
+    /// Seed of every jittered sample.
+    pub seed: u64,
+    /// Most elements (leaf patches) a solve may create.
+    pub max_elements: usize,
+    /// Most linked triples a solve may create.
+    pub max_triples: usize,
+}
+
+/// The presets of the CLI and the service.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Quality {
+    /// Fast previews.
+    Draft,
+    /// The default.
+    Normal,
+    /// Final images.
+    High,
+}
+
+impl std::str::FromStr for Quality {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Quality, String> {
+        match s {
+            "draft" => Ok(Quality::Draft),
+            "normal" => Ok(Quality::Normal),
+            "high" => Ok(Quality::High),
+            _ => Err(format!("unknown quality {s:?}: expected draft, normal or high")),
+        }
+    }
+}
+
+impl Quality {
+    /// The parameters of this preset.
+    pub fn params(self) -> SolverParams {
+        let base = SolverParams {
+            feps: 0.002,
+            seps: 0.01,
+            aeps: 1e-4,
+            max_iterations: 100,
+            tolerance: 1e-4,
+            visibility_rays: 16,
+            spp_side: 2,
+            seed: 1,
+            max_elements: 2_000_000,
+            max_triples: 20_000_000,
+        };
+        match self {
+            Quality::Draft => SolverParams { feps: 0.01, seps: 0.05, aeps: 1e-3, visibility_rays: 8, spp_side: 1, tolerance: 1e-3, ..base },
+            Quality::Normal => base,
+            Quality::High => SolverParams { feps: 0.0005, seps: 0.0025, aeps: 2e-5, visibility_rays: 32, spp_side: 3, tolerance: 1e-5, ..base },
+        }
+    }
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Quality::Normal.params()
+    }
+}
+
+impl SolverParams {
+    /// Check every knob is in range; the message names the first that is not.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        let pos = |name: &str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SolveError::Invalid(format!("{name} must be a positive finite number, got {v}")))
+            }
+        };
+        pos("feps", self.feps)?;
+        pos("seps", self.seps)?;
+        pos("tolerance", self.tolerance)?;
+        if !(self.aeps.is_finite() && self.aeps >= 1e-12 && self.aeps <= 1.0) {
+            return Err(SolveError::Invalid(format!("aeps must be in [1e-12, 1], got {}", self.aeps)));
+        }
+        if self.max_iterations == 0 || self.max_iterations > 100_000 {
+            return Err(SolveError::Invalid(format!("max_iterations must be in 1..=100000, got {}", self.max_iterations)));
+        }
+        if self.visibility_rays == 0 || self.visibility_rays > 1024 {
+            return Err(SolveError::Invalid(format!("visibility_rays must be in 1..=1024, got {}", self.visibility_rays)));
+        }
+        if self.spp_side == 0 || self.spp_side > 16 {
+            return Err(SolveError::Invalid(format!("spp_side must be in 1..=16, got {}", self.spp_side)));
+        }
+        Ok(())
+    }
+}

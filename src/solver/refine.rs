@@ -1,0 +1,536 @@
+//! Refinement (section 3.2): `refine` over patch pairs for Lambertian receivers and over
+//! interaction pairs `(ij, jk)` for glossy reflectors, linking when the error estimates are
+//! under their bounds and otherwise splitting the patch `SubdivS` / `SubdivG` choose.
+//!
+//! Refinement of each input pair (or input triple family) is independent and runs in parallel;
+//! links name patches by [`PatchKey`], so no shared state is needed and the result does not
+//! depend on the thread count.
+
+use std::f32::consts::PI;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::estimate::{
+    canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, splittable,
+    triple_estimate, visibility, visibility_to_point, Far, Side, Weights,
+};
+use super::{Phase, Progress, SolveError, SolverParams};
+use crate::brdf::{band_limited_exponent, glossy_lobe};
+use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use crate::rgb::Rgb;
+use crate::scene::Scene;
+
+/// A link for a Lambertian receiver: `dst` gathers `ρd F_dst,src` times the radiance of `src`
+/// toward it (`R_kji = ρ_j F_ji`, independent of k).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiffuseLink {
+    /// Source patch `i`.
+    pub src: PatchKey,
+    /// Receiving patch `j`.
+    pub dst: PatchKey,
+    /// `F_ji` times the visible fraction.
+    pub ff: f32,
+    /// Visible fraction between the two patches.
+    pub vis: f32,
+}
+
+/// A linked triple `(ij, jk)` through glossy reflector `j`: interaction `jk` gathers
+/// `R_kji = π F_ji S_kji` (glossy lobe only) times the radiance of `i` toward `j`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TripleLink {
+    /// Source patch `i`.
+    pub src: PatchKey,
+    /// Reflector patch `j`.
+    pub j: PatchKey,
+    /// Receiving patch `k`; `None` is the eye.
+    pub k: Option<PatchKey>,
+    /// Area reflectance `R_kji` per channel.
+    pub r: Rgb,
+    /// Exponent after band limiting (section 4.3).
+    pub alpha: f32,
+    /// Visible fraction between `i` and `j`.
+    pub vis: f32,
+}
+
+/// Per-input-polygon facts the refinement reads often.
+#[derive(Clone, Debug)]
+struct InputInfo {
+    root: PatchGeom,
+    rho_d: Rgb,
+    rho_s: Rgb,
+    alpha: f32,
+    theta_bound: f32,
+    emits: bool,
+}
+
+/// Everything refinement reads: scene, tracer, parameters, weights.
+pub struct RefineContext<'a> {
+    /// The scene.
+    pub scene: &'a Scene,
+    /// Ray casting for visibility.
+    pub tracer: &'a Tracer,
+    /// The knobs.
+    pub params: SolverParams,
+    /// Aeps in scene units (area).
+    pub aeps_abs: f32,
+    /// Radiance weights.
+    pub weights: Weights,
+    inputs: Vec<InputInfo>,
+    links: AtomicUsize,
+    over_limit: AtomicBool,
+}
+
+/// Rays for the first visibility estimate of an input pair: more than deeper down, where a
+/// fully visible or fully hidden parent passes its verdict on.
+const ROOT_VISIBILITY_RAYS: u32 = 64;
+
+impl<'a> RefineContext<'a> {
+    /// Prepare refinement of `scene`.
+    pub fn new(scene: &'a Scene, tracer: &'a Tracer, params: &SolverParams) -> RefineContext<'a> {
+        let inputs: Vec<InputInfo> = scene
+            .polygons
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let m = scene.material_of(p);
+                InputInfo {
+                    root: PatchGeom::root(i as u32, p),
+                    rho_d: m.diffuse,
+                    rho_s: m.specular,
+                    alpha: m.exponent,
+                    theta_bound: m.theta_bound,
+                    emits: !p.emission.is_black(),
+                }
+            })
+            .collect();
+        let weights = radiance_weights(scene);
+        let scale = scene.scale();
+        RefineContext {
+            scene,
+            tracer,
+            aeps_abs: params.aeps * scale * scale,
+            params: params.clone(),
+            weights,
+            inputs,
+            links: AtomicUsize::new(0),
+            over_limit: AtomicBool::new(false),
+        }
+    }
+
+    fn is_glossy(&self, input: u32) -> bool {
+        self.inputs[input as usize].rho_s.max_channel() > 0.0
+    }
+
+    /// True when input `i` can ever send light: it emits or it reflects.
+    fn can_send(&self, i: usize) -> bool {
+        let info = &self.inputs[i];
+        info.emits || info.rho_d.max_channel() > 0.0 || info.rho_s.max_channel() > 0.0
+    }
+
+    fn eps(&self) -> f32 {
+        self.tracer.epsilon()
+    }
+
+    fn count_link(&self) -> bool {
+        let n = self.links.fetch_add(1, Ordering::Relaxed) + 1;
+        if n > self.params.max_triples {
+            self.over_limit.store(true, Ordering::Relaxed);
+            return false;
+        }
+        true
+    }
+
+    fn stopped(&self) -> bool {
+        self.over_limit.load(Ordering::Relaxed)
+    }
+
+    /// Refine every input pair with a Lambertian receiver and every triple family with a glossy
+    /// reflector (toward every receiving polygon; the eye is refined with the view).
+    pub fn refine_all(&self, progress: &dyn Progress) -> Result<(Vec<DiffuseLink>, Vec<TripleLink>), SolveError> {
+        let k = self.inputs.len();
+        let diffuse_pairs: Vec<(usize, usize)> = (0..k)
+            .filter(|&j| self.inputs[j].rho_d.max_channel() > 0.0)
+            .flat_map(|j| (0..k).map(move |i| (i, j)))
+            .filter(|&(i, j)| i != j && self.can_send(i) && self.faces(i, j))
+            .collect();
+        let glossy_pairs: Vec<(usize, usize)> = (0..k)
+            .filter(|&j| self.is_glossy(j as u32))
+            .flat_map(|j| (0..k).map(move |kk| (j, kk)))
+            .filter(|&(j, kk)| j != kk && self.faces(j, kk) && self.receives(kk))
+            .collect();
+        let total = (diffuse_pairs.len() + glossy_pairs.len()).max(1) as f32;
+        let done = AtomicUsize::new(0);
+        let tick = || {
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress.report(Phase::Refine, d as f32 / total);
+        };
+        let diffuse: Vec<Vec<DiffuseLink>> = diffuse_pairs
+            .par_iter()
+            .map(|&(i, j)| {
+                if progress.cancelled() || self.stopped() {
+                    return Vec::new();
+                }
+                let out = self.refine_diffuse_input(i, j);
+                tick();
+                out
+            })
+            .collect();
+        let triples: Vec<Vec<TripleLink>> = glossy_pairs
+            .par_iter()
+            .map(|&(j, kk)| {
+                if progress.cancelled() || self.stopped() {
+                    return Vec::new();
+                }
+                let out = self.refine_triples_toward(j, Some(kk), None);
+                tick();
+                out
+            })
+            .collect();
+        if progress.cancelled() {
+            return Err(SolveError::Cancelled);
+        }
+        if self.stopped() {
+            return Err(SolveError::Limit { what: "triples", limit: self.params.max_triples });
+        }
+        Ok((diffuse.into_iter().flatten().collect(), triples.into_iter().flatten().collect()))
+    }
+
+    /// Refine the triples through every glossy reflector toward the eye at `eye`.
+    pub fn refine_eye(&self, eye: Vec3, progress: &dyn Progress) -> Result<Vec<TripleLink>, SolveError> {
+        let reflectors: Vec<usize> = (0..self.inputs.len())
+            .filter(|&j| self.is_glossy(j as u32) && self.inputs[j].root.normal.dot(eye - self.inputs[j].root.center) > 0.0)
+            .collect();
+        let out: Vec<Vec<TripleLink>> = reflectors
+            .par_iter()
+            .map(|&j| if progress.cancelled() || self.stopped() { Vec::new() } else { self.refine_triples_toward(j, None, Some(eye)) })
+            .collect();
+        if progress.cancelled() {
+            return Err(SolveError::Cancelled);
+        }
+        if self.stopped() {
+            return Err(SolveError::Limit { what: "triples", limit: self.params.max_triples });
+        }
+        Ok(out.into_iter().flatten().collect())
+    }
+
+    /// True when input `a`'s front can send light to input `b`'s front.
+    fn faces(&self, a: usize, b: usize) -> bool {
+        let (pa, pb) = (&self.inputs[a].root, &self.inputs[b].root);
+        in_front_of(pb, pa, self.eps()) && in_front_of(pa, pb, self.eps())
+    }
+
+    /// True when light reaching input `k` matters: it reflects.
+    fn receives(&self, k: usize) -> bool {
+        let info = &self.inputs[k];
+        info.rho_d.max_channel() > 0.0 || info.rho_s.max_channel() > 0.0
+    }
+
+    fn refine_diffuse_input(&self, i: usize, j: usize) -> Vec<DiffuseLink> {
+        let (pi, pj) = (&self.inputs[i].root, &self.inputs[j].root);
+        let vis = visibility(self.tracer, pi, pj, ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays), self.params.seed);
+        let mut out = Vec::new();
+        if vis > 0.0 {
+            let w = self.inputs[j].rho_d.max_channel() * self.weights.radiance[i] / self.weights.reference;
+            self.refine_diffuse(pi, pj, vis, w, &mut out);
+        }
+        out
+    }
+
+    /// Hanrahan-Salzman-Aupperle refinement of one source/receiver pair, with the disk estimate
+    /// and `ΔF ∝ Fd²` of section 4.2.
+    fn refine_diffuse(&self, i: &PatchGeom, j: &PatchGeom, vis: f32, w: f32, out: &mut Vec<DiffuseLink>) {
+        if self.stopped() {
+            return;
+        }
+        let fd = pair_disk_form_factor(i, j);
+        let straddles = self.straddles(i, j) || self.straddles(j, i);
+        let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
+        let err = w * df;
+        let side = if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
+        match side {
+            Side::None => {
+                let ff = patch_form_factor(j, i).0 * vis;
+                if ff > 0.0 && self.count_link() {
+                    out.push(DiffuseLink { src: i.key, dst: j.key, ff, vis });
+                }
+            }
+            Side::From => {
+                for ci in i.children() {
+                    if in_front_of(&ci, j, self.eps()) {
+                        let v = self.child_visibility(vis, &ci, j);
+                        if v > 0.0 {
+                            self.refine_diffuse(&ci, j, v, w, out);
+                        }
+                    }
+                }
+            }
+            Side::To => {
+                for cj in j.children() {
+                    if in_front_of(&cj, i, self.eps()) {
+                        let v = self.child_visibility(vis, i, &cj);
+                        if v > 0.0 {
+                            self.refine_diffuse(i, &cj, v, w, out);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// True when `p` has corners clearly on both sides of `q`'s plane.
+    fn straddles(&self, p: &PatchGeom, q: &PatchGeom) -> bool {
+        let e = 1e-3 * p.radius.max(self.eps());
+        let n = corner_count(p);
+        let h = |c: &Vec3| q.normal.dot(*c - q.center);
+        p.corners[..n].iter().any(|c| h(c) > e) && p.corners[..n].iter().any(|c| h(c) < -e)
+    }
+
+    /// Visibility is inherited down the hierarchy when the parent pair is fully visible or
+    /// fully hidden (section 4.3), and re-estimated by ray casting when it is partial.
+    fn child_visibility(&self, parent: f32, a: &PatchGeom, b: &PatchGeom) -> f32 {
+        if parent <= 0.0 || parent >= 1.0 {
+            parent
+        } else {
+            visibility(self.tracer, a, b, self.params.visibility_rays, self.params.seed)
+        }
+    }
+
+    fn child_visibility_far(&self, parent: f32, j: &PatchGeom, k: FarGeom) -> f32 {
+        if parent <= 0.0 || parent >= 1.0 {
+            return parent;
+        }
+        match k {
+            FarGeom::Patch(p) => visibility(self.tracer, j, &p, self.params.visibility_rays, self.params.seed),
+            FarGeom::Eye(e) => visibility_to_point(self.tracer, j, e, self.params.visibility_rays, self.params.seed),
+        }
+    }
+
+    /// Refine all triples `(I, J, K)` for reflector input `j` toward input `k` (or the eye).
+    fn refine_triples_toward(&self, j: usize, k: Option<usize>, eye: Option<Vec3>) -> Vec<TripleLink> {
+        let pj = self.inputs[j].root;
+        let far = match (k, eye) {
+            (Some(k), _) => FarGeom::Patch(self.inputs[k].root),
+            (None, Some(e)) => FarGeom::Eye(e),
+            (None, None) => return Vec::new(),
+        };
+        let rays = ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays);
+        let vis_jk = match far {
+            FarGeom::Patch(p) => visibility(self.tracer, &pj, &p, rays, self.params.seed),
+            FarGeom::Eye(e) => visibility_to_point(self.tracer, &pj, e, rays, self.params.seed),
+        };
+        let mut out = Vec::new();
+        if vis_jk <= 0.0 {
+            return out;
+        }
+        let importance = match far {
+            FarGeom::Patch(_) => {
+                let info = &self.inputs[k.unwrap_or(0)];
+                (info.rho_d + info.rho_s).max_channel().min(1.0)
+            }
+            FarGeom::Eye(_) => 1.0,
+        };
+        for i in 0..self.inputs.len() {
+            if i == j || Some(i) == k || !self.can_send(i) || !self.faces(i, j) {
+                continue;
+            }
+            let pi = self.inputs[i].root;
+            let vis_ij = visibility(self.tracer, &pi, &pj, rays, self.params.seed);
+            if vis_ij <= 0.0 {
+                continue;
+            }
+            let w = importance * self.weights.radiance[i] / self.weights.reference;
+            self.refine_triple(&pi, &pj, far, vis_ij, vis_jk, w, &mut out);
+        }
+        out
+    }
+
+    /// `Refine(ij, jk, Feps, Seps, Aeps)` of section 3.2.
+    #[allow(clippy::too_many_arguments)]
+    fn refine_triple(
+        &self,
+        i: &PatchGeom,
+        j: &PatchGeom,
+        k: FarGeom,
+        vis_ij: f32,
+        vis_jk: f32,
+        w: f32,
+        out: &mut Vec<TripleLink>,
+    ) {
+        if self.stopped() {
+            return;
+        }
+        let info = &self.inputs[j.key.input as usize];
+        let far = k.as_far();
+        let Some(est) = triple_estimate(i, j, far, info.rho_s.max_channel(), info.alpha, info.theta_bound, vis_ij) else {
+            return;
+        };
+        let (eg, es) = (est.geometric * w, est.reflection * w);
+        if eg < self.params.feps && es < self.params.seps {
+            self.link_triple(i, j, k, vis_ij, info.alpha, out);
+            return;
+        }
+        let reflection_limited = es >= self.params.seps;
+        let k_geom = k.patch();
+        let ij_node = self.is_glossy(i.key.input);
+        let cij = canonical_split(i, Some(j), self.aeps_abs);
+        let cjk = canonical_split(j, k_geom.as_ref(), self.aeps_abs);
+        let can_i = if ij_node { cij == Side::From } else { splittable(i, self.aeps_abs) };
+        let can_j = cjk == Side::From && (!ij_node || cij == Side::To);
+        let can_k = cjk == Side::To;
+        let k_area = k_geom.map_or(0.0, |p| p.area);
+        let choice = if can_j && (!can_i || j.area >= i.area) && (!can_k || j.area >= k_area) {
+            Split::J
+        } else if can_i && can_k {
+            // SubdivS: the outside patch of larger form factor relative to j; SubdivG prefers i,
+            // as k has no direct effect on geometric accuracy.
+            if !reflection_limited || est.fd_ji >= est.fd_jk {
+                Split::I
+            } else {
+                Split::K
+            }
+        } else if can_i {
+            Split::I
+        } else if can_k {
+            Split::K
+        } else if can_j {
+            Split::J
+        } else {
+            Split::None
+        };
+        match choice {
+            Split::None => {
+                // Subdivision stopped by Aeps: band limit the lobe to the cone it must cover.
+                let alpha = if reflection_limited { band_limited_exponent(info.alpha, est.gamma_m) } else { info.alpha };
+                self.link_triple(i, j, k, vis_ij, alpha, out);
+            }
+            Split::I => {
+                for ci in i.children() {
+                    if in_front_of(&ci, j, self.eps()) {
+                        let v = self.child_visibility(vis_ij, &ci, j);
+                        if v > 0.0 {
+                            self.refine_triple(&ci, j, k, v, vis_jk, w, out);
+                        }
+                    }
+                }
+            }
+            Split::K => {
+                if let FarGeom::Patch(pk) = k {
+                    for ck in pk.children() {
+                        if in_front_of(&ck, j, self.eps()) {
+                            let v = self.child_visibility_far(vis_jk, j, FarGeom::Patch(ck));
+                            if v > 0.0 {
+                                self.refine_triple(i, j, FarGeom::Patch(ck), vis_ij, v, w, out);
+                            }
+                        }
+                    }
+                }
+            }
+            Split::J => {
+                for cj in j.children() {
+                    if !in_front_of(i, &cj, self.eps()) {
+                        continue;
+                    }
+                    let vij = self.child_visibility(vis_ij, i, &cj);
+                    if vij <= 0.0 {
+                        continue;
+                    }
+                    let vjk = self.child_visibility_far(vis_jk, &cj, k);
+                    if vjk > 0.0 {
+                        self.refine_triple(i, &cj, k, vij, vjk, w, out);
+                    }
+                }
+            }
+        }
+    }
+
+    /// `Link(ij, jk)`: record `R_kji = π F_ji S_kji` with `S` the glossy lobe at the patch
+    /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
+    fn link_triple(&self, i: &PatchGeom, j: &PatchGeom, k: FarGeom, vis: f32, alpha: f32, out: &mut Vec<TripleLink>) {
+        let info = &self.inputs[j.key.input as usize];
+        let f = patch_form_factor(j, i).0 * vis;
+        let (kc, _) = k.as_far().sphere();
+        let wi = (i.center - j.center).normalize_or_zero();
+        let wr = (kc - j.center).normalize_or_zero();
+        let s = glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound);
+        let r = info.rho_s * (PI * f * s);
+        if r.max_channel() > 0.0 && r.is_finite() && self.count_link() {
+            out.push(TripleLink { src: i.key, j: j.key, k: k.key(), r, alpha, vis });
+        }
+    }
+}
+
+/// Corners a patch really has.
+fn corner_count(p: &PatchGeom) -> usize {
+    if p.triangle {
+        3
+    } else {
+        4
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Split {
+    I,
+    J,
+    K,
+    None,
+}
+
+/// The far end of a triple, owned.
+#[derive(Clone, Copy, Debug)]
+enum FarGeom {
+    Patch(PatchGeom),
+    Eye(Vec3),
+}
+
+impl FarGeom {
+    fn as_far(&self) -> Far<'_> {
+        match self {
+            FarGeom::Patch(p) => Far::Patch(p),
+            FarGeom::Eye(e) => Far::Eye(*e),
+        }
+    }
+    fn patch(&self) -> Option<PatchGeom> {
+        match self {
+            FarGeom::Patch(p) => Some(*p),
+            FarGeom::Eye(_) => None,
+        }
+    }
+    fn key(&self) -> Option<PatchKey> {
+        self.patch().map(|p| p.key)
+    }
+}
+
+/// Radiance weights from an ambient estimate (Cohen et al.'s ambient term): each input's
+/// outgoing radiance is its emission plus its reflectance times the mean emission over one
+/// minus the mean reflectance; errors are measured against the mean reflected radiance.
+pub fn radiance_weights(scene: &Scene) -> Weights {
+    let mut area = 0.0f64;
+    let mut emitted = 0.0f64;
+    let mut reflect = 0.0f64;
+    let rho: Vec<f32> = scene
+        .polygons
+        .iter()
+        .map(|p| {
+            let m = scene.material_of(p);
+            (m.diffuse + m.specular).max_channel().min(1.0)
+        })
+        .collect();
+    for (p, r) in scene.polygons.iter().zip(&rho) {
+        area += p.area as f64;
+        emitted += (p.emission.max_channel() * p.area) as f64;
+        reflect += (r * p.area) as f64;
+    }
+    let area = area.max(f64::MIN_POSITIVE);
+    let e_avg = emitted / area;
+    let rho_avg = (reflect / area).min(0.95);
+    let ambient = e_avg / (1.0 - rho_avg);
+    let radiance = scene.polygons.iter().zip(&rho).map(|(p, r)| p.emission.max_channel() + r * ambient as f32).collect();
+    let mut reference = (rho_avg * ambient) as f32;
+    if !(reference > 0.0 && reference.is_finite()) {
+        reference = (e_avg as f32).max(f32::MIN_POSITIVE);
+    }
+    Weights { radiance, reference }
+}

@@ -1,0 +1,44 @@
+//! Scenes built in code for the tests: exact answers are known for these.
+#![allow(dead_code)]
+
+use glam::Vec3;
+use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
+use trirad::Rgb;
+
+/// A quad from four corners, counter-clockwise seen from its front.
+pub fn quad(c: [Vec3; 4], material: u32, emission: Rgb) -> Polygon {
+    Polygon::new(&c, MaterialId(material), emission, String::new()).expect("test quad is not degenerate")
+}
+
+/// The six inward-facing faces of the box `[lo, hi]`, each split `n x n`.
+pub fn box_faces(lo: Vec3, hi: Vec3, material: u32, emission: Rgb) -> Vec<Polygon> {
+    let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    let (a, b) = (lo, hi);
+    vec![
+        // floor (y = lo, normal +y)
+        quad([v(a.x, a.y, a.z), v(a.x, a.y, b.z), v(b.x, a.y, b.z), v(b.x, a.y, a.z)], material, emission),
+        // ceiling (normal -y)
+        quad([v(a.x, b.y, a.z), v(b.x, b.y, a.z), v(b.x, b.y, b.z), v(a.x, b.y, b.z)], material, emission),
+        // back z = lo (normal +z)
+        quad([v(a.x, a.y, a.z), v(b.x, a.y, a.z), v(b.x, b.y, a.z), v(a.x, b.y, a.z)], material, emission),
+        // front z = hi (normal -z)
+        quad([v(a.x, a.y, b.z), v(a.x, b.y, b.z), v(b.x, b.y, b.z), v(b.x, a.y, b.z)], material, emission),
+        // left x = lo (normal +x)
+        quad([v(a.x, a.y, a.z), v(a.x, b.y, a.z), v(a.x, b.y, b.z), v(a.x, a.y, b.z)], material, emission),
+        // right x = hi (normal -x)
+        quad([v(b.x, a.y, a.z), v(b.x, a.y, b.z), v(b.x, b.y, b.z), v(b.x, b.y, a.z)], material, emission),
+    ]
+}
+
+/// A closed unit-ish box whose every face emits `e` and reflects `rho` (Lambertian): the exact
+/// radiance everywhere is `e / (1 - rho)`.
+pub fn furnace(e: f32, rho: f32) -> Scene {
+    let polygons = box_faces(Vec3::splat(-1.0), Vec3::splat(1.0), 0, Rgb::splat(e));
+    Scene {
+        polygons,
+        materials: vec![Material::lambertian("walls", Rgb::splat(rho))],
+        camera: Camera::look_at(Vec3::new(0.2, 0.1, 0.8), Vec3::new(-0.3, -0.2, -1.0), Vec3::Y, 1.2),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+    }
+}
