@@ -697,6 +697,40 @@ mod tests {
     }
 
     #[test]
+    fn points_on_a_trapezoid_are_uniform() {
+        // Bilinear parameters would crowd the short side; area-uniform points put a fraction
+        // of them in the left half (x < 1) equal to that half's share of the area.
+        let corners = [
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(1.5, 1.0, 0.0),
+            Vec3::new(0.5, 1.0, 0.0),
+        ];
+        let poly = Polygon::new(
+            &corners,
+            crate::scene::MaterialId(0),
+            Rgb::BLACK,
+            String::new(),
+        )
+        .unwrap();
+        assert!((sampled_area(&poly) - poly.area).abs() < 1e-6);
+        let mut rng = Rng::new(3);
+        let n = 100_000;
+        let (mut left, mut low) = (0u32, 0u32);
+        for _ in 0..n {
+            let uv = Vec2::new(rng.next_f32(), rng.next_f32());
+            let p = uniform_point(0, &poly, uv, rng.next_f32());
+            left += u32::from(p.x < 1.0);
+            low += u32::from(p.y < 0.5);
+        }
+        // Left half: 0.75 of 1.5; below y = 0.5: (2 + 1.5) / 2 * 0.5 = 0.875 of 1.5.
+        // Binomial noise with n = 10^5 is about 0.0016; allow 4 sigma.
+        let (fl, fy) = (f64::from(left) / n as f64, f64::from(low) / n as f64);
+        assert!((fl - 0.5).abs() < 0.0065, "left fraction {fl}");
+        assert!((fy - 0.875 / 1.5).abs() < 0.0065, "lower fraction {fy}");
+    }
+
+    #[test]
     fn near_mirror_lobes_stay_finite() {
         let bsdf = Bsdf::new(&glossy(1.0, 0.0, 1e6)).unwrap();
         let got = sampled_albedo(&bsdf, 0.7, 20_000);
