@@ -287,7 +287,7 @@ def fig6(kind):
     else:
         t = 1 / math.sqrt(2)
         lit = rect([0.5, 0.6 + 0.5 * t, -0.2 + 0.5 * t], [0.5, 0, 0], [0, 0.5 * t, 0.5 * t], [0, -t, t])
-        eye, target = [0.5, 1.0, 2.8], [0.5, 0.3, 0.3]
+        eye, target = [0.5, 0.9, 3.0], [0.5, 0.5, 0.3]
     s.object("emitting patch", [(emitter, [lit])])
     s.camera("camera", eye, target, 45)
     s.write(f"fig6-{kind}.gltf", f"Figure 6: {kind} unit squares, one emitting, one glossy (alpha 25).")

@@ -14,11 +14,7 @@ fn base64(bytes: &[u8]) -> String {
     const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = String::new();
     for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
+        let b = [chunk[0], *chunk.get(1).unwrap_or(&0), *chunk.get(2).unwrap_or(&0)];
         let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
         for k in 0..4 {
             if k <= chunk.len() {
@@ -33,11 +29,7 @@ fn base64(bytes: &[u8]) -> String {
 
 /// Positions (float VEC3) followed by indices (u32).
 fn buffer(positions: &[[f32; 3]], indices: &[u32]) -> Vec<u8> {
-    let mut out: Vec<u8> = positions
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
+    let mut out: Vec<u8> = positions.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
     out.extend(indices.iter().flat_map(|i| i.to_le_bytes()));
     out
 }
@@ -62,12 +54,7 @@ struct Doc {
 /// The unit square in the xz plane facing +y, as the two triangles (0,1,2), (0,2,3).
 fn square() -> Doc {
     Doc {
-        positions: vec![
-            [0.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [1.0, 0.0, 1.0],
-            [1.0, 0.0, 0.0],
-        ],
+        positions: vec![[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 0.0, 0.0]],
         indices: vec![0, 1, 2, 0, 2, 3],
         mode: 4,
         materials: material(
@@ -82,11 +69,7 @@ fn square() -> Doc {
 
 /// A one-material array with the given pbrMetallicRoughness members and material members.
 fn material(pbr: &str, rest: &str) -> String {
-    let rest = if rest.is_empty() {
-        String::new()
-    } else {
-        format!(", {rest}")
-    };
+    let rest = if rest.is_empty() { String::new() } else { format!(", {rest}") };
     format!(r#"[{{"name": "paint", "pbrMetallicRoughness": {{{pbr}}}{rest}}}]"#)
 }
 
@@ -96,12 +79,7 @@ impl Doc {
         let pos_len = 12 * self.positions.len();
         let uri = self.uri.clone().unwrap_or_else(|| data_uri(&bytes));
         // POSITION needs min and max; JSON has no NaN, so non-finite values are left out.
-        let finite = |k: usize| {
-            self.positions
-                .iter()
-                .map(move |p| p[k])
-                .filter(|v| v.is_finite())
-        };
+        let finite = |k: usize| self.positions.iter().map(move |p| p[k]).filter(|v| v.is_finite());
         let lo: Vec<f32> = (0..3).map(|k| finite(k).fold(0.0, f32::min)).collect();
         let hi: Vec<f32> = (0..3).map(|k| finite(k).fold(0.0, f32::max)).collect();
         format!(
@@ -144,10 +122,7 @@ impl Doc {
 
 fn assert_mentions(message: &str, words: &[&str]) {
     for w in words {
-        assert!(
-            message.contains(w),
-            "message {message:?} should mention {w:?}"
-        );
+        assert!(message.contains(w), "message {message:?} should mention {w:?}");
     }
 }
 
@@ -156,13 +131,9 @@ struct TempDir(PathBuf);
 
 impl TempDir {
     fn new(tag: &str) -> TempDir {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "trirad-import-{tag}-{}-{nanos}",
-            std::process::id()
-        ));
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("trirad-import-{tag}-{}-{nanos}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         TempDir(dir)
     }
@@ -195,24 +166,14 @@ fn every_sample_loads_with_merged_quads_an_emitter_a_camera_and_no_warnings() {
         ("fig6-oriented", 2),
         ("cube-slabs", 27),
     ];
-    assert_eq!(
-        samples::names(),
-        expected.iter().map(|(n, _)| *n).collect::<Vec<_>>()
-    );
+    assert_eq!(samples::names(), expected.iter().map(|(n, _)| *n).collect::<Vec<_>>());
     for (name, polygons) in expected {
         let scene = sample(name);
         assert_eq!(scene.polygons.len(), polygons, "{name}: polygon count");
-        assert!(
-            scene.polygons.iter().all(|p| !p.is_triangle()),
-            "{name}: every face is one quad"
-        );
+        assert!(scene.polygons.iter().all(|p| !p.is_triangle()), "{name}: every face is one quad");
         assert!(scene.has_emitter(), "{name}: has an emitter");
         assert_eq!(scene.degenerate_dropped, 0, "{name}");
-        assert!(
-            scene.warnings.is_empty(),
-            "{name}: warnings {:?}",
-            scene.warnings
-        );
+        assert!(scene.warnings.is_empty(), "{name}: warnings {:?}", scene.warnings);
     }
     assert!(samples::get("no-such-scene").is_none());
 }
@@ -225,23 +186,12 @@ fn cornell_box_is_lambertian_and_seen_from_the_open_front() {
     let c = &scene.camera;
     assert!(c.position.z > hi.z, "camera outside the open front");
     let centre = 0.5 * (lo + hi);
-    assert!(
-        c.forward.dot((centre - c.position).normalize()) > 0.95,
-        "camera looks into the box"
-    );
+    assert!(c.forward.dot((centre - c.position).normalize()) > 0.95, "camera looks into the box");
     // The walls face inwards: every wall normal points towards the box centre.
     for p in &scene.polygons {
-        assert!(
-            p.normal.dot(centre - p.centroid()) > 0.0 || p.node_name.contains("box"),
-            "{}",
-            p.node_name
-        );
+        assert!(p.normal.dot(centre - p.centroid()) > 0.0 || p.node_name.contains("box"), "{}", p.node_name);
     }
-    let lamp = scene
-        .polygons
-        .iter()
-        .find(|p| !p.emission.is_black())
-        .unwrap();
+    let lamp = scene.polygons.iter().find(|p| !p.emission.is_black()).unwrap();
     assert!(lamp.normal.y < -0.99, "the lamp faces down");
 }
 
@@ -252,22 +202,11 @@ fn fig9_scenes_have_a_glossy_reflector_of_their_exponent() {
         let glossy: Vec<_> = scene.materials.iter().filter(|m| m.is_glossy()).collect();
         assert_eq!(glossy.len(), 1);
         assert_eq!(glossy[0].exponent, alpha);
-        assert!(
-            (glossy[0].specular.r - 0.5).abs() < 1e-6,
-            "not scaled for energy"
-        );
+        assert!((glossy[0].specular.r - 0.5).abs() < 1e-6, "not scaled for energy");
         assert!((glossy[0].theta_bound - 85f32.to_radians()).abs() < 1e-6);
         // The lamp stands perpendicular to the reflector.
-        let lamp = scene
-            .polygons
-            .iter()
-            .find(|p| !p.emission.is_black())
-            .unwrap();
-        let reflector = scene
-            .polygons
-            .iter()
-            .find(|p| p.emission.is_black())
-            .unwrap();
+        let lamp = scene.polygons.iter().find(|p| !p.emission.is_black()).unwrap();
+        let reflector = scene.polygons.iter().find(|p| p.emission.is_black()).unwrap();
         assert!(lamp.normal.dot(reflector.normal).abs() < 1e-6);
     }
 }
@@ -277,44 +216,20 @@ fn fig6_pairs_have_one_emitter_and_one_glossy_patch() {
     for kind in ["parallel", "perpendicular", "oriented"] {
         let scene = sample(&format!("fig6-{kind}"));
         let areas: Vec<f32> = scene.polygons.iter().map(|p| p.area).collect();
-        assert!(
-            areas.iter().all(|a| (a - 1.0).abs() < 1e-5),
-            "{kind}: unit squares, {areas:?}"
-        );
-        assert_eq!(
-            scene
-                .polygons
-                .iter()
-                .filter(|p| !p.emission.is_black())
-                .count(),
-            1
-        );
-        assert_eq!(
-            scene
-                .polygons
-                .iter()
-                .filter(|p| scene.material_of(p).is_glossy())
-                .count(),
-            1
-        );
+        assert!(areas.iter().all(|a| (a - 1.0).abs() < 1e-5), "{kind}: unit squares, {areas:?}");
+        assert_eq!(scene.polygons.iter().filter(|p| !p.emission.is_black()).count(), 1);
+        assert_eq!(scene.polygons.iter().filter(|p| scene.material_of(p).is_glossy()).count(), 1);
     }
 }
 
 #[test]
 fn cube_slabs_room_has_glossy_cube_top_and_slab_faces_and_an_inside_camera() {
     let scene = sample("cube-slabs");
-    let glossy = scene
-        .polygons
-        .iter()
-        .filter(|p| scene.material_of(p).is_glossy())
-        .count();
+    let glossy = scene.polygons.iter().filter(|p| scene.material_of(p).is_glossy()).count();
     assert_eq!(glossy, 1 + 3 * 2);
     let (lo, hi) = scene.bounds();
     let eye = scene.camera.position;
-    assert!(
-        eye.cmpgt(lo).all() && eye.cmplt(hi).all(),
-        "camera inside the room"
-    );
+    assert!(eye.cmpgt(lo).all() && eye.cmplt(hi).all(), "camera inside the room");
 }
 
 // ------------------------------------------------------------------------------------------
@@ -342,12 +257,7 @@ fn two_triangles_of_a_square_merge_into_one_counter_clockwise_quad() {
 fn strip_pattern_merges_and_fan_merges() {
     // (0,1,2), (2,1,3): a strip of four vertices.
     let mut doc = square();
-    doc.positions = vec![
-        [0.0, 0.0, 0.0],
-        [0.0, 0.0, 1.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 0.0, 1.0],
-    ];
+    doc.positions = vec![[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [1.0, 0.0, 1.0]];
     doc.indices = vec![0, 1, 2, 3];
     doc.mode = 5;
     let scene = doc.load().unwrap();
@@ -398,10 +308,7 @@ fn points_and_lines_are_skipped_with_a_warning() {
     let scene = load_slice(json.as_bytes()).unwrap();
     assert_eq!(scene.polygons.len(), 1);
     assert!(
-        scene
-            .warnings
-            .iter()
-            .any(|w| w.contains("wire") && w.contains("skipped")),
+        scene.warnings.iter().any(|w| w.contains("wire") && w.contains("skipped")),
         "{:?}",
         scene.warnings
     );
@@ -412,34 +319,23 @@ fn mirroring_transform_keeps_the_front_face_up() {
     let mut doc = square();
     doc.nodes = r#"[{"mesh": 0, "scale": [-1, 1, 1]}]"#.into();
     let p = &doc.load().unwrap().polygons[0];
-    assert!(
-        (p.normal - glam::Vec3::Y).length() < 1e-6,
-        "normal {:?}",
-        p.normal
-    );
+    assert!((p.normal - glam::Vec3::Y).length() < 1e-6, "normal {:?}", p.normal);
 }
 
 #[test]
 fn node_transforms_compose_down_the_tree() {
     let mut doc = square();
     doc.nodes =
-        r#"[{"translation": [10, 0, 0], "children": [1]}, {"mesh": 0, "translation": [0, 5, 0]}]"#
-            .into();
+        r#"[{"translation": [10, 0, 0], "children": [1]}, {"mesh": 0, "translation": [0, 5, 0]}]"#.into();
     let scene = doc.load().unwrap();
     let c = scene.polygons[0].centroid();
-    assert!(
-        (c - glam::Vec3::new(10.5, 5.0, 0.5)).length() < 1e-5,
-        "{c:?}"
-    );
+    assert!((c - glam::Vec3::new(10.5, 5.0, 0.5)).length() < 1e-5, "{c:?}");
 }
 
 #[test]
 fn double_sided_material_gives_a_back_twin_that_does_not_emit() {
     let mut doc = square();
-    doc.materials = material(
-        r#""metallicFactor": 0"#,
-        r#""doubleSided": true, "emissiveFactor": [1, 1, 1]"#,
-    );
+    doc.materials = material(r#""metallicFactor": 0"#, r#""doubleSided": true, "emissiveFactor": [1, 1, 1]"#);
     let scene = doc.load().unwrap();
     assert_eq!(scene.polygons.len(), 2);
     let (front, back) = (&scene.polygons[0], &scene.polygons[1]);
@@ -463,11 +359,9 @@ fn emission_is_factor_times_strength() {
 #[test]
 fn camera_is_taken_from_its_node_and_absent_camera_gives_default_view() {
     let mut doc = square();
-    doc.nodes =
-        r#"[{"mesh": 0, "children": [1]}, {"camera": 0, "translation": [0.5, 1, 3]}]"#.into();
+    doc.nodes = r#"[{"mesh": 0, "children": [1]}, {"camera": 0, "translation": [0.5, 1, 3]}]"#.into();
     doc.extra =
-        r#", "cameras": [{"type": "perspective", "perspective": {"yfov": 0.7, "znear": 0.1}}]"#
-            .into();
+        r#", "cameras": [{"type": "perspective", "perspective": {"yfov": 0.7, "znear": 0.1}}]"#.into();
     let scene = doc.load().unwrap();
     assert!((scene.camera.position - glam::Vec3::new(0.5, 1.0, 3.0)).length() < 1e-6);
     assert!((scene.camera.forward - glam::Vec3::NEG_Z).length() < 1e-6);
@@ -506,10 +400,8 @@ fn lambertian_explicit_glossy_and_derived_materials() {
 
     // Derived: roughness 0.5 gives a = 0.25, α = 2/a² - 2 = 30.
     let mut doc = square();
-    doc.materials = material(
-        r#""baseColorFactor": [0.5, 0.5, 0.5, 1], "metallicFactor": 0, "roughnessFactor": 0.5"#,
-        "",
-    );
+    doc.materials =
+        material(r#""baseColorFactor": [0.5, 0.5, 0.5, 1], "metallicFactor": 0, "roughnessFactor": 0.5"#, "");
     let m = doc.load().unwrap().materials[0].clone();
     assert!((m.exponent - 30.0).abs() < 1e-3);
     assert!((m.specular.r - 0.04).abs() < 1e-6 && (m.diffuse.r - 0.5).abs() < 1e-6);
@@ -519,10 +411,7 @@ fn lambertian_explicit_glossy_and_derived_materials() {
     let scene = load_slice(json.as_bytes()).unwrap();
     assert!(!scene.materials[0].is_glossy());
     assert_eq!(scene.materials[0].diffuse.r, 1.0);
-    assert!(scene
-        .warnings
-        .iter()
-        .any(|w| w.contains("default material") && w.contains("Lambertian")));
+    assert!(scene.warnings.iter().any(|w| w.contains("default material") && w.contains("Lambertian")));
 }
 
 #[test]
@@ -538,10 +427,7 @@ fn energy_scaling_warns_and_caps_albedo_for_a_broad_bright_lobe() {
     // The scale is chosen to make the peak exactly 1; float rounding only.
     assert!((peak - 1.0).abs() < 1e-4, "peak {peak}");
     assert!(
-        scene
-            .warnings
-            .iter()
-            .any(|w| w.contains("paint") && w.contains("scaled")),
+        scene.warnings.iter().any(|w| w.contains("paint") && w.contains("scaled")),
         "{:?}",
         scene.warnings
     );
@@ -550,38 +436,20 @@ fn energy_scaling_warns_and_caps_albedo_for_a_broad_bright_lobe() {
 #[test]
 fn a_texture_that_cannot_be_had_is_a_warning() {
     let mut doc = square();
-    doc.materials = material(
-        r#""baseColorTexture": {"index": 0}, "metallicFactor": 0"#,
-        "",
-    );
+    doc.materials = material(r#""baseColorTexture": {"index": 0}, "metallicFactor": 0"#, "");
     doc.extra = r#", "textures": [{"source": 0}], "images": [{"uri": "wood.png"}]"#.into();
     let scene = doc.load().unwrap();
-    assert!(
-        scene.warnings.iter().any(|w| w.contains("texture ignored")),
-        "{:?}",
-        scene.warnings
-    );
+    assert!(scene.warnings.iter().any(|w| w.contains("texture ignored")), "{:?}", scene.warnings);
 }
 
 #[test]
 fn side_buffer_inside_the_scene_folder_loads_by_path() {
     let dir = TempDir::new("side");
     let doc = square();
-    std::fs::write(
-        dir.0.join("mesh data.bin"),
-        buffer(&doc.positions, &doc.indices),
-    )
-    .unwrap();
-    let json = Doc {
-        uri: Some("mesh%20data.bin".into()),
-        ..square()
-    }
-    .json();
+    std::fs::write(dir.0.join("mesh data.bin"), buffer(&doc.positions, &doc.indices)).unwrap();
+    let json = Doc { uri: Some("mesh%20data.bin".into()), ..square() }.json();
     std::fs::write(dir.0.join("scene.gltf"), json.as_bytes()).unwrap();
-    assert_eq!(
-        load_path(&dir.0.join("scene.gltf")).unwrap().polygons.len(),
-        1
-    );
+    assert_eq!(load_path(&dir.0.join("scene.gltf")).unwrap().polygons.len(), 1);
     // The same document as an upload must not read the file.
     let e = load_slice(json.as_bytes()).unwrap_err().to_string();
     assert_mentions(&e, &["mesh%20data.bin", "self-contained"]);
@@ -624,13 +492,7 @@ fn glb_with_short_or_wrong_header_is_an_error() {
 fn index_past_the_vertex_count_names_mesh_primitive_and_index() {
     let mut doc = square();
     doc.indices[4] = 4_000_000_000;
-    assert_mentions(
-        &doc.error(),
-        &[
-            "mesh \"floor\", primitive 0",
-            "index 4000000000 past 4 vertices",
-        ],
-    );
+    assert_mentions(&doc.error(), &["mesh \"floor\", primitive 0", "index 4000000000 past 4 vertices"]);
 }
 
 #[test]
@@ -646,17 +508,14 @@ fn nan_position_names_the_mesh() {
 #[test]
 fn node_cycle_is_an_error() {
     let mut doc = square();
-    doc.nodes =
-        r#"[{"name": "a", "mesh": 0, "children": [1]}, {"name": "b", "children": [0]}]"#.into();
+    doc.nodes = r#"[{"name": "a", "mesh": 0, "children": [1]}, {"name": "b", "children": [0]}]"#.into();
     assert_mentions(&doc.error(), &["cycle", "node \"a\""]);
 }
 
 #[test]
 fn node_tree_too_deep_is_an_error() {
     let mut doc = square();
-    let nodes: Vec<String> = (0..100)
-        .map(|i| format!(r#"{{"mesh": 0, "children": [{}]}}"#, i + 1))
-        .collect();
+    let nodes: Vec<String> = (0..100).map(|i| format!(r#"{{"mesh": 0, "children": [{}]}}"#, i + 1)).collect();
     doc.nodes = format!("[{}, {{\"mesh\": 0}}]", nodes.join(", "));
     assert_mentions(&doc.error(), &["deeper than 64"]);
 }
@@ -664,16 +523,10 @@ fn node_tree_too_deep_is_an_error() {
 #[test]
 fn reflectance_above_one_names_the_material() {
     let mut doc = square();
-    doc.materials = material(
-        r#""baseColorFactor": [1.5, 0.5, 0.5, 1], "metallicFactor": 0"#,
-        "",
-    );
+    doc.materials = material(r#""baseColorFactor": [1.5, 0.5, 0.5, 1], "metallicFactor": 0"#, "");
     assert_mentions(&doc.error(), &["material \"paint\"", "baseColorFactor"]);
     let mut doc = square();
-    doc.materials = material(
-        "",
-        r#""extras": {"glossy": {"exponent": 10, "specular": [0.5, 1.2, 0.5]}}"#,
-    );
+    doc.materials = material("", r#""extras": {"glossy": {"exponent": 10, "specular": [0.5, 1.2, 0.5]}}"#);
     assert_mentions(&doc.error(), &["material \"paint\"", "specular"]);
 }
 
@@ -683,9 +536,7 @@ fn bad_glossy_exponent_names_the_material() {
         let mut doc = square();
         doc.materials = material(
             "",
-            &format!(
-                r#""extras": {{"glossy": {{"exponent": {bad}, "specular": [0.5, 0.5, 0.5]}}}}"#
-            ),
+            &format!(r#""extras": {{"glossy": {{"exponent": {bad}, "specular": [0.5, 0.5, 0.5]}}}}"#),
         );
         assert_mentions(&doc.error(), &["material \"paint\"", "exponent"]);
     }
@@ -710,11 +561,7 @@ fn buffer_uri_leaving_the_scene_folder_is_refused() {
     let inner = dir.0.join("scene");
     std::fs::create_dir_all(&inner).unwrap();
     let doc = square();
-    std::fs::write(
-        dir.0.join("secret.bin"),
-        buffer(&doc.positions, &doc.indices),
-    )
-    .unwrap();
+    std::fs::write(dir.0.join("secret.bin"), buffer(&doc.positions, &doc.indices)).unwrap();
     for (uri, word) in [
         ("../secret.bin", ".."),
         ("sub/../../secret.bin", ".."),
@@ -723,15 +570,9 @@ fn buffer_uri_leaving_the_scene_folder_is_refused() {
         ("file:///etc/passwd", "file:"),
         ("https://example.com/x.bin", "scheme"),
     ] {
-        let json = Doc {
-            uri: Some(uri.into()),
-            ..square()
-        }
-        .json();
+        let json = Doc { uri: Some(uri.into()), ..square() }.json();
         std::fs::write(inner.join("scene.gltf"), json).unwrap();
-        let e = load_path(&inner.join("scene.gltf"))
-            .unwrap_err()
-            .to_string();
+        let e = load_path(&inner.join("scene.gltf")).unwrap_err().to_string();
         assert_mentions(&e, &["buffer 0", uri, word]);
     }
 }
@@ -739,15 +580,9 @@ fn buffer_uri_leaving_the_scene_folder_is_refused() {
 #[test]
 fn missing_external_buffer_names_the_buffer_and_file() {
     let dir = TempDir::new("missing");
-    let json = Doc {
-        uri: Some("missing.bin".into()),
-        ..square()
-    }
-    .json();
+    let json = Doc { uri: Some("missing.bin".into()), ..square() }.json();
     std::fs::write(dir.0.join("scene.gltf"), json).unwrap();
-    let e = load_path(&dir.0.join("scene.gltf"))
-        .unwrap_err()
-        .to_string();
+    let e = load_path(&dir.0.join("scene.gltf")).unwrap_err().to_string();
     assert_mentions(&e, &["buffer 0", "missing.bin"]);
     let e = load_path(&dir.0.join("no-such-scene.gltf")).unwrap_err();
     assert!(matches!(e, SceneError::Io { .. }), "{e}");
@@ -755,29 +590,156 @@ fn missing_external_buffer_names_the_buffer_and_file() {
 
 #[test]
 fn accessor_larger_than_its_buffer_is_an_error() {
-    let json = square().json().replace(
-        r#""count": 4, "type": "VEC3""#,
-        r#""count": 400000000, "type": "VEC3""#,
-    );
+    let json =
+        square().json().replace(r#""count": 4, "type": "VEC3""#, r#""count": 400000000, "type": "VEC3""#);
     let e = load_slice(json.as_bytes()).unwrap_err().to_string();
     assert_mentions(&e, &["mesh \"floor\", primitive 0"]);
-    let short = square().json().replace(
-        r#""byteLength": 72, "uri""#,
-        r#""byteLength": 7200000000, "uri""#,
-    );
+    let short = square().json().replace(r#""byteLength": 72, "uri""#, r#""byteLength": 7200000000, "uri""#);
     assert!(load_slice(short.as_bytes()).is_err());
 }
 
 #[test]
 fn no_geometry_is_empty() {
     let json = r#"{"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"name": "lonely"}]}"#;
-    assert!(matches!(
-        load_slice(json.as_bytes()),
-        Err(SceneError::Empty)
-    ));
+    assert!(matches!(load_slice(json.as_bytes()), Err(SceneError::Empty)));
     let json = r#"{"asset": {"version": "2.0"}}"#;
-    assert!(matches!(
-        load_slice(json.as_bytes()),
-        Err(SceneError::Empty)
-    ));
+    assert!(matches!(load_slice(json.as_bytes()), Err(SceneError::Empty)));
+}
+
+// ------------------------------------------------------------------------------------------
+// GLB, textures and limits
+// ------------------------------------------------------------------------------------------
+
+/// A GLB of a JSON document and its binary chunk.
+fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
+    let mut json = json.as_bytes().to_vec();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let mut bin = bin.to_vec();
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut out = Vec::new();
+    out.extend(b"glTF");
+    out.extend(2u32.to_le_bytes());
+    out.extend((total as u32).to_le_bytes());
+    out.extend((json.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&json);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(&bin);
+    out
+}
+
+#[test]
+fn glb_with_a_binary_chunk_loads() {
+    let doc = square();
+    let bin = buffer(&doc.positions, &doc.indices);
+    let json = doc.json();
+    let at = json.find(r#", "uri""#).unwrap();
+    let end = at + json[at..].find('}').unwrap();
+    let json = format!("{}{}", &json[..at], &json[end..]);
+    let scene = load_slice(&glb(&json, &bin)).unwrap();
+    assert_eq!(scene.polygons.len(), 1);
+    // A GLB whose JSON wants the binary chunk but has none.
+    let no_bin = glb(&json, &[]);
+    let mut short = no_bin[..no_bin.len() - 8].to_vec();
+    let len = short.len() as u32;
+    short[8..12].copy_from_slice(&len.to_le_bytes());
+    assert!(load_slice(&short).is_err());
+}
+
+#[test]
+fn base_colour_texture_mean_multiplies_the_factor() {
+    // Two white and two black sRGB pixels: linear mean 0.5.
+    let img = image::RgbImage::from_fn(2, 2, |x, _| {
+        if x == 0 {
+            image::Rgb([255, 255, 255])
+        } else {
+            image::Rgb([0, 0, 0])
+        }
+    });
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgb8(img)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    let mut doc = square();
+    doc.materials = material(
+        r#""baseColorFactor": [0.8, 0.4, 1, 1], "baseColorTexture": {"index": 0}, "metallicFactor": 0"#,
+        "",
+    );
+    doc.extra = format!(
+        r#", "textures": [{{"source": 0}}], "images": [{{"uri": "data:image/png;base64,{}"}}]"#,
+        base64(&png)
+    );
+    let scene = doc.load().unwrap();
+    let d = scene.materials[0].diffuse.to_array();
+    assert!((d[0] - 0.4).abs() < 1e-6 && (d[1] - 0.2).abs() < 1e-6 && (d[2] - 0.5).abs() < 1e-6, "{d:?}");
+    assert!(scene.warnings.iter().all(|w| !w.contains("texture")), "{:?}", scene.warnings);
+}
+
+#[test]
+fn a_corrupt_embedded_texture_is_a_warning() {
+    let mut doc = square();
+    doc.materials = material(r#""baseColorTexture": {"index": 0}, "metallicFactor": 0"#, "");
+    doc.extra =
+        r#", "textures": [{"source": 0}], "images": [{"uri": "data:image/png;base64,iVBORw0KGgoAAAA"}]"#
+            .into();
+    let scene = doc.load().unwrap();
+    assert!(scene.warnings.iter().any(|w| w.contains("texture ignored")), "{:?}", scene.warnings);
+}
+
+#[cfg(unix)]
+#[test]
+fn symbolic_link_out_of_the_scene_folder_is_refused() {
+    let dir = TempDir::new("symlink");
+    let inner = dir.0.join("scene");
+    std::fs::create_dir_all(&inner).unwrap();
+    let doc = square();
+    std::fs::write(dir.0.join("secret.bin"), buffer(&doc.positions, &doc.indices)).unwrap();
+    std::os::unix::fs::symlink(dir.0.join("secret.bin"), inner.join("link.bin")).unwrap();
+    let json = Doc { uri: Some("link.bin".into()), ..square() }.json();
+    std::fs::write(inner.join("scene.gltf"), json).unwrap();
+    let e = load_path(&inner.join("scene.gltf")).unwrap_err().to_string();
+    assert_mentions(&e, &["link.bin", "outside"]);
+}
+
+#[test]
+fn a_folder_is_not_a_scene_file() {
+    let dir = TempDir::new("folder");
+    let e = load_path(&dir.0).unwrap_err();
+    assert!(matches!(e, SceneError::Io { .. }), "{e}");
+}
+
+#[test]
+fn a_huge_viewless_accessor_is_too_large_before_anything_is_allocated() {
+    // A sparse accessor without a buffer view reads as zeros: a few bytes could ask for gigabytes.
+    let json = square().json().replace(
+        r#"{"bufferView": 0, "componentType": 5126, "count": 4,"#,
+        r#"{"componentType": 5126, "count": 1000000000, "sparse": {"count": 1,
+            "indices": {"bufferView": 1, "componentType": 5125}, "values": {"bufferView": 0}},"#,
+    );
+    let e = load_slice(json.as_bytes()).unwrap_err();
+    assert!(matches!(e, SceneError::TooLarge(_)), "{e}");
+}
+
+#[test]
+fn more_triangles_than_the_limit_is_too_large() {
+    let n = 3 * (trirad::scene::gltf_import::MAX_TRIANGLES + 1);
+    let json = square()
+        .json()
+        .replace(
+            r#"{"bufferView": 0, "componentType": 5126, "count": 4,"#,
+            &format!(
+                r#"{{"componentType": 5126, "count": {n}, "sparse": {{"count": 1,
+                "indices": {{"bufferView": 1, "componentType": 5125}}, "values": {{"bufferView": 0}}}},"#
+            ),
+        )
+        .replace(r#""indices": 1,"#, "");
+    let e = load_slice(json.as_bytes()).unwrap_err();
+    assert!(matches!(e, SceneError::TooLarge(_)), "{e}");
+    assert_mentions(&e.to_string(), &["mesh \"floor\", primitive 0", "triangles"]);
 }

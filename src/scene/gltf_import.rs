@@ -41,12 +41,15 @@ pub const MAX_TRIANGLES: usize = 2_000_000;
 pub const MAX_NODE_DEPTH: usize = 64;
 /// Most node instances visited (a node reached along several paths counts each time).
 pub const MAX_NODE_INSTANCES: usize = 1_000_000;
-/// Most elements in one accessor.
-const MAX_ACCESSOR_COUNT: usize = 16 * 1024 * 1024;
+/// Most accessor elements read in one import (all accessors together), so that many accessors
+/// over one shared buffer cannot multiply the memory a small file asks for.
+pub const MAX_ACCESSOR_ELEMENTS: usize = 16 * 1024 * 1024;
 /// Largest scene, buffer or image file read from disk.
 const MAX_FILE_BYTES: u64 = 1 << 31;
 /// Largest texture side decoded for the base colour mean.
-const MAX_TEXTURE_SIDE: u32 = 8192;
+const MAX_TEXTURE_SIDE: u32 = 4096;
+/// Most texture pixels decoded in one import; textures past it are ignored with a warning.
+const MAX_TEXTURE_PIXELS: u64 = 64 * 1024 * 1024;
 /// Largest exponent accepted (DESIGN: "Exponent from 1 to 10^6").
 const MAX_EXPONENT: f32 = 1e6;
 /// Derived lobes broader than this exponent are modelled as Lambertian.
@@ -61,22 +64,8 @@ const MERGE_NORMAL_TOLERANCE: f32 = 1e-4;
 /// External buffer and image `uri`s resolve inside the file's own folder only: absolute paths,
 /// `..` components, `file:` and any other scheme are refused (data URIs are fine).
 pub fn load_path(path: &Path) -> Result<Scene, SceneError> {
-    let io = |e: std::io::Error| SceneError::Io {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    };
-    let len = std::fs::metadata(path).map_err(io)?.len();
-    if len > MAX_FILE_BYTES {
-        return Err(SceneError::TooLarge(format!(
-            "{} is {len} bytes",
-            path.display()
-        )));
-    }
-    let bytes = std::fs::read(path).map_err(io)?;
-    let folder = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let bytes = read_file(path, &path.display().to_string())?;
+    let folder = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     import(&bytes, Origin::Folder(folder))
 }
 
@@ -98,6 +87,22 @@ pub fn load_slice(bytes: &[u8]) -> Result<Scene, SceneError> {
     import(bytes, Origin::Upload)
 }
 
+/// A regular file of at most [`MAX_FILE_BYTES`] (a device or a pipe could read forever).
+fn read_file(path: &Path, what: &str) -> Result<Vec<u8>, SceneError> {
+    use std::io::Read;
+    let io = |e: std::io::Error| SceneError::Io { path: what.to_string(), reason: e.to_string() };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if !file.metadata().map_err(io)?.is_file() {
+        return Err(SceneError::Io { path: what.to_string(), reason: "not a regular file".into() });
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(SceneError::TooLarge(format!("{what} is larger than {MAX_FILE_BYTES} bytes")));
+    }
+    Ok(bytes)
+}
+
 /// Where external `uri`s may come from.
 #[derive(Clone, Copy)]
 enum Origin<'a> {
@@ -111,23 +116,13 @@ fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
     let gltf = match catch_unwind(|| gltf::Gltf::from_slice(bytes)) {
         Ok(Ok(gltf)) => gltf,
         Ok(Err(e)) => return Err(SceneError::Format(e.to_string())),
-        Err(_) => {
-            return Err(SceneError::Format(
-                "malformed file (the glTF parser gave up on it)".into(),
-            ))
-        }
+        Err(_) => return Err(SceneError::Format("malformed file (the glTF parser gave up on it)".into())),
     };
     let gltf::Gltf { document, blob } = gltf;
     // The gltf crate's accessors unwrap internally; the document is validated, but a panic must
     // still never escape to the caller.
-    catch_unwind(AssertUnwindSafe(|| {
-        Importer::new(&document, blob, origin).and_then(Importer::run)
-    }))
-    .unwrap_or_else(|_| {
-        Err(SceneError::Invalid(
-            "malformed file (the importer gave up on it)".into(),
-        ))
-    })
+    catch_unwind(AssertUnwindSafe(|| Importer::new(&document, blob, origin).and_then(Importer::run)))
+        .unwrap_or_else(|_| Err(SceneError::Invalid("malformed file (the importer gave up on it)".into())))
 }
 
 /// `kind "name"` or `kind index` for messages.
@@ -155,11 +150,9 @@ fn load_buffers(
     for buffer in doc.buffers() {
         let what = label("buffer", buffer.index(), buffer.name());
         let data = match buffer.source() {
-            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
-                invalid(format!(
-                    "{what}: the GLB binary chunk it refers to is missing"
-                ))
-            })?,
+            gltf::buffer::Source::Bin => blob
+                .take()
+                .ok_or_else(|| invalid(format!("{what}: the GLB binary chunk it refers to is missing")))?,
             gltf::buffer::Source::Uri(uri) => fetch_uri(uri, origin, &what)?,
         };
         if data.len() < buffer.length() {
@@ -186,49 +179,37 @@ fn fetch_uri(uri: &str, origin: Origin, what: &str) -> Result<Vec<u8>, SceneErro
         Origin::Folder(folder) => folder,
         Origin::Upload => {
             return Err(invalid(format!(
-                "{what}: external uri \"{}\" in an upload; uploads must be self-contained (.glb or data URIs)",
-                short(uri)
-            )))
+            "{what}: external uri \"{}\" in an upload; uploads must be self-contained (.glb or data URIs)",
+            short(uri)
+        )))
         }
     };
-    let relative = percent_decode(uri)
-        .ok_or_else(|| invalid(format!("{what}: bad uri \"{}\"", short(uri))))?;
+    let relative =
+        percent_decode(uri).ok_or_else(|| invalid(format!("{what}: bad uri \"{}\"", short(uri))))?;
     let refuse = |why: &str| invalid(format!("{what}: uri \"{}\" refused: {why}", short(uri)));
     if relative.is_empty() {
         return Err(refuse("empty"));
     }
     if relative.contains(':') {
-        return Err(refuse("only data URIs and paths inside the scene's folder are allowed (no file: or other schemes)"));
+        return Err(refuse(
+            "only data URIs and paths inside the scene's folder are allowed (no file: or other schemes)",
+        ));
     }
-    if relative.starts_with('/') || relative.starts_with('\\') || Path::new(&relative).is_absolute()
-    {
+    if relative.starts_with('/') || relative.starts_with('\\') || Path::new(&relative).is_absolute() {
         return Err(refuse("absolute paths are not allowed"));
     }
     if relative.split(['/', '\\']).any(|c| c == "..") {
-        return Err(refuse(
-            "\"..\" is not allowed: files must be inside the scene's folder",
-        ));
+        return Err(refuse("\"..\" is not allowed: files must be inside the scene's folder"));
     }
-    let io = |e: std::io::Error| SceneError::Io {
-        path: format!("{what} \"{}\"", short(uri)),
-        reason: e.to_string(),
-    };
+    let label = format!("{what} \"{}\"", short(uri));
+    let io = |e: std::io::Error| SceneError::Io { path: label.clone(), reason: e.to_string() };
     let file = folder.join(&relative);
-    let (root, real) = (
-        folder.canonicalize().map_err(io)?,
-        file.canonicalize().map_err(io)?,
-    );
+    let (root, real) = (folder.canonicalize().map_err(io)?, file.canonicalize().map_err(io)?);
+    // A symbolic link inside the folder must not lead out of it either.
     if !real.starts_with(&root) {
         return Err(refuse("it leads outside the scene's folder"));
     }
-    let len = std::fs::metadata(&real).map_err(io)?.len();
-    if len > MAX_FILE_BYTES {
-        return Err(SceneError::TooLarge(format!(
-            "{what}: \"{}\" is {len} bytes",
-            short(uri)
-        )));
-    }
-    std::fs::read(&real).map_err(io)
+    read_file(&real, &label)
 }
 
 /// A uri cut to a length fit for a message.
@@ -260,32 +241,39 @@ fn percent_decode(uri: &str) -> Option<String> {
 
 /// Mean linear RGB of a base colour texture (sRGB-encoded, texture coordinates ignored).
 fn texture_mean(
-    info: &gltf::texture::Info,
+    image: &gltf::Image,
     buffers: &[Vec<u8>],
     origin: Origin,
+    pixel_budget: &mut u64,
 ) -> Result<Rgb, String> {
-    let image = info.texture().source();
     let what = label("image", image.index(), image.name());
     let encoded = match image.source() {
-        gltf::image::Source::View { view, .. } => view_slice(&view, buffers, &what)
-            .map_err(|e| e.to_string())?
-            .to_vec(),
-        gltf::image::Source::Uri { uri, .. } => {
-            fetch_uri(uri, origin, &what).map_err(|e| e.to_string())?
+        gltf::image::Source::View { view, .. } => {
+            view_slice(&view, buffers, &what).map_err(|e| e.to_string())?.to_vec()
         }
+        gltf::image::Source::Uri { uri, .. } => fetch_uri(uri, origin, &what).map_err(|e| e.to_string())?,
     };
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&encoded[..]))
+            .with_guessed_format()
+            .map_err(|e| format!("{what}: {e}"))
+    };
+    // The header first: the size decides whether the pixels are worth decoding at all.
+    let (width, height) = reader()?.into_dimensions().map_err(|e| format!("{what}: {e}"))?;
+    let pixels = width as u64 * height as u64;
+    if width > MAX_TEXTURE_SIDE || height > MAX_TEXTURE_SIDE || pixels > *pixel_budget {
+        return Err(format!(
+            "{what}: {width}x{height} is over the limits ({MAX_TEXTURE_SIDE} a side, {MAX_TEXTURE_PIXELS} pixels a scene)"
+        ));
+    }
+    *pixel_budget -= pixels;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_TEXTURE_SIDE);
     limits.max_image_height = Some(MAX_TEXTURE_SIDE);
-    limits.max_alloc = Some(512 << 20);
-    let mut reader = image::ImageReader::new(std::io::Cursor::new(encoded))
-        .with_guessed_format()
-        .map_err(|e| format!("{what}: {e}"))?;
+    limits.max_alloc = Some(256 << 20);
+    let mut reader = reader()?;
     reader.limits(limits);
-    let decoded = reader
-        .decode()
-        .map_err(|e| format!("{what}: {e}"))?
-        .into_rgb8();
+    let decoded = reader.decode().map_err(|e| format!("{what}: {e}"))?.into_rgb8();
     let lut: Vec<f64> = (0..256)
         .map(|v| {
             let c = v as f64 / 255.0;
@@ -303,11 +291,7 @@ fn texture_mean(
         }
     }
     let n = (decoded.width() as f64 * decoded.height() as f64).max(1.0);
-    Ok(Rgb::new(
-        (sum[0] / n) as f32,
-        (sum[1] / n) as f32,
-        (sum[2] / n) as f32,
-    ))
+    Ok(Rgb::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -320,20 +304,17 @@ fn view_slice<'b>(
     what: &str,
 ) -> Result<&'b [u8], SceneError> {
     let index = view.buffer().index();
-    let buffer = buffers
-        .get(index)
-        .ok_or_else(|| invalid(format!("{what}: buffer {index} is missing")))?;
+    let buffer = buffers.get(index).ok_or_else(|| invalid(format!("{what}: buffer {index} is missing")))?;
     let end = view.offset().checked_add(view.length());
-    end.and_then(|end| buffer.get(view.offset()..end))
-        .ok_or_else(|| {
-            invalid(format!(
+    end.and_then(|end| buffer.get(view.offset()..end)).ok_or_else(|| {
+        invalid(format!(
             "{what}: buffer view {} (bytes {} + {}) runs past the end of buffer {index} ({} bytes)",
             view.index(),
             view.offset(),
             view.length(),
             buffer.len()
         ))
-        })
+    })
 }
 
 /// `count` elements of `size` bytes every `stride` bytes from `offset`, checked before reading.
@@ -349,10 +330,8 @@ fn strided<T>(
     if count == 0 {
         return Ok(Vec::new());
     }
-    let needed = (count - 1)
-        .checked_mul(stride)
-        .and_then(|n| n.checked_add(size))
-        .and_then(|n| n.checked_add(offset));
+    let needed =
+        (count - 1).checked_mul(stride).and_then(|n| n.checked_add(size)).and_then(|n| n.checked_add(offset));
     match needed {
         Some(n) if n <= bytes.len() => {}
         _ => {
@@ -362,9 +341,7 @@ fn strided<T>(
             )))
         }
     }
-    Ok((0..count)
-        .map(|i| decode(&bytes[offset + i * stride..offset + i * stride + size]))
-        .collect())
+    Ok((0..count).map(|i| decode(&bytes[offset + i * stride..offset + i * stride + size])).collect())
 }
 
 /// The elements of an accessor (dense or sparse), each `size` bytes decoded by `decode`.
@@ -372,17 +349,18 @@ fn read_accessor<T: Copy>(
     accessor: &gltf::Accessor,
     buffers: &[Vec<u8>],
     what: &str,
+    budget: &mut usize,
     size: usize,
     zero: T,
     decode: &dyn Fn(&[u8]) -> T,
 ) -> Result<Vec<T>, SceneError> {
     let count = accessor.count();
-    if count > MAX_ACCESSOR_COUNT {
-        return Err(SceneError::TooLarge(format!(
-            "{what}: accessor {} has {count} elements",
+    *budget = budget.checked_sub(count).ok_or_else(|| {
+        SceneError::TooLarge(format!(
+            "{what}: accessor {} ({count} elements) brings the scene past {MAX_ACCESSOR_ELEMENTS} accessor elements",
             accessor.index()
-        )));
-    }
+        ))
+    })?;
     let mut out = match accessor.view() {
         Some(view) => {
             let stride = view.stride().unwrap_or(size);
@@ -391,24 +369,14 @@ fn read_accessor<T: Copy>(
                     "{what}: byteStride {stride} is shorter than one {size} byte element"
                 )));
             }
-            strided(
-                view_slice(&view, buffers, what)?,
-                accessor.offset(),
-                count,
-                stride,
-                size,
-                what,
-                decode,
-            )?
+            strided(view_slice(&view, buffers, what)?, accessor.offset(), count, stride, size, what, decode)?
         }
         None => vec![zero; count],
     };
     if let Some(sparse) = accessor.sparse() {
         let n = sparse.count();
         if n > count {
-            return Err(invalid(format!(
-                "{what}: {n} sparse substitutes for {count} elements"
-            )));
+            return Err(invalid(format!("{what}: {n} sparse substitutes for {count} elements")));
         }
         let indices = sparse.indices();
         let (isize, idecode) = index_decoder(match indices.index_type() {
@@ -436,9 +404,8 @@ fn read_accessor<T: Copy>(
             decode,
         )?;
         for (i, v) in at.into_iter().zip(vals) {
-            *out.get_mut(i as usize).ok_or_else(|| {
-                invalid(format!("{what}: sparse index {i} past {count} elements"))
-            })? = v;
+            *out.get_mut(i as usize)
+                .ok_or_else(|| invalid(format!("{what}: sparse index {i} past {count} elements")))? = v;
         }
     }
     Ok(out)
@@ -469,12 +436,10 @@ fn read_primitive(
     buffers: &[Vec<u8>],
     what: &str,
     warnings: &mut Vec<String>,
+    budget: &mut usize,
 ) -> Result<Option<LocalPrimitive>, SceneError> {
     let mode = prim.mode();
-    if !matches!(
-        mode,
-        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
-    ) {
+    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
         warnings.push(format!("{what}: mode {mode:?} is not a surface; skipped"));
         return Ok(None);
     }
@@ -489,13 +454,11 @@ fn read_primitive(
             pos.data_type()
         )));
     }
-    let positions = read_accessor(&pos, buffers, what, 12, Vec3::ZERO, &|b| {
+    let positions = read_accessor(&pos, buffers, what, budget, 12, Vec3::ZERO, &|b| {
         Vec3::new(le_f32(b, 0), le_f32(b, 4), le_f32(b, 8))
     })?;
     if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-        return Err(invalid(format!(
-            "{what}: vertex {i} has a non-finite position"
-        )));
+        return Err(invalid(format!("{what}: vertex {i} has a non-finite position")));
     }
     let indices = match prim.indices() {
         Some(acc) => {
@@ -509,12 +472,9 @@ fn read_primitive(
                     )))
                 }
             });
-            let indices = read_accessor(&acc, buffers, what, size, 0, &decode)?;
+            let indices = read_accessor(&acc, buffers, what, budget, size, 0, &decode)?;
             if let Some(&i) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(invalid(format!(
-                    "{what}: index {i} past {} vertices",
-                    positions.len()
-                )));
+                return Err(invalid(format!("{what}: index {i} past {} vertices", positions.len())));
             }
             indices
         }
@@ -525,9 +485,7 @@ fn read_primitive(
         _ => indices.len().saturating_sub(2),
     };
     if n > MAX_TRIANGLES {
-        return Err(SceneError::TooLarge(format!(
-            "{what}: {n} triangles (at most {MAX_TRIANGLES})"
-        )));
+        return Err(SceneError::TooLarge(format!("{what}: {n} triangles (at most {MAX_TRIANGLES})")));
     }
     let v = &indices;
     let triangles = (0..n)
@@ -538,10 +496,7 @@ fn read_primitive(
             _ => [v[i + 1], v[i + 2], v[0]],
         })
         .collect();
-    Ok(Some(LocalPrimitive {
-        positions,
-        triangles,
-    }))
+    Ok(Some(LocalPrimitive { positions, triangles }))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -607,10 +562,7 @@ impl GlossyExtras {
             let Some(v) = g.get(field) else {
                 return Ok(None);
             };
-            match v
-                .as_array()
-                .map(|a| a.iter().map(|c| c.as_f64()).collect::<Option<Vec<f64>>>())
-            {
+            match v.as_array().map(|a| a.iter().map(|c| c.as_f64()).collect::<Option<Vec<f64>>>()) {
                 Some(Some(c)) if c.len() == 3 => Ok(Some([c[0], c[1], c[2]])),
                 _ => Err(bad(field, "an array of three numbers [r, g, b]")),
             }
@@ -636,9 +588,7 @@ struct MaterialInfo {
 
 fn reflectance(v: [f64; 3], what: &str, field: &str) -> Result<Rgb, SceneError> {
     if v.iter().any(|c| !c.is_finite() || *c < 0.0 || *c > 1.0) {
-        return Err(invalid(format!(
-            "{what}: {field} {v:?} is not a reflectance in [0, 1]"
-        )));
+        return Err(invalid(format!("{what}: {field} {v:?} is not a reflectance in [0, 1]")));
     }
     Ok(Rgb::new(v[0] as f32, v[1] as f32, v[2] as f32))
 }
@@ -647,19 +597,35 @@ fn widen(v: [f32; 3]) -> [f64; 3] {
     v.map(f64::from)
 }
 
+/// Base colour texture means, each image decoded at most once.
+struct Textures {
+    means: HashMap<usize, Result<Rgb, String>>,
+    pixel_budget: u64,
+}
+
+impl Textures {
+    fn mean(&mut self, image: &gltf::Image, buffers: &[Vec<u8>], origin: Origin) -> Result<Rgb, String> {
+        if let Some(mean) = self.means.get(&image.index()) {
+            return mean.clone();
+        }
+        let mean = texture_mean(image, buffers, origin, &mut self.pixel_budget);
+        self.means.insert(image.index(), mean.clone());
+        mean
+    }
+}
+
 /// The BRDF of a glTF material (see [`load_slice`] for the mapping) and its emission.
 fn convert_material(
     m: &gltf::Material,
     what: &str,
-    buffers: &[Vec<u8>],
-    origin: Origin,
+    (buffers, origin, textures): (&[Vec<u8>], Origin, &mut Textures),
     warnings: &mut Vec<String>,
 ) -> Result<(Material, Rgb), SceneError> {
     let pbr = m.pbr_metallic_roughness();
     let f = pbr.base_color_factor();
     let mut base = reflectance(widen([f[0], f[1], f[2]]), what, "baseColorFactor")?;
     if let Some(info) = pbr.base_color_texture() {
-        match texture_mean(&info, buffers, origin) {
+        match textures.mean(&info.texture().source(), buffers, origin) {
             Ok(mean) => base = base * mean,
             Err(why) => warnings.push(format!("{what}: base colour texture ignored ({why})")),
         }
@@ -673,8 +639,8 @@ fn convert_material(
     let name = m.name().unwrap_or("");
     let explicit = match m.extras().as_ref() {
         Some(raw) => {
-            let extras: serde_json::Value = serde_json::from_str(raw.get())
-                .map_err(|e| invalid(format!("{what}: extras: {e}")))?;
+            let extras: serde_json::Value =
+                serde_json::from_str(raw.get()).map_err(|e| invalid(format!("{what}: extras: {e}")))?;
             match extras.get("glossy") {
                 Some(g) => Some(GlossyExtras::parse(g, what)?),
                 None => None,
@@ -684,16 +650,11 @@ fn convert_material(
     };
     let material = if let Some(g) = explicit {
         if !(g.exponent.is_finite() && (0.0..=MAX_EXPONENT as f64).contains(&g.exponent)) {
-            return Err(invalid(format!(
-                "{what}: extras.glossy.exponent {} is not in [0, 1e6]",
-                g.exponent
-            )));
+            return Err(invalid(format!("{what}: extras.glossy.exponent {} is not in [0, 1e6]", g.exponent)));
         }
         let bound = g.theta_bound_deg.unwrap_or(85.0);
         if !(bound.is_finite() && bound > 0.0 && bound <= 90.0) {
-            return Err(invalid(format!(
-                "{what}: extras.glossy.theta_bound_deg {bound} is not in (0, 90]"
-            )));
+            return Err(invalid(format!("{what}: extras.glossy.theta_bound_deg {bound} is not in (0, 90]")));
         }
         let diffuse = match g.diffuse {
             Some(d) => reflectance(d, what, "extras.glossy.diffuse")?,
@@ -714,9 +675,7 @@ fn convert_material(
         let specular = Rgb::splat(0.04 * (1.0 - metallic)) + base * metallic;
         let diffuse = base * (1.0 - metallic);
         if pbr.metallic_roughness_texture().is_some() {
-            warnings.push(format!(
-                "{what}: metallic-roughness texture ignored (factors used)"
-            ));
+            warnings.push(format!("{what}: metallic-roughness texture ignored (factors used)"));
         }
         if exponent < LAMBERTIAN_EXPONENT {
             let d = (diffuse + specular).min_scalar(1.0);
@@ -726,13 +685,7 @@ fn convert_material(
             ));
             Material::lambertian(name, d)
         } else {
-            Material {
-                name: name.to_string(),
-                diffuse,
-                specular,
-                exponent,
-                theta_bound: 85f32.to_radians(),
-            }
+            Material { name: name.to_string(), diffuse, specular, exponent, theta_bound: 85f32.to_radians() }
         }
     };
     let e = m.emissive_factor();
@@ -747,9 +700,7 @@ fn convert_material(
         )));
     }
     if m.emissive_texture().is_some() {
-        warnings.push(format!(
-            "{what}: emissive texture ignored (emissiveFactor used)"
-        ));
+        warnings.push(format!("{what}: emissive texture ignored (emissiveFactor used)"));
     }
     Ok((material, emission))
 }
@@ -761,11 +712,8 @@ fn conserve_energy(m: &mut Material, what: &str, albedo: f32, warnings: &mut Vec
     if peak <= 1.0 {
         return;
     }
-    let factor = (0..3)
-        .filter(|&c| s[c] > 0.0)
-        .map(|c| (1.0 - d[c]) / (s[c] * albedo))
-        .fold(1.0, f32::min)
-        .max(0.0);
+    let factor =
+        (0..3).filter(|&c| s[c] > 0.0).map(|c| (1.0 - d[c]) / (s[c] * albedo)).fold(1.0, f32::min).max(0.0);
     m.specular *= factor;
     warnings.push(format!(
         "{what}: glossy reflectance ρs scaled by {factor:.4} to conserve energy (α = {}, peak directional albedo {peak:.3} > 1)",
@@ -784,6 +732,9 @@ struct Importer<'a> {
     materials: Vec<Material>,
     material_ids: HashMap<Option<usize>, MaterialInfo>,
     albedo_cache: HashMap<(u32, u32), f32>,
+    textures: Textures,
+    /// Accessor elements still allowed (see [`MAX_ACCESSOR_ELEMENTS`]).
+    element_budget: usize,
     primitives: HashMap<(usize, usize), Option<LocalPrimitive>>,
     on_path: Vec<bool>,
     instances: usize,
@@ -795,11 +746,7 @@ struct Importer<'a> {
 }
 
 impl<'a> Importer<'a> {
-    fn new(
-        doc: &'a gltf::Document,
-        blob: Option<Vec<u8>>,
-        origin: Origin<'a>,
-    ) -> Result<Self, SceneError> {
+    fn new(doc: &'a gltf::Document, blob: Option<Vec<u8>>, origin: Origin<'a>) -> Result<Self, SceneError> {
         Ok(Importer {
             doc,
             buffers: load_buffers(doc, blob, origin)?,
@@ -807,6 +754,8 @@ impl<'a> Importer<'a> {
             materials: Vec::new(),
             material_ids: HashMap::new(),
             albedo_cache: HashMap::new(),
+            textures: Textures { means: HashMap::new(), pixel_budget: MAX_TEXTURE_PIXELS },
+            element_budget: MAX_ACCESSOR_ELEMENTS,
             primitives: HashMap::new(),
             on_path: vec![false; doc.nodes().len()],
             instances: 0,
@@ -819,11 +768,7 @@ impl<'a> Importer<'a> {
     }
 
     fn run(mut self) -> Result<Scene, SceneError> {
-        let scene = self
-            .doc
-            .default_scene()
-            .or_else(|| self.doc.scenes().next())
-            .ok_or(SceneError::Empty)?;
+        let scene = self.doc.default_scene().or_else(|| self.doc.scenes().next()).ok_or(SceneError::Empty)?;
         for node in scene.nodes() {
             self.visit(&node, Mat4::IDENTITY, 1)?;
         }
@@ -840,49 +785,31 @@ impl<'a> Importer<'a> {
         scene.camera = match self.camera {
             Some(camera) => camera,
             None => {
-                scene
-                    .warnings
-                    .push("no camera in the scene: default view of the bounding box used".into());
+                scene.warnings.push("no camera in the scene: default view of the bounding box used".into());
                 let (lo, hi) = scene.bounds();
                 let centre = 0.5 * (lo + hi);
                 let yfov = 45f32.to_radians();
                 let radius = (0.5 * (hi - lo).length()).max(f32::MIN_POSITIVE);
-                Camera::look_at(
-                    centre + Vec3::Z * (radius / (0.5 * yfov).sin()),
-                    centre,
-                    Vec3::Y,
-                    yfov,
-                )
+                Camera::look_at(centre + Vec3::Z * (radius / (0.5 * yfov).sin()), centre, Vec3::Y, yfov)
             }
         };
         if !scene.has_emitter() {
-            scene
-                .warnings
-                .push("no emitter: nothing in the scene emits light, so the image is black".into());
+            scene.warnings.push("no emitter: nothing in the scene emits light, so the image is black".into());
         }
         Ok(scene)
     }
 
-    fn visit(
-        &mut self,
-        node: &gltf::Node<'a>,
-        parent: Mat4,
-        depth: usize,
-    ) -> Result<(), SceneError> {
+    fn visit(&mut self, node: &gltf::Node<'a>, parent: Mat4, depth: usize) -> Result<(), SceneError> {
         let what = label("node", node.index(), node.name());
         if self.on_path[node.index()] {
             return Err(invalid(format!("node cycle: {what} is its own ancestor")));
         }
         if depth > MAX_NODE_DEPTH {
-            return Err(invalid(format!(
-                "node tree deeper than {MAX_NODE_DEPTH} levels at {what}"
-            )));
+            return Err(invalid(format!("node tree deeper than {MAX_NODE_DEPTH} levels at {what}")));
         }
         self.instances += 1;
         if self.instances > MAX_NODE_INSTANCES {
-            return Err(SceneError::TooLarge(format!(
-                "more than {MAX_NODE_INSTANCES} node instances"
-            )));
+            return Err(SceneError::TooLarge(format!("more than {MAX_NODE_INSTANCES} node instances")));
         }
         let local = Mat4::from_cols_array_2d(&node.transform().matrix());
         let world = parent * local;
@@ -907,16 +834,10 @@ impl<'a> Importer<'a> {
         Ok(())
     }
 
-    fn take_camera(
-        &mut self,
-        cam: &gltf::Camera,
-        world: Mat4,
-        node: &str,
-    ) -> Result<(), SceneError> {
+    fn take_camera(&mut self, cam: &gltf::Camera, world: Mat4, node: &str) -> Result<(), SceneError> {
         let what = label("camera", cam.index(), cam.name());
         let gltf::camera::Projection::Perspective(p) = cam.projection() else {
-            self.warnings
-                .push(format!("{what} on {node} is orthographic: ignored"));
+            self.warnings.push(format!("{what} on {node} is orthographic: ignored"));
             return Ok(());
         };
         let yfov = p.yfov();
@@ -927,9 +848,7 @@ impl<'a> Importer<'a> {
         let forward = world.transform_vector3(Vec3::NEG_Z).normalize_or_zero();
         let up = world.transform_vector3(Vec3::Y).normalize_or_zero();
         if forward == Vec3::ZERO || up == Vec3::ZERO || forward.cross(up).length() < 1e-6 {
-            return Err(invalid(format!(
-                "{what} on {node}: degenerate camera transform"
-            )));
+            return Err(invalid(format!("{what} on {node}: degenerate camera transform")));
         }
         self.camera = Some(Camera::look_at(position, position + forward, up, yfov));
         Ok(())
@@ -942,8 +861,12 @@ impl<'a> Importer<'a> {
                 Some(i) => label("material", i, m.name()),
                 None => "the default material".to_string(),
             };
-            let (mut material, emission) =
-                convert_material(m, &what, &self.buffers, self.origin, &mut self.warnings)?;
+            let (mut material, emission) = convert_material(
+                m,
+                &what,
+                (&self.buffers, self.origin, &mut self.textures),
+                &mut self.warnings,
+            )?;
             if material.is_glossy() {
                 let key = (material.exponent.to_bits(), material.theta_bound.to_bits());
                 let albedo = *self
@@ -954,18 +877,9 @@ impl<'a> Importer<'a> {
             }
             let id = MaterialId(self.materials.len() as u32);
             self.materials.push(material);
-            self.material_ids.insert(
-                index,
-                MaterialInfo {
-                    id,
-                    emission,
-                    double_sided: m.double_sided(),
-                },
-            );
+            self.material_ids.insert(index, MaterialInfo { id, emission, double_sided: m.double_sided() });
         }
-        self.material_ids
-            .get(&index)
-            .ok_or_else(|| invalid("material table".into()))
+        self.material_ids.get(&index).ok_or_else(|| invalid("material table".into()))
     }
 
     fn instance(
@@ -977,13 +891,10 @@ impl<'a> Importer<'a> {
         node: &str,
     ) -> Result<(), SceneError> {
         let key = (mesh.index(), prim.index());
-        let what = format!(
-            "{}, primitive {}",
-            label("mesh", mesh.index(), mesh.name()),
-            prim.index()
-        );
+        let what = format!("{}, primitive {}", label("mesh", mesh.index(), mesh.name()), prim.index());
         if !self.primitives.contains_key(&key) {
-            let local = read_primitive(prim, &self.buffers, &what, &mut self.warnings)?;
+            let local =
+                read_primitive(prim, &self.buffers, &what, &mut self.warnings, &mut self.element_budget)?;
             self.primitives.insert(key, local);
         }
         let Some(Some(local)) = self.primitives.get(&key) else {
@@ -1002,23 +913,21 @@ impl<'a> Importer<'a> {
         let Some(Some(local)) = self.primitives.get(&key) else {
             return Ok(());
         };
-        let world_pos: Vec<Vec3> = local
-            .positions
-            .iter()
-            .map(|p| world.transform_point3(*p))
-            .collect();
-        if world_pos.iter().any(|p| !p.is_finite()) {
-            return Err(invalid(format!(
-                "{what} under {node}: a vertex position overflows under the node transform"
-            )));
-        }
+        // Only the corners of triangles are transformed: the work is bounded by MAX_TRIANGLES
+        // whatever the vertex count.
         let mirrored = world.determinant() < 0.0;
-        let triangles = &local.triangles;
-        let tri = |t: &[u32; 3]| {
-            let [a, b, c] = t.map(|i| world_pos[i as usize]);
-            let corners = if mirrored { [a, c, b] } else { [a, b, c] };
-            Polygon::new(&corners, id, emission, node_name.to_string())
-        };
+        let mut corners = Vec::with_capacity(local.triangles.len());
+        for t in &local.triangles {
+            let [a, b, c] = t.map(|i| world.transform_point3(local.positions[i as usize]));
+            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+                return Err(invalid(format!(
+                    "{what} under {node}: a vertex position overflows under the node transform"
+                )));
+            }
+            corners.push(if mirrored { [a, c, b] } else { [a, b, c] });
+        }
+        let tri = |c: &[Vec3; 3]| Polygon::new(c, id, emission, node_name.to_string());
+        let triangles = &corners;
         let mut out = Vec::new();
         let mut i = 0;
         while i < triangles.len() {

@@ -4,30 +4,12 @@
 /// Every sample scene: its name (the file name without `.gltf`) and its bytes.
 const SAMPLES: &[(&str, &[u8])] = &[
     ("cornell", include_bytes!("../../scenes/cornell.gltf")),
-    (
-        "fig9-alpha25",
-        include_bytes!("../../scenes/fig9-alpha25.gltf"),
-    ),
-    (
-        "fig9-alpha100",
-        include_bytes!("../../scenes/fig9-alpha100.gltf"),
-    ),
-    (
-        "fig9-alpha500",
-        include_bytes!("../../scenes/fig9-alpha500.gltf"),
-    ),
-    (
-        "fig6-parallel",
-        include_bytes!("../../scenes/fig6-parallel.gltf"),
-    ),
-    (
-        "fig6-perpendicular",
-        include_bytes!("../../scenes/fig6-perpendicular.gltf"),
-    ),
-    (
-        "fig6-oriented",
-        include_bytes!("../../scenes/fig6-oriented.gltf"),
-    ),
+    ("fig9-alpha25", include_bytes!("../../scenes/fig9-alpha25.gltf")),
+    ("fig9-alpha100", include_bytes!("../../scenes/fig9-alpha100.gltf")),
+    ("fig9-alpha500", include_bytes!("../../scenes/fig9-alpha500.gltf")),
+    ("fig6-parallel", include_bytes!("../../scenes/fig6-parallel.gltf")),
+    ("fig6-perpendicular", include_bytes!("../../scenes/fig6-perpendicular.gltf")),
+    ("fig6-oriented", include_bytes!("../../scenes/fig6-oriented.gltf")),
     ("cube-slabs", include_bytes!("../../scenes/cube-slabs.gltf")),
 ];
 
@@ -39,8 +21,5 @@ pub fn names() -> Vec<&'static str> {
 /// The glTF bytes of sample scene `name` (self-contained: load them with
 /// [`load_slice`](super::load_slice)), or `None` when there is no such sample.
 pub fn get(name: &str) -> Option<&'static [u8]> {
-    SAMPLES
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, bytes)| *bytes)
+    SAMPLES.iter().find(|(n, _)| *n == name).map(|(_, bytes)| *bytes)
 }
