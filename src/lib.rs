@@ -14,3 +14,5 @@ pub mod scene;
 
 pub use rgb::Rgb;
 pub mod solver;
+pub mod pipeline;
+pub mod bench;

@@ -1,1 +1,255 @@
-fn main() {}
+//! The `trirad` command line: thin over the library.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use trirad::pipeline::{render_scene, RenderSettings};
+use trirad::scene::{load_path, load_slice, samples, Scene};
+use trirad::solver::{Phase, Progress, Quality};
+use trirad::Rgb;
+
+#[derive(Parser)]
+#[command(name = "trirad", version, about = "Glossy and diffuse global illumination by hierarchical three-point transport")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(clap::Args, Clone)]
+struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: String,
+    /// Render jobs run at once.
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Hierarchy cache size in MB.
+    #[arg(long, default_value_t = 512)]
+    cache_mb: u64,
+    /// Worker threads for the solver (default: RAYON_NUM_THREADS, else all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the HTTP API (the default).
+    Serve(ServeArgs),
+    /// Render one image.
+    Render(RenderArgs),
+    /// Measurements: `growth` prints triples against n for the Figure 6 pairs.
+    Bench {
+        /// Which measurement: growth.
+        what: String,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// List the sample scenes.
+    Samples,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// A .gltf/.glb path or the name of a sample scene.
+    scene: String,
+    /// Output image (.png or .exr); repeat for several.
+    #[arg(long = "out", required = true)]
+    out: Vec<PathBuf>,
+    #[arg(long, default_value_t = 256)]
+    width: u32,
+    #[arg(long, default_value_t = 256)]
+    height: u32,
+    /// draft, normal or high.
+    #[arg(long, default_value = "normal")]
+    quality: Quality,
+    #[arg(long)]
+    feps: Option<f32>,
+    #[arg(long)]
+    seps: Option<f32>,
+    /// Smallest splittable area, as a fraction of the squared scene diagonal.
+    #[arg(long)]
+    aeps: Option<f32>,
+    #[arg(long)]
+    max_iterations: Option<u32>,
+    /// Seed of the jittered sampling.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Emission override, NAME=R,G,B (material or node name); repeatable.
+    #[arg(long = "light")]
+    lights: Vec<String>,
+    /// Write the statistics as JSON.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    /// Write the element mesh over the image as PNG.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print progress on stderr.
+    #[arg(long)]
+    progress: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        None => serve(ServeArgs { addr: "127.0.0.1:8080".into(), workers: None, cache_mb: 512, threads: None }),
+        Some(Command::Serve(a)) => serve(a),
+        Some(Command::Render(a)) => render(a),
+        Some(Command::Bench { what, threads }) => set_threads(threads).and_then(|_| bench(&what)),
+        Some(Command::Samples) => {
+            for n in samples::names() {
+                println!("{n}");
+            }
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("trirad: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn set_threads(threads: Option<usize>) -> Result<(), String> {
+    if let Some(n) = threads {
+        if n == 0 || n > 1024 {
+            return Err(format!("--threads must be in 1..=1024, got {n}"));
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| format!("thread pool: {e}"))?;
+    }
+    Ok(())
+}
+
+/// A path, or the name of a sample scene.
+pub fn load_scene(name: &str) -> Result<Scene, String> {
+    let path = Path::new(name);
+    if path.exists() {
+        return load_path(path).map_err(|e| format!("{name}: {e}"));
+    }
+    match samples::get(name) {
+        Some(bytes) => load_slice(bytes).map_err(|e| format!("sample {name}: {e}")),
+        None => Err(format!(
+            "{name}: no such file, and no sample scene of that name (samples: {})",
+            samples::names().join(", ")
+        )),
+    }
+}
+
+fn parse_light(s: &str) -> Result<(String, Rgb), String> {
+    let (name, value) = s.split_once('=').ok_or_else(|| format!("--light {s:?}: expected NAME=R,G,B"))?;
+    let parts: Vec<f32> = value
+        .split(',')
+        .map(|v| v.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("--light {s:?}: R,G,B must be numbers"))?;
+    match parts[..] {
+        [r, g, b] => Ok((name.to_string(), Rgb::new(r, g, b))),
+        _ => Err(format!("--light {s:?}: expected three numbers R,G,B")),
+    }
+}
+
+struct StderrProgress {
+    on: bool,
+}
+
+impl Progress for StderrProgress {
+    fn report(&self, phase: Phase, fraction: f32) {
+        if self.on {
+            eprint!("\r{phase:?} {:5.1}%   ", fraction * 100.0);
+        }
+    }
+}
+
+fn render(a: RenderArgs) -> Result<(), String> {
+    set_threads(a.threads)?;
+    for out in &a.out {
+        let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        if !matches!(ext.as_deref(), Some("png") | Some("exr")) {
+            return Err(format!("--out {}: the name must end in .png or .exr", out.display()));
+        }
+    }
+    let t0 = Instant::now();
+    let scene = load_scene(&a.scene)?;
+    let load_s = t0.elapsed().as_secs_f64();
+    let mut params = a.quality.params();
+    if let Some(v) = a.feps {
+        params.feps = v;
+    }
+    if let Some(v) = a.seps {
+        params.seps = v;
+    }
+    if let Some(v) = a.aeps {
+        params.aeps = v;
+    }
+    if let Some(v) = a.max_iterations {
+        params.max_iterations = v;
+    }
+    if let Some(v) = a.seed {
+        params.seed = v;
+    }
+    let lights: BTreeMap<String, Rgb> = a.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?;
+    let settings = RenderSettings {
+        width: a.width,
+        height: a.height,
+        params,
+        lights,
+        camera: None,
+        mesh: a.mesh.is_some(),
+    };
+    let progress = StderrProgress { on: a.progress };
+    let mut out = render_scene(&scene, &settings, &progress).map_err(|e| e.to_string())?;
+    if a.progress {
+        eprintln!();
+    }
+    out.stats.timings_s.load = load_s;
+    out.stats.timings_s.total += load_s;
+    for path in &a.out {
+        out.image.save(path).map_err(|e| e.to_string())?;
+    }
+    if let (Some(path), Some(mesh)) = (&a.mesh, &out.mesh) {
+        mesh.save(path).map_err(|e| e.to_string())?;
+    }
+    if let Some(path) = &a.stats {
+        let json = serde_json::to_string_pretty(&out.stats).map_err(|e| e.to_string())?;
+        std::fs::write(path, json + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn bench(what: &str) -> Result<(), String> {
+    match what {
+        "growth" => {
+            println!("scene,aeps,n,elements,triples");
+            for name in ["fig6-parallel", "fig6-perpendicular", "fig6-oriented"] {
+                let scene = load_scene(name)?;
+                let eps = if name.ends_with("oriented") { 0.005 } else { 0.1 };
+                let pts = trirad::bench::growth(&scene, eps, 1e-2, 6).map_err(|e| e.to_string())?;
+                for p in &pts {
+                    println!("{name},{},{},{},{}", p.aeps, p.n, p.elements, p.triples);
+                }
+                eprintln!("{name}: log-log slope over the finest three points {:.3}", trirad::bench::log_log_slope(&pts, 3));
+            }
+            Ok(())
+        }
+        other => Err(format!("unknown benchmark {other:?}: expected growth")),
+    }
+}
+
+fn serve(_a: ServeArgs) -> Result<(), String> {
+    Err("the HTTP service is not built yet".into())
+}

@@ -34,7 +34,7 @@ pub struct View {
     camera: Camera,
     links: Vec<EyeLink>,
     by_patch: HashMap<PatchKey, (u32, u32)>,
-    /// Deepest level of eye-tree patches per input (for the mesh picture).
+    /// Every patch of the eye refinement and its ancestors (for the per-pixel walk).
     eye_patches: HashMap<PatchKey, ()>,
     /// Number of triples toward the eye.
     pub triples: usize,
@@ -76,6 +76,14 @@ impl View {
             }
         }
         Ok(View { camera: camera.clone(), triples: links.len(), links, by_patch, eye_patches })
+    }
+
+    /// Bytes held by the view.
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.links.capacity() * size_of::<EyeLink>()
+            + self.by_patch.capacity() * (size_of::<PatchKey>() + 8 + 8)
+            + self.eye_patches.capacity() * (size_of::<PatchKey>() + 8)
     }
 }
 
@@ -128,7 +136,7 @@ pub fn render_image(
                         let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
                         let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
                         let dir = cam.ray_direction(sx, sy, aspect);
-                        sum += shade(scene, tracer, h, view, cam.position, dir, &mut rng);
+                        sum += shade(scene, tracer, h, view, cam.position, dir);
                     }
                     sum / (side * side) as f32
                 })
@@ -157,52 +165,34 @@ fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Opt
 }
 
 /// Radiance along one eye ray.
-fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, dir: Vec3, rng: &mut Rng) -> Rgb {
+fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, dir: Vec3) -> Rgb {
     let Some(sp) = surface_point(scene, tracer, eye, dir) else {
         return Rgb::BLACK;
     };
     let eps = tracer.epsilon();
     let x = sp.point + sp.normal * eps;
     let mut out = h.emission[sp.input as usize];
-    let visible = |link_vis: f32, src: &PatchGeom, rng: &mut Rng| -> f32 {
-        if link_vis >= 1.0 {
-            return 1.0;
-        }
-        let q = src.point(Vec2::new(rng.next_f32(), rng.next_f32())) + src.normal * eps;
-        if tracer.visible(x, q) {
-            1.0
-        } else {
-            0.0
-        }
-    };
-    // Lambertian part: the form-factor links into the element and its ancestors.
+    // Lambertian part: the element's gathered radiance, corrected at this point for the links
+    // whose form factor or visibility varies across the element.
     let rho_d = h.rho_d[sp.input as usize];
     if rho_d.max_channel() > 0.0 {
         let mut p = h.roots[sp.input as usize];
         let mut uv = sp.uv;
         let tri = scene.polygons[sp.input as usize].is_triangle();
-        let mut gathered = Rgb::BLACK;
-        loop {
-            let (s, e) = (h.dlink_start[p as usize] as usize, h.dlink_start[p as usize + 1] as usize);
-            for l in &h.dlinks[s..e] {
-                let src = &h.patches[l.src as usize].geom;
-                let f = point_form_factor(x, sp.normal, src);
-                if f > 0.0 {
-                    let v = visible(l.vis, src, rng);
-                    if v > 0.0 {
-                        gathered += h.source_radiance(l.src, l.src_node) * (f * v);
-                    }
-                }
-            }
-            let patch = &h.patches[p as usize];
-            if patch.is_leaf() {
-                break;
-            }
+        while !h.patches[p as usize].is_leaf() {
             let (c, local) = locate_child(tri, uv);
-            p = patch.children[c as usize];
+            p = h.patches[p as usize].children[c as usize];
             uv = local;
         }
-        out += gathered * rho_d;
+        let mut correction = Rgb::BLACK;
+        let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
+        for l in &h.detail_links[s..e] {
+            let src = &h.patches[l.src as usize].geom;
+            // Visibility as estimated from the element (see `Hierarchy::expand_to_leaves`).
+            let f = point_form_factor(x, sp.normal, src) * l.vis;
+            correction += h.source_radiance(l.src, l.src_node) * (f - l.ff);
+        }
+        out += h.patches[p as usize].b - out + correction * rho_d;
     }
     // Glossy part: the eye triples into the reflector's patches along the path to the point.
     let mat = scene.material_of(&scene.polygons[sp.input as usize]);
@@ -224,8 +214,7 @@ fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, 
                     if fg <= 0.0 {
                         continue;
                     }
-                    let v = visible(l.vis, &l.src, rng);
-                    gathered += l.radiance * (PI * f * fg * v);
+                    gathered += l.radiance * (PI * f * fg * l.vis);
                 }
             }
             if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {

@@ -6,12 +6,17 @@ use std::collections::HashMap;
 
 use super::estimate::{canonical_split, Side};
 use super::refine::{DiffuseLink, TripleLink};
-use crate::geometry::{PatchGeom, PatchKey};
+use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use super::SolverParams;
 use crate::rgb::Rgb;
 use crate::scene::Scene;
 
 /// "No index" in the arenas.
 pub const NONE: u32 = u32::MAX;
+
+/// Relative spread of a form factor across an element above which the image re-evaluates the
+/// link at every pixel rather than take the element's value.
+pub const DETAIL_SPREAD: f32 = 0.1;
 
 /// A node of a patch quadtree.
 #[derive(Clone, Debug)]
@@ -115,6 +120,12 @@ pub struct Hierarchy {
     pub leaf_links: Vec<DLink>,
     /// `leaf_links[leaf_start[p]..leaf_start[p + 1]]` are the expanded links into patch `p`.
     pub leaf_start: Vec<u32>,
+    /// The expanded links whose form factor or visibility varies across their element (partly
+    /// occluded, or near enough that `F` changes by more than [`DETAIL_SPREAD`] across it):
+    /// the image re-evaluates these at each pixel; the rest it takes from the element.
+    pub detail_links: Vec<DLink>,
+    /// `detail_links[detail_start[p]..detail_start[p + 1]]` belong to element `p`.
+    pub detail_start: Vec<u32>,
     /// Triple links sorted by receiving interaction.
     pub tlinks: Vec<TLink>,
     /// `tlinks[tlink_start[n]..tlink_start[n + 1]]` are the links into interaction `n`.
@@ -129,7 +140,14 @@ pub struct Hierarchy {
 
 impl Hierarchy {
     /// Assemble the arenas from the refinement's links.
-    pub fn assemble(scene: &Scene, aeps_abs: f32, diffuse: &[DiffuseLink], triples: &[TripleLink]) -> Hierarchy {
+    pub fn assemble(
+        scene: &Scene,
+        tracer: &Tracer,
+        params: &SolverParams,
+        aeps_abs: f32,
+        diffuse: &[DiffuseLink],
+        triples: &[TripleLink],
+    ) -> Hierarchy {
         let mut h = Hierarchy {
             patches: Vec::new(),
             roots: Vec::new(),
@@ -139,6 +157,8 @@ impl Hierarchy {
             dlink_start: Vec::new(),
             leaf_links: Vec::new(),
             leaf_start: Vec::new(),
+            detail_links: Vec::new(),
+            detail_start: Vec::new(),
             tlinks: Vec::new(),
             tlink_start: Vec::new(),
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
@@ -186,7 +206,7 @@ impl Hierarchy {
         h.tlink_start = row_starts(tl.iter().map(|l| l.dst), h.nodes.len());
         h.dlinks = dl;
         h.tlinks = tl;
-        h.expand_to_leaves();
+        h.expand_to_leaves(tracer, params);
         h
     }
 
@@ -198,25 +218,36 @@ impl Hierarchy {
     /// Evaluated per element, the sources of the links along an element's ancestor chain
     /// partition what it sees, so the sum is right however coarse the links: refinement still
     /// chooses the sources, the elements receive.
-    fn expand_to_leaves(&mut self) {
+    ///
+    /// A partly visible link gets its visible fraction re-estimated from each element, so
+    /// shadows are resolved to the elements without noise in the image.
+    fn expand_to_leaves(&mut self, tracer: &Tracer, params: &SolverParams) {
         use rayon::prelude::*;
         let leaves: Vec<u32> = (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
-        let per_leaf: Vec<Vec<DLink>> = leaves
+        let per_leaf: Vec<(Vec<DLink>, Vec<DLink>)> = leaves
             .par_iter()
             .map(|&e| {
                 let eg = &self.patches[e as usize].geom;
                 let mut out = Vec::new();
+                let mut detail = Vec::new();
                 let mut q = e;
                 loop {
                     let (s, t) = (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
                     for l in &self.dlinks[s..t] {
-                        let ff = if q == e {
-                            l.ff
+                        let src = &self.patches[l.src as usize].geom;
+                        let (f, spread) = super::estimate::patch_form_factor(eg, src);
+                        let vis = if l.vis < 1.0 && q != e {
+                            super::estimate::visibility(tracer, eg, src, params.visibility_rays, params.seed)
                         } else {
-                            super::estimate::patch_form_factor(eg, &self.patches[l.src as usize].geom).0 * l.vis
+                            l.vis
                         };
+                        let ff = f * vis;
                         if ff > 0.0 {
-                            out.push(DLink { dst: e, ff, ..*l });
+                            let link = DLink { dst: e, ff, vis, ..*l };
+                            out.push(link);
+                            if l.vis < 1.0 || spread > DETAIL_SPREAD * f {
+                                detail.push(link);
+                            }
                         }
                     }
                     q = self.patches[q as usize].parent;
@@ -224,14 +255,15 @@ impl Hierarchy {
                         break;
                     }
                 }
-                out
+                (out, detail)
             })
             .collect();
-        let links: Vec<DLink> = per_leaf.into_iter().flatten().collect();
-        let mut sorted = links;
-        sorted.sort_by_key(|l| l.dst);
-        self.leaf_start = row_starts(sorted.iter().map(|l| l.dst), self.patches.len());
-        self.leaf_links = sorted;
+        let (links, detail): (Vec<Vec<DLink>>, Vec<Vec<DLink>>) = per_leaf.into_iter().unzip();
+        // Leaves were visited in index order, so the rows come out sorted by element.
+        self.leaf_links = links.into_iter().flatten().collect();
+        self.detail_links = detail.into_iter().flatten().collect();
+        self.leaf_start = row_starts(self.leaf_links.iter().map(|l| l.dst), self.patches.len());
+        self.detail_start = row_starts(self.detail_links.iter().map(|l| l.dst), self.patches.len());
     }
 
     /// Index of patch `key`, creating it, its ancestors and their siblings as needed.
@@ -412,8 +444,8 @@ impl Hierarchy {
         use std::mem::size_of;
         self.patches.capacity() * size_of::<Patch>()
             + self.nodes.capacity() * size_of::<Node>()
-            + (self.dlinks.capacity() + self.leaf_links.capacity()) * size_of::<DLink>()
-            + self.leaf_start.capacity() * 4
+            + (self.dlinks.capacity() + self.leaf_links.capacity() + self.detail_links.capacity()) * size_of::<DLink>()
+            + (self.leaf_start.capacity() + self.detail_start.capacity()) * 4
             + self.tlinks.capacity() * size_of::<TLink>()
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)

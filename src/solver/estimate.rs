@@ -93,13 +93,12 @@ impl Far<'_> {
 }
 
 /// `ΔF` from the disk estimate: proportional to `Fd²` (section 4.2) when the pair sees each
-/// other fully; a partly occluded pair is uncertain by half its form factor.
+/// other fully; a partly occluded pair is uncertain by as much of its form factor as the
+/// visible fraction leaves in doubt (`min(v, 1 - v)`), so a pair nearly all seen or nearly
+/// all hidden is not split for the sake of a sliver of shadow.
 pub fn form_factor_error(fd: f32, visibility: f32) -> f32 {
-    if visibility > 0.0 && visibility < 1.0 {
-        fd.max(fd * fd) * 0.5
-    } else {
-        fd * fd
-    }
+    let v = visibility.clamp(0.0, 1.0);
+    (fd * fd).max(fd * v.min(1.0 - v))
 }
 
 /// Estimates for triple `(i, j, k)` with reflector `j` of glossy reflectance `rho_s` (max

@@ -13,7 +13,7 @@ mod assemble;
 mod estimate;
 mod gather;
 mod params;
-mod refine;
+pub mod refine;
 
 pub use assemble::{Hierarchy, Node, Patch, Target};
 pub use estimate::{canonical_split, Side, Weights};
@@ -95,7 +95,7 @@ pub fn refine(scene: &Scene, tracer: &Tracer, params: &SolverParams, progress: &
     params.validate()?;
     let ctx = RefineContext::new(scene, tracer, params);
     let (diffuse, triples) = ctx.refine_all(progress)?;
-    let h = Hierarchy::assemble(scene, ctx.aeps_abs, &diffuse, &triples);
+    let h = Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples);
     let elements = h.element_count();
     if elements > params.max_elements {
         return Err(SolveError::Limit { what: "elements", limit: params.max_elements });

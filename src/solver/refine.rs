@@ -18,6 +18,7 @@ use super::estimate::{
 };
 use super::{Phase, Progress, SolveError, SolverParams};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
+use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
 use crate::scene::Scene;
@@ -366,7 +367,13 @@ impl<'a> RefineContext<'a> {
         let Some(est) = triple_estimate(i, j, far, info.rho_s.max_channel(), info.alpha, info.theta_bound, vis_ij) else {
             return;
         };
-        let (eg, es) = (est.geometric * w, est.reflection * w);
+        // An error in L_jk reaches a receiving patch k only through its form factor to j
+        // (ΔB_k = ρ_k F_kj ΔL_jk); the eye sees L_jk directly.
+        let reach = match k {
+            FarGeom::Patch(pk) => form_factor_disk(pk.center, pk.normal, j.center, j.normal, j.area).max(1e-6),
+            FarGeom::Eye(_) => 1.0,
+        };
+        let (eg, es) = (est.geometric * w * reach, est.reflection * w * reach);
         if eg < self.params.feps && es < self.params.seps {
             self.link_triple(i, j, k, vis_ij, info.alpha, out);
             return;

@@ -1,0 +1,75 @@
+//! Measurements behind `trirad bench`: growth of triples with the number of elements (the
+//! paper's Figures 7 and 8).
+
+use serde::Serialize;
+
+use crate::pipeline::{render_scene, RenderError, RenderSettings};
+use crate::scene::Scene;
+use crate::solver::{Quality, Silent, SolverParams};
+
+/// One point of a growth curve.
+#[derive(Clone, Debug, Serialize)]
+pub struct GrowthPoint {
+    /// Aeps of the run (fraction of the squared scene size).
+    pub aeps: f32,
+    /// `n`: elements at the finest subdivision Aeps allows, summed over the inputs.
+    pub n: f64,
+    /// Elements the refinement made.
+    pub elements: usize,
+    /// Linked triples (glossy, including those toward the eye) plus form-factor links.
+    pub triples: usize,
+}
+
+/// The finest element count Aeps allows over the whole scene.
+pub fn finest_elements(scene: &Scene, aeps_abs: f32) -> f64 {
+    scene
+        .polygons
+        .iter()
+        .map(|p| {
+            let mut n = 1.0f64;
+            let mut a = p.area;
+            while a > aeps_abs && n < 1e18 {
+                a /= 4.0;
+                n *= 4.0;
+            }
+            n
+        })
+        .sum()
+}
+
+/// Triples against `n` for `scene`: error bounds fixed at `eps` (Feps = Seps, the paper's 0.1),
+/// Aeps divided by 4 at each of `steps` points from `aeps0`.
+pub fn growth(scene: &Scene, eps: f32, aeps0: f32, steps: usize) -> Result<Vec<GrowthPoint>, RenderError> {
+    let scale = scene.scale();
+    let mut out = Vec::new();
+    let mut aeps = aeps0;
+    for _ in 0..steps {
+        let params = SolverParams { feps: eps, seps: eps, aeps, spp_side: 1, ..Quality::Normal.params() };
+        let settings = RenderSettings { width: 16, height: 16, params, ..RenderSettings::default() };
+        let r = render_scene(scene, &settings, &Silent)?;
+        out.push(GrowthPoint {
+            aeps,
+            n: finest_elements(scene, aeps * scale * scale),
+            elements: r.stats.elements,
+            triples: r.stats.triples,
+        });
+        aeps /= 4.0;
+    }
+    Ok(out)
+}
+
+/// Least-squares slope of `log(triples)` against `log(n)` over the last `last` points.
+pub fn log_log_slope(points: &[GrowthPoint], last: usize) -> f64 {
+    let pts: Vec<(f64, f64)> =
+        points.iter().rev().take(last).map(|p| (p.n.ln(), (p.triples.max(1) as f64).ln())).collect();
+    let m = pts.len() as f64;
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (sx / m, sy / m);
+    let num: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let den: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}

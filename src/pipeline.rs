@@ -1,0 +1,268 @@
+//! One render from a scene to an image and its statistics: the sequence the CLI and the
+//! service share (refine, gather, view, image), with the statistics contract of DESIGN.md.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::geometry::Tracer;
+use crate::render::{render_image, render_mesh, Image, View};
+use crate::rgb::Rgb;
+use crate::scene::{Camera, Scene};
+use crate::solver::{solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
+
+/// What to render.
+#[derive(Clone, Debug)]
+pub struct RenderSettings {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Solver knobs.
+    pub params: SolverParams,
+    /// Emitted radiance overrides by material or node name.
+    pub lights: BTreeMap<String, Rgb>,
+    /// A camera replacing the scene's.
+    pub camera: Option<Camera>,
+    /// Also draw the element mesh over the image.
+    pub mesh: bool,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            width: 256,
+            height: 256,
+            params: SolverParams::default(),
+            lights: BTreeMap::new(),
+            camera: None,
+            mesh: false,
+        }
+    }
+}
+
+/// Links counted by the kind of reflector they run through.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct LinksByKind {
+    /// Triples through glossy reflectors (toward patches and toward the eye).
+    pub glossy: usize,
+    /// Form-factor links into Lambertian reflectors.
+    pub lambertian: usize,
+}
+
+/// Seconds per phase.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct Timings {
+    /// Importing the scene (filled in by the caller that loaded it).
+    pub load: f64,
+    /// Refinement.
+    pub refine: f64,
+    /// Gathering iterations.
+    pub gather: f64,
+    /// The view: eye triples and the image.
+    pub image: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+/// The statistics contract of DESIGN.md (the `--stats` file and the service's render status).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct Stats {
+    /// Input patches (k).
+    pub input_patches: usize,
+    /// Patches created (every node of the quadtrees).
+    pub patches: usize,
+    /// Elements: leaf patches.
+    pub elements: usize,
+    /// Linked interaction pairs: form-factor links plus glossy triples (eye included).
+    pub triples: usize,
+    /// Element triples the naive method would compute at the finest subdivision Aeps allows,
+    /// the eye counted as one element.
+    pub potential_triples: f64,
+    /// Links by reflector kind.
+    pub links_by_kind: LinksByKind,
+    /// Triples toward the eye (part of `links_by_kind.glossy`).
+    pub eye_triples: usize,
+    /// Gather iterations.
+    pub iterations: u32,
+    /// Relative change of the last iteration.
+    pub residual: f32,
+    /// Degenerate triangles dropped at import.
+    pub degenerate_dropped: usize,
+    /// Seconds per phase.
+    pub timings_s: Timings,
+    /// `hit` when a cached hierarchy was reused, `miss` otherwise.
+    pub cache: String,
+    /// Memory of the hierarchy and the view, in MB.
+    pub peak_mb: f64,
+    /// Sentences for the user.
+    pub warnings: Vec<String>,
+}
+
+/// A finished render.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    /// The image (linear radiance).
+    pub image: Image,
+    /// The element mesh over the image, when asked for.
+    pub mesh: Option<Image>,
+    /// Statistics.
+    pub stats: Stats,
+}
+
+/// Why a render failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// From the solver.
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+    /// Bad settings.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Check image settings.
+pub fn validate(settings: &RenderSettings) -> Result<(), RenderError> {
+    let ok = |v: u32| (1..=8192).contains(&v);
+    if !ok(settings.width) || !ok(settings.height) {
+        return Err(RenderError::Invalid(format!(
+            "image size {}x{} out of range: width and height must be in 1..=8192",
+            settings.width, settings.height
+        )));
+    }
+    if (settings.width as u64) * (settings.height as u64) > 16_777_216 {
+        return Err(RenderError::Invalid("image larger than 16 megapixels".into()));
+    }
+    for (name, c) in &settings.lights {
+        if !c.is_finite() || c.r < 0.0 || c.g < 0.0 || c.b < 0.0 {
+            return Err(RenderError::Invalid(format!("light {name:?}: emission must be finite and non-negative")));
+        }
+    }
+    settings.params.validate()?;
+    Ok(())
+}
+
+/// A solved, view-independent hierarchy with what made it: the unit a cache keeps.
+pub struct Solved {
+    /// The hierarchy with converged radiance.
+    pub hierarchy: Hierarchy,
+    /// The solve's report.
+    pub report: SolveReport,
+}
+
+/// Refine and gather (`scene` already has its light overrides applied).
+pub fn solve_scene(scene: &Scene, tracer: &Tracer, params: &SolverParams, progress: &dyn Progress) -> Result<Solved, RenderError> {
+    let (hierarchy, report) = solve(scene, tracer, params, progress)?;
+    Ok(Solved { hierarchy, report })
+}
+
+/// Compute the view of a solved hierarchy and fill in the statistics.
+pub fn view_scene(
+    scene: &Scene,
+    tracer: &Tracer,
+    solved: &Solved,
+    settings: &RenderSettings,
+    progress: &dyn Progress,
+) -> Result<RenderOutput, RenderError> {
+    let t0 = Instant::now();
+    progress.report(Phase::Image, 0.0);
+    let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let h = &solved.hierarchy;
+    let view = View::build(scene, tracer, h, &camera, &settings.params, progress)?;
+    let image = render_image(scene, tracer, h, &view, settings.width, settings.height, &settings.params, progress)?;
+    let mesh = settings.mesh.then(|| render_mesh(scene, tracer, h, &view, &image));
+    let image_s = t0.elapsed().as_secs_f64();
+    progress.report(Phase::Image, 1.0);
+    let mut warnings = scene.warnings.clone();
+    if !scene.has_emitter() {
+        warnings.push("no emitter: the image is black".to_string());
+    }
+    let stats = Stats {
+        input_patches: scene.polygons.len(),
+        patches: h.patches.len(),
+        elements: h.element_count(),
+        triples: h.dlinks.len() + h.tlinks.len() + view.triples,
+        potential_triples: potential_triples(scene, h.aeps_abs),
+        links_by_kind: LinksByKind { glossy: h.tlinks.len() + view.triples, lambertian: h.dlinks.len() },
+        eye_triples: view.triples,
+        iterations: solved.report.iterations,
+        residual: solved.report.residual,
+        degenerate_dropped: scene.degenerate_dropped,
+        timings_s: Timings {
+            load: 0.0,
+            refine: solved.report.refine_s,
+            gather: solved.report.gather_s,
+            image: image_s,
+            total: solved.report.refine_s + solved.report.gather_s + image_s,
+        },
+        cache: "miss".to_string(),
+        peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
+        warnings,
+    };
+    Ok(RenderOutput { image, mesh, stats })
+}
+
+/// The whole render: apply light overrides, solve, view.
+pub fn render_scene(scene: &Scene, settings: &RenderSettings, progress: &dyn Progress) -> Result<RenderOutput, RenderError> {
+    validate(settings)?;
+    let t0 = Instant::now();
+    let mut scene = scene.clone();
+    let unmatched = scene.override_lights(&settings.lights);
+    let tracer = Tracer::new(&scene);
+    let solved = solve_scene(&scene, &tracer, &settings.params, progress)?;
+    let mut out = view_scene(&scene, &tracer, &solved, settings, progress)?;
+    for name in unmatched {
+        out.stats.warnings.push(format!("light override {name:?} matches no emitting material or node"));
+    }
+    out.stats.timings_s.total = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Element triples of the naive method at the finest subdivision Aeps allows (the paper's
+/// Table 1 count): for every reflecting input `j`, the elements of the inputs facing it as
+/// sources, times its own, times the receivers facing it plus the eye. Facing tests are
+/// skipped (all pairs counted) above 4096 inputs.
+pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
+    let finest: Vec<f64> = scene
+        .polygons
+        .iter()
+        .map(|p| {
+            let mut n = 1.0f64;
+            let mut a = p.area;
+            while a > aeps_abs && n < 1e18 {
+                a /= 4.0;
+                n *= 4.0;
+            }
+            n
+        })
+        .collect();
+    let k = scene.polygons.len();
+    let total: f64 = finest.iter().sum();
+    let faces = |a: usize, b: usize| {
+        let (pa, pb) = (&scene.polygons[a], &scene.polygons[b]);
+        let front = |p: &crate::scene::Polygon, q: &crate::scene::Polygon| {
+            p.corners().iter().any(|c| q.normal.dot(*c - q.vertices[0]) > 1e-6 * scene.scale())
+        };
+        front(pa, pb) && front(pb, pa)
+    };
+    let mut sum = 0.0;
+    for j in 0..k {
+        if !scene.material_of(&scene.polygons[j]).reflects() {
+            continue;
+        }
+        let (src, dst) = if k > 4096 {
+            (total - finest[j], total - finest[j])
+        } else {
+            let mut s = 0.0;
+            for i in 0..k {
+                if i != j && faces(i, j) {
+                    s += finest[i];
+                }
+            }
+            (s, s)
+        };
+        sum += src * finest[j] * (dst + 1.0);
+    }
+    sum
+}
