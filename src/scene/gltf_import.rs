@@ -30,6 +30,7 @@ use std::path::Path;
 use glam::{Mat4, Vec3};
 use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
 use gltf::mesh::Mode;
+use rayon::prelude::*;
 
 use super::{Camera, Material, MaterialId, Polygon, Scene, SceneError};
 use crate::brdf::max_glossy_albedo;
@@ -50,6 +51,9 @@ const MAX_FILE_BYTES: u64 = 1 << 31;
 const MAX_TEXTURE_SIDE: u32 = 4096;
 /// Most texture pixels decoded in one import; textures past it are ignored with a warning.
 const MAX_TEXTURE_PIXELS: u64 = 64 * 1024 * 1024;
+/// Most distinct glossy lobes (exponent, horizon bound) in one scene: each costs a directional
+/// albedo quadrature (about 25 ms on one core) for the energy check.
+pub const MAX_GLOSSY_LOBES: usize = 512;
 /// Largest exponent accepted (DESIGN: "Exponent from 1 to 10^6").
 const MAX_EXPONENT: f32 = 1e6;
 /// Derived lobes broader than this exponent are modelled as Lambertian.
@@ -731,7 +735,8 @@ struct Importer<'a> {
     origin: Origin<'a>,
     materials: Vec<Material>,
     material_ids: HashMap<Option<usize>, MaterialInfo>,
-    albedo_cache: HashMap<(u32, u32), f32>,
+    /// Message label of each material, by [`MaterialId`].
+    material_labels: Vec<String>,
     textures: Textures,
     /// Accessor elements still allowed (see [`MAX_ACCESSOR_ELEMENTS`]).
     element_budget: usize,
@@ -753,7 +758,7 @@ impl<'a> Importer<'a> {
             origin,
             materials: Vec::new(),
             material_ids: HashMap::new(),
-            albedo_cache: HashMap::new(),
+            material_labels: Vec::new(),
             textures: Textures { means: HashMap::new(), pixel_budget: MAX_TEXTURE_PIXELS },
             element_budget: MAX_ACCESSOR_ELEMENTS,
             primitives: HashMap::new(),
@@ -775,6 +780,7 @@ impl<'a> Importer<'a> {
         if self.polygons.is_empty() {
             return Err(SceneError::Empty);
         }
+        self.conserve_energy()?;
         let mut scene = Scene {
             polygons: self.polygons,
             materials: self.materials,
@@ -797,6 +803,30 @@ impl<'a> Importer<'a> {
             scene.warnings.push("no emitter: nothing in the scene emits light, so the image is black".into());
         }
         Ok(scene)
+    }
+
+    /// The energy check of every glossy material, the distinct lobes' albedos in parallel.
+    fn conserve_energy(&mut self) -> Result<(), SceneError> {
+        let key = |m: &Material| (m.exponent.to_bits(), m.theta_bound.to_bits());
+        let mut lobes: Vec<(u32, u32)> = self.materials.iter().filter(|m| m.is_glossy()).map(key).collect();
+        lobes.sort_unstable();
+        lobes.dedup();
+        if lobes.len() > MAX_GLOSSY_LOBES {
+            return Err(SceneError::TooLarge(format!(
+                "{} distinct glossy lobes (exponent, horizon bound); at most {MAX_GLOSSY_LOBES}",
+                lobes.len()
+            )));
+        }
+        let albedos: HashMap<(u32, u32), f32> = lobes
+            .par_iter()
+            .map(|&(a, b)| ((a, b), max_glossy_albedo(f32::from_bits(a), f32::from_bits(b))))
+            .collect();
+        for (m, what) in self.materials.iter_mut().zip(&self.material_labels) {
+            if let Some(&albedo) = albedos.get(&key(m)).filter(|_| m.is_glossy()) {
+                conserve_energy(m, what, albedo, &mut self.warnings);
+            }
+        }
+        Ok(())
     }
 
     fn visit(&mut self, node: &gltf::Node<'a>, parent: Mat4, depth: usize) -> Result<(), SceneError> {
@@ -861,22 +891,15 @@ impl<'a> Importer<'a> {
                 Some(i) => label("material", i, m.name()),
                 None => "the default material".to_string(),
             };
-            let (mut material, emission) = convert_material(
+            let (material, emission) = convert_material(
                 m,
                 &what,
                 (&self.buffers, self.origin, &mut self.textures),
                 &mut self.warnings,
             )?;
-            if material.is_glossy() {
-                let key = (material.exponent.to_bits(), material.theta_bound.to_bits());
-                let albedo = *self
-                    .albedo_cache
-                    .entry(key)
-                    .or_insert_with(|| max_glossy_albedo(material.exponent, material.theta_bound));
-                conserve_energy(&mut material, &what, albedo, &mut self.warnings);
-            }
             let id = MaterialId(self.materials.len() as u32);
             self.materials.push(material);
+            self.material_labels.push(what);
             self.material_ids.insert(index, MaterialInfo { id, emission, double_sided: m.double_sided() });
         }
         self.material_ids.get(&index).ok_or_else(|| invalid("material table".into()))
