@@ -48,8 +48,45 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Path-trace a converged Monte Carlo reference (same camera and pixel filter as render).
+    Reference(ReferenceArgs),
+    /// Compare two EXR images: relative RMSE (clamped to 1) and mean-luminance ratio.
+    Compare {
+        /// The image to judge (.exr).
+        image: PathBuf,
+        /// The reference (.exr).
+        reference: PathBuf,
+        /// Write the signed difference as a picture (red: image brighter, blue: darker;
+        /// full colour at half the reference's mean).
+        #[arg(long)]
+        diff: Option<PathBuf>,
+    },
     /// List the sample scenes.
     Samples,
+}
+
+#[derive(clap::Args)]
+struct ReferenceArgs {
+    /// A .gltf/.glb path or the name of a sample scene.
+    scene: String,
+    /// Output image (.exr or .png); repeatable.
+    #[arg(long = "out", required = true)]
+    out: Vec<PathBuf>,
+    /// Samples per pixel.
+    #[arg(long, default_value_t = 256)]
+    spp: u32,
+    #[arg(long, default_value_t = 256)]
+    width: u32,
+    #[arg(long, default_value_t = 256)]
+    height: u32,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Longest path in bounces (1: direct light only).
+    #[arg(long, default_value_t = 64)]
+    max_depth: u32,
+    /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -109,6 +146,8 @@ fn main() -> ExitCode {
         Some(Command::Serve(a)) => serve(a),
         Some(Command::Render(a)) => render(a),
         Some(Command::Bench { what, threads }) => set_threads(threads).and_then(|_| bench(&what)),
+        Some(Command::Reference(a)) => reference(a),
+        Some(Command::Compare { image, reference, diff }) => compare(&image, &reference, diff.as_deref()),
         Some(Command::Samples) => {
             for n in samples::names() {
                 println!("{n}");
@@ -227,6 +266,54 @@ fn render(a: RenderArgs) -> Result<(), String> {
     if let Some(path) = &a.stats {
         let json = serde_json::to_string_pretty(&out.stats).map_err(|e| e.to_string())?;
         std::fs::write(path, json + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn reference(a: ReferenceArgs) -> Result<(), String> {
+    set_threads(a.threads)?;
+    if a.spp == 0 || a.spp > 1 << 20 {
+        return Err(format!("--spp must be in 1..=1048576, got {}", a.spp));
+    }
+    if !(1..=8192).contains(&a.width) || !(1..=8192).contains(&a.height) {
+        return Err("--width and --height must be in 1..=8192".into());
+    }
+    let scene = load_scene(&a.scene)?;
+    let tracer = trirad::geometry::Tracer::new(&scene);
+    let params = trirad::reference::ReferenceParams { width: a.width, height: a.height, spp: a.spp, seed: a.seed, max_depth: a.max_depth };
+    let img = trirad::reference::render_reference(&scene, &tracer, &params, &|| false).ok_or("cancelled")?;
+    for path in &a.out {
+        img.save(path).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn compare(image: &Path, reference: &Path, diff: Option<&Path>) -> Result<(), String> {
+    let a = trirad::render::Image::load_exr(image).map_err(|e| e.to_string())?;
+    let b = trirad::render::Image::load_exr(reference).map_err(|e| e.to_string())?;
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(format!("sizes differ: {}x{} and {}x{}", a.width, a.height, b.width, b.height));
+    }
+    let rmse = trirad::render::relative_rmse(&a, &b);
+    let ratio = a.mean_luminance() / b.mean_luminance().max(f32::MIN_POSITIVE);
+    println!("{{\"rel_rmse\": {rmse}, \"mean_ratio\": {ratio}}}");
+    if let Some(path) = diff {
+        let scale = 2.0 / b.mean_luminance().max(f32::MIN_POSITIVE);
+        let pixels = a
+            .pixels
+            .iter()
+            .zip(&b.pixels)
+            .map(|(p, q)| {
+                let d = (p.min_scalar(1.0).mean() - q.min_scalar(1.0).mean()) * scale;
+                if d > 0.0 {
+                    Rgb::new(d, 0.0, 0.0)
+                } else {
+                    Rgb::new(0.0, 0.0, -d)
+                }
+            })
+            .collect();
+        let img = trirad::render::Image { width: a.width, height: a.height, pixels };
+        img.save(path).map_err(|e| e.to_string())?;
     }
     Ok(())
 }

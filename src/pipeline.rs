@@ -266,3 +266,16 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
     }
     sum
 }
+
+/// Re-gather a solved hierarchy under new emission (the links are kept, nothing is refined):
+/// `scene` must be the scene that was solved, with its light overrides applied.
+pub fn relight(scene: &Scene, solved: &Solved, params: &SolverParams, progress: &dyn Progress) -> Result<Solved, RenderError> {
+    let t0 = Instant::now();
+    let mut hierarchy = solved.hierarchy.clone();
+    hierarchy.emission = scene.polygons.iter().map(|p| p.emission).collect();
+    hierarchy.reset_radiance();
+    let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
+    let report =
+        SolveReport { refine_s: 0.0, gather_s: t0.elapsed().as_secs_f64(), iterations: it.iterations, residual: it.residual };
+    Ok(Solved { hierarchy, report })
+}

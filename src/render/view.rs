@@ -136,7 +136,13 @@ pub fn render_image(
                         let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
                         let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
                         let dir = cam.ray_direction(sx, sy, aspect);
-                        sum += shade(scene, tracer, h, view, cam.position, dir);
+                        let mut shadow = ShadowSampler {
+                            rng: &mut rng,
+                            sample: ((s % side) as u32, (s / side) as u32),
+                            spp_side: side,
+                            ray_side: params.shadow_side.max(1),
+                        };
+                        sum += shade(scene, tracer, h, view, cam.position, dir, &mut shadow);
                     }
                     sum / (side * side) as f32
                 })
@@ -165,7 +171,45 @@ fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Opt
 }
 
 /// Radiance along one eye ray.
-fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, dir: Vec3) -> Rgb {
+/// Shadow rays toward partly visible sources, stratified over the source across all the eye
+/// samples of a pixel: sample `(sx, sy)`'s ray `(rx, ry)` takes stratum
+/// `(rx * spp_side + sx, ry * spp_side + sy)` of a `(ray_side * spp_side)²` grid, so each sample
+/// sees the whole source and the pixel covers every stratum once.
+struct ShadowSampler<'r> {
+    rng: &'r mut Rng,
+    sample: (u32, u32),
+    spp_side: u32,
+    ray_side: u32,
+}
+
+impl ShadowSampler<'_> {
+    fn visible_fraction(&mut self, tracer: &Tracer, x: Vec3, src: &PatchGeom) -> f32 {
+        let n = (self.ray_side * self.spp_side) as f32;
+        let eps = tracer.epsilon();
+        let mut seen = 0u32;
+        for ry in 0..self.ray_side {
+            for rx in 0..self.ray_side {
+                let gx = (rx * self.spp_side + self.sample.0) as f32;
+                let gy = (ry * self.spp_side + self.sample.1) as f32;
+                let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
+                if tracer.visible(x, src.point(uv) + src.normal * eps) {
+                    seen += 1;
+                }
+            }
+        }
+        seen as f32 / (self.ray_side * self.ray_side) as f32
+    }
+}
+
+fn shade(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    view: &View,
+    eye: Vec3,
+    dir: Vec3,
+    shadow: &mut ShadowSampler<'_>,
+) -> Rgb {
     let Some(sp) = surface_point(scene, tracer, eye, dir) else {
         return Rgb::BLACK;
     };
@@ -188,8 +232,10 @@ fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, 
         let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
         for l in &h.detail_links[s..e] {
             let src = &h.patches[l.src as usize].geom;
-            // Visibility as estimated from the element (see `Hierarchy::expand_to_leaves`).
-            let f = point_form_factor(x, sp.normal, src) * l.vis;
+            let mut f = point_form_factor(x, sp.normal, src);
+            if l.vis < 1.0 && f > 0.0 {
+                f *= shadow.visible_fraction(tracer, x, src);
+            }
             correction += h.source_radiance(l.src, l.src_node) * (f - l.ff);
         }
         out += h.patches[p as usize].b - out + correction * rho_d;
@@ -214,7 +260,8 @@ fn shade(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, eye: Vec3, 
                     if fg <= 0.0 {
                         continue;
                     }
-                    gathered += l.radiance * (PI * f * fg * l.vis);
+                    let v = if l.vis < 1.0 { shadow.visible_fraction(tracer, x, &l.src) } else { 1.0 };
+                    gathered += l.radiance * (PI * f * fg * v);
                 }
             }
             if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {

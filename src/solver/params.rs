@@ -22,6 +22,9 @@ pub struct SolverParams {
     pub visibility_rays: u32,
     /// Eye samples per pixel side (the pixel gets `spp_side²` samples, box filtered).
     pub spp_side: u32,
+    /// Shadow rays per eye sample and partly visible link, per side (`shadow_side²` rays,
+    /// stratified over the source across the pixel's samples).
+    pub shadow_side: u32,
     /// Seed of every jittered sample.
     pub seed: u64,
     /// Most elements (leaf patches) a solve may create.
@@ -58,21 +61,22 @@ impl Quality {
     /// The parameters of this preset.
     pub fn params(self) -> SolverParams {
         let base = SolverParams {
-            feps: 0.002,
+            feps: 0.01,
             seps: 0.01,
-            aeps: 1e-4,
+            aeps: 1e-3,
             max_iterations: 100,
             tolerance: 1e-4,
             visibility_rays: 16,
             spp_side: 2,
+            shadow_side: 2,
             seed: 1,
             max_elements: 2_000_000,
             max_triples: 20_000_000,
         };
         match self {
-            Quality::Draft => SolverParams { feps: 0.01, seps: 0.05, aeps: 1e-3, visibility_rays: 8, spp_side: 1, tolerance: 1e-3, ..base },
+            Quality::Draft => SolverParams { feps: 0.05, seps: 0.05, aeps: 3e-3, visibility_rays: 8, spp_side: 1, shadow_side: 2, tolerance: 1e-3, ..base },
             Quality::Normal => base,
-            Quality::High => SolverParams { feps: 0.0005, seps: 0.0025, aeps: 2e-5, visibility_rays: 32, spp_side: 3, tolerance: 1e-5, ..base },
+            Quality::High => SolverParams { feps: 0.003, seps: 0.003, aeps: 3e-4, visibility_rays: 32, spp_side: 3, shadow_side: 3, tolerance: 1e-5, ..base },
         }
     }
 }
@@ -104,6 +108,9 @@ impl SolverParams {
         }
         if self.visibility_rays == 0 || self.visibility_rays > 1024 {
             return Err(SolveError::Invalid(format!("visibility_rays must be in 1..=1024, got {}", self.visibility_rays)));
+        }
+        if self.shadow_side == 0 || self.shadow_side > 16 {
+            return Err(SolveError::Invalid(format!("shadow_side must be in 1..=16, got {}", self.shadow_side)));
         }
         if self.spp_side == 0 || self.spp_side > 16 {
             return Err(SolveError::Invalid(format!("spp_side must be in 1..=16, got {}", self.spp_side)));
