@@ -13,6 +13,6 @@ pub mod sampling;
 pub mod scene;
 
 pub use rgb::Rgb;
-pub mod solver;
-pub mod pipeline;
 pub mod bench;
+pub mod pipeline;
+pub mod solver;

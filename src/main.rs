@@ -12,7 +12,11 @@ use trirad::solver::{Phase, Progress, Quality};
 use trirad::Rgb;
 
 #[derive(Parser)]
-#[command(name = "trirad", version, about = "Glossy and diffuse global illumination by hierarchical three-point transport")]
+#[command(
+    name = "trirad",
+    version,
+    about = "Glossy and diffuse global illumination by hierarchical three-point transport"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -142,7 +146,9 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        None => serve(ServeArgs { addr: "127.0.0.1:8080".into(), workers: None, cache_mb: 512, threads: None }),
+        None => {
+            serve(ServeArgs { addr: "127.0.0.1:8080".into(), workers: None, cache_mb: 512, threads: None })
+        }
         Some(Command::Serve(a)) => serve(a),
         Some(Command::Render(a)) => render(a),
         Some(Command::Bench { what, threads }) => set_threads(threads).and_then(|_| bench(&what)),
@@ -169,7 +175,10 @@ fn set_threads(threads: Option<usize>) -> Result<(), String> {
         if n == 0 || n > 1024 {
             return Err(format!("--threads must be in 1..=1024, got {n}"));
         }
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| format!("thread pool: {e}"))?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| format!("thread pool: {e}"))?;
     }
     Ok(())
 }
@@ -280,7 +289,13 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     }
     let scene = load_scene(&a.scene)?;
     let tracer = trirad::geometry::Tracer::new(&scene);
-    let params = trirad::reference::ReferenceParams { width: a.width, height: a.height, spp: a.spp, seed: a.seed, max_depth: a.max_depth };
+    let params = trirad::reference::ReferenceParams {
+        width: a.width,
+        height: a.height,
+        spp: a.spp,
+        seed: a.seed,
+        max_depth: a.max_depth,
+    };
     let img = trirad::reference::render_reference(&scene, &tracer, &params, &|| false).ok_or("cancelled")?;
     for path in &a.out {
         img.save(path).map_err(|e| e.to_string())?;
@@ -329,7 +344,10 @@ fn bench(what: &str) -> Result<(), String> {
                 for p in &pts {
                     println!("{name},{},{},{},{}", p.aeps, p.n, p.elements, p.triples);
                 }
-                eprintln!("{name}: log-log slope over the finest three points {:.3}", trirad::bench::log_log_slope(&pts, 3));
+                eprintln!(
+                    "{name}: log-log slope over the finest three points {:.3}",
+                    trirad::bench::log_log_slope(&pts, 3)
+                );
             }
             Ok(())
         }

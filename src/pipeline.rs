@@ -56,7 +56,7 @@ pub struct LinksByKind {
 pub struct Timings {
     /// Importing the scene (filled in by the caller that loaded it).
     pub load: f64,
-    /// Refinement.
+    /// Refinement: the view-independent hierarchy plus the triples toward the eye.
     pub refine: f64,
     /// Gathering iterations.
     pub gather: f64,
@@ -136,7 +136,9 @@ pub fn validate(settings: &RenderSettings) -> Result<(), RenderError> {
     }
     for (name, c) in &settings.lights {
         if !c.is_finite() || c.r < 0.0 || c.g < 0.0 || c.b < 0.0 {
-            return Err(RenderError::Invalid(format!("light {name:?}: emission must be finite and non-negative")));
+            return Err(RenderError::Invalid(format!(
+                "light {name:?}: emission must be finite and non-negative"
+            )));
         }
     }
     settings.params.validate()?;
@@ -152,7 +154,12 @@ pub struct Solved {
 }
 
 /// Refine and gather (`scene` already has its light overrides applied).
-pub fn solve_scene(scene: &Scene, tracer: &Tracer, params: &SolverParams, progress: &dyn Progress) -> Result<Solved, RenderError> {
+pub fn solve_scene(
+    scene: &Scene,
+    tracer: &Tracer,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<Solved, RenderError> {
     let (hierarchy, report) = solve(scene, tracer, params, progress)?;
     Ok(Solved { hierarchy, report })
 }
@@ -170,9 +177,12 @@ pub fn view_scene(
     let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
     let h = &solved.hierarchy;
     let view = View::build(scene, tracer, h, &camera, &settings.params, progress)?;
-    let image = render_image(scene, tracer, h, &view, settings.width, settings.height, &settings.params, progress)?;
+    let eye_refine_s = t0.elapsed().as_secs_f64();
+    let image =
+        render_image(scene, tracer, h, &view, settings.width, settings.height, &settings.params, progress)?;
     let mesh = settings.mesh.then(|| render_mesh(scene, tracer, h, &view, &image));
-    let image_s = t0.elapsed().as_secs_f64();
+    let image_s = t0.elapsed().as_secs_f64() - eye_refine_s;
+    let (patches, elements) = view.patch_counts(h);
     progress.report(Phase::Image, 1.0);
     let mut warnings = scene.warnings.clone();
     if !scene.has_emitter() {
@@ -180,8 +190,8 @@ pub fn view_scene(
     }
     let stats = Stats {
         input_patches: scene.polygons.len(),
-        patches: h.patches.len(),
-        elements: h.element_count(),
+        patches,
+        elements,
         triples: h.dlinks.len() + h.tlinks.len() + view.triples,
         potential_triples: potential_triples(scene, h.aeps_abs),
         links_by_kind: LinksByKind { glossy: h.tlinks.len() + view.triples, lambertian: h.dlinks.len() },
@@ -191,10 +201,10 @@ pub fn view_scene(
         degenerate_dropped: scene.degenerate_dropped,
         timings_s: Timings {
             load: 0.0,
-            refine: solved.report.refine_s,
+            refine: solved.report.refine_s + eye_refine_s,
             gather: solved.report.gather_s,
             image: image_s,
-            total: solved.report.refine_s + solved.report.gather_s + image_s,
+            total: solved.report.refine_s + eye_refine_s + solved.report.gather_s + image_s,
         },
         cache: "miss".to_string(),
         peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
@@ -204,7 +214,11 @@ pub fn view_scene(
 }
 
 /// The whole render: apply light overrides, solve, view.
-pub fn render_scene(scene: &Scene, settings: &RenderSettings, progress: &dyn Progress) -> Result<RenderOutput, RenderError> {
+pub fn render_scene(
+    scene: &Scene,
+    settings: &RenderSettings,
+    progress: &dyn Progress,
+) -> Result<RenderOutput, RenderError> {
     validate(settings)?;
     let t0 = Instant::now();
     let mut scene = scene.clone();
@@ -254,12 +268,7 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
         let (src, dst) = if k > 4096 {
             (total - finest[j], total - finest[j])
         } else {
-            let mut s = 0.0;
-            for i in 0..k {
-                if i != j && faces(i, j) {
-                    s += finest[i];
-                }
-            }
+            let s: f64 = finest.iter().enumerate().filter(|&(i, _)| i != j && faces(i, j)).map(|(_, n)| n).sum();
             (s, s)
         };
         sum += src * finest[j] * (dst + 1.0);
@@ -269,13 +278,22 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
 
 /// Re-gather a solved hierarchy under new emission (the links are kept, nothing is refined):
 /// `scene` must be the scene that was solved, with its light overrides applied.
-pub fn relight(scene: &Scene, solved: &Solved, params: &SolverParams, progress: &dyn Progress) -> Result<Solved, RenderError> {
+pub fn relight(
+    scene: &Scene,
+    solved: &Solved,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<Solved, RenderError> {
     let t0 = Instant::now();
     let mut hierarchy = solved.hierarchy.clone();
     hierarchy.emission = scene.polygons.iter().map(|p| p.emission).collect();
     hierarchy.reset_radiance();
     let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
-    let report =
-        SolveReport { refine_s: 0.0, gather_s: t0.elapsed().as_secs_f64(), iterations: it.iterations, residual: it.residual };
+    let report = SolveReport {
+        refine_s: 0.0,
+        gather_s: t0.elapsed().as_secs_f64(),
+        iterations: it.iterations,
+        residual: it.residual,
+    };
     Ok(Solved { hierarchy, report })
 }

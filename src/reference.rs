@@ -59,13 +59,7 @@ pub struct ReferenceParams {
 impl Default for ReferenceParams {
     /// 256x256 pixels, 64 samples per pixel, seed 1, at most 64 bounces.
     fn default() -> Self {
-        ReferenceParams {
-            width: 256,
-            height: 256,
-            spp: 64,
-            seed: 1,
-            max_depth: 64,
-        }
+        ReferenceParams { width: 256, height: 256, spp: 64, seed: 1, max_depth: 64 }
     }
 }
 
@@ -141,12 +135,7 @@ struct Integrator<'a> {
 
 impl<'a> Integrator<'a> {
     fn new(scene: &'a Scene, tracer: &'a Tracer, max_depth: u32) -> Self {
-        Integrator {
-            scene,
-            tracer,
-            lights: LightSampler::new(scene),
-            max_depth,
-        }
+        Integrator { scene, tracer, lights: LightSampler::new(scene), max_depth }
     }
 
     /// Mean and variance of the mean of pixel `(x, y)`.
@@ -190,12 +179,8 @@ impl<'a> Integrator<'a> {
         }
         let n = f64::from(spp);
         let mean = sum.map(|s| s / n);
-        let var =
-            std::array::from_fn(|c| strata.variance_of_mean(n, mean[c], sum_sq[c], pair_sq[c]));
-        (
-            Rgb::from_array(mean.map(|m| m as f32)),
-            Rgb::from_array(var),
-        )
+        let var = std::array::from_fn(|c| strata.variance_of_mean(n, mean[c], sum_sq[c], pair_sq[c]));
+        (Rgb::from_array(mean.map(|m| m as f32)), Rgb::from_array(var))
     }
 
     /// Radiance arriving at `origin` from direction `-dir` (`dir` unit).
@@ -219,9 +204,8 @@ impl<'a> Integrator<'a> {
                     None => 1.0,
                     Some(pb) => {
                         let cos_y = f64::from(-poly.normal.dot(dir));
-                        let pl =
-                            self.lights.area_pdf(hit.polygon) * f64::from(hit.t) * f64::from(hit.t)
-                                / cos_y.max(f64::MIN_POSITIVE);
+                        let pl = self.lights.area_pdf(hit.polygon) * f64::from(hit.t) * f64::from(hit.t)
+                            / cos_y.max(f64::MIN_POSITIVE);
                         power_heuristic(pb, pl)
                     }
                 };
@@ -230,12 +214,7 @@ impl<'a> Integrator<'a> {
             if depth >= self.max_depth {
                 break;
             }
-            let Some(bsdf) = self
-                .scene
-                .materials
-                .get(poly.material.0 as usize)
-                .and_then(Bsdf::new)
-            else {
+            let Some(bsdf) = self.scene.materials.get(poly.material.0 as usize).and_then(Bsdf::new) else {
                 break;
             };
             let n = poly.normal.as_dvec3();
@@ -277,15 +256,7 @@ impl<'a> Integrator<'a> {
 
     /// Light from one emitter sample reflected at `x` towards `wo`, MIS-weighted against
     /// BRDF sampling (without the path throughput).
-    fn next_event(
-        &self,
-        bsdf: &Bsdf,
-        x: Vec3,
-        x_off: Vec3,
-        n: DVec3,
-        wo: DVec3,
-        rng: &mut Rng,
-    ) -> Rgb {
+    fn next_event(&self, bsdf: &Bsdf, x: Vec3, x_off: Vec3, n: DVec3, wo: DVec3, rng: &mut Rng) -> Rgb {
         let Some((j, y)) = self.lights.sample(self.scene, rng) else {
             return Rgb::BLACK;
         };
@@ -331,23 +302,13 @@ struct PixelStrata {
 impl PixelStrata {
     fn new(spp: u32) -> Self {
         if spp % 2 == 1 {
-            return PixelStrata {
-                kx: 1,
-                ky: 1,
-                paired: false,
-            };
+            return PixelStrata { kx: 1, ky: 1, paired: false };
         }
         let cells = spp / 2;
         // The most nearly square factorisation, wider than tall.
         let root = (f64::from(cells).sqrt().ceil() as u32).max(1);
-        let kx = (root..=cells)
-            .find(|k| cells.is_multiple_of(*k))
-            .unwrap_or(cells);
-        PixelStrata {
-            kx,
-            ky: cells / kx,
-            paired: true,
-        }
+        let kx = (root..=cells).find(|k| cells.is_multiple_of(*k)).unwrap_or(cells);
+        PixelStrata { kx, ky: cells / kx, paired: true }
     }
 
     /// The image-plane offset in [0, 1)^2 of sample `s` for jitter `(j1, j2)` uniform in [0, 1).
@@ -356,10 +317,7 @@ impl PixelStrata {
             return (j1, j2);
         }
         let cell = s / 2;
-        (
-            ((cell % self.kx) as f32 + j1) / self.kx as f32,
-            ((cell / self.kx) as f32 + j2) / self.ky as f32,
-        )
+        (((cell % self.kx) as f32 + j1) / self.kx as f32, ((cell / self.kx) as f32 + j2) / self.ky as f32)
     }
 
     /// Variance of the mean of `n` samples of mean `mean`, from their sum of squares and, when
@@ -439,10 +397,7 @@ impl LightSampler {
     fn sample(&self, scene: &Scene, rng: &mut Rng) -> Option<(u32, Vec3)> {
         let total = self.emitters.last()?.1;
         let u = f64::from(rng.next_f32()) * total;
-        let k = self
-            .emitters
-            .partition_point(|&(_, c)| c <= u)
-            .min(self.emitters.len() - 1);
+        let k = self.emitters.partition_point(|&(_, c)| c <= u).min(self.emitters.len() - 1);
         let i = self.emitters[k].0;
         let poly = scene.polygons.get(i as usize)?;
         let uv = Vec2::new(rng.next_f32(), rng.next_f32());
@@ -481,11 +436,7 @@ fn uniform_point(i: u32, poly: &Polygon, uv: Vec2, pick: f32) -> Vec3 {
     }
     let [a, b, c, d] = poly.vertices;
     let (a1, a2) = quad_halves(poly);
-    let (p, q) = if pick * (a1 + a2) < a1 {
-        (b, c)
-    } else {
-        (c, d)
-    };
+    let (p, q) = if pick * (a1 + a2) < a1 { (b, c) } else { (c, d) };
     let (mut u, mut v) = (uv.x, uv.y);
     if u + v > 1.0 {
         u = 1.0 - u;
@@ -516,19 +467,12 @@ impl Bsdf {
         };
         let diffuse = clean(m.diffuse);
         let specular = clean(m.specular);
-        let (kd, ks) = (
-            f64::from(diffuse.max_channel()),
-            f64::from(specular.max_channel()),
-        );
+        let (kd, ks) = (f64::from(diffuse.max_channel()), f64::from(specular.max_channel()));
         // Both are finite and non-negative after cleaning.
         if kd + ks <= 0.0 {
             return None;
         }
-        let exponent = if m.exponent.is_finite() {
-            f64::from(m.exponent.max(0.0))
-        } else {
-            0.0
-        };
+        let exponent = if m.exponent.is_finite() { f64::from(m.exponent.max(0.0)) } else { 0.0 };
         Some(Bsdf {
             diffuse,
             specular,
@@ -600,10 +544,7 @@ fn orthonormal_basis(n: DVec3) -> (DVec3, DVec3) {
     let sign = 1.0f64.copysign(n.z);
     let a = -1.0 / (sign + n.z);
     let b = n.x * n.y * a;
-    (
-        DVec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
-        DVec3::new(b, sign + n.y * n.y * a, -n.y),
-    )
+    (DVec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), DVec3::new(b, sign + n.y * n.y * a, -n.y))
 }
 
 #[cfg(test)]
@@ -623,11 +564,7 @@ mod tests {
     }
 
     fn dir(theta: f64, phi: f64) -> DVec3 {
-        DVec3::new(
-            theta.sin() * phi.cos(),
-            theta.sin() * phi.sin(),
-            theta.cos(),
-        )
+        DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
     }
 
     #[test]
@@ -637,29 +574,13 @@ mod tests {
             let bsdf = Bsdf::new(&glossy(1.0, 0.0, alpha)).unwrap();
             let mut rng = Rng::new(5);
             for _ in 0..2000 {
-                let wo = dir(
-                    1.5 * f64::from(rng.next_f32()),
-                    6.3 * f64::from(rng.next_f32()),
-                );
-                let wi = dir(
-                    1.5 * f64::from(rng.next_f32()),
-                    6.3 * f64::from(rng.next_f32()),
-                );
+                let wo = dir(1.5 * f64::from(rng.next_f32()), 6.3 * f64::from(rng.next_f32()));
+                let wi = dir(1.5 * f64::from(rng.next_f32()), 6.3 * f64::from(rng.next_f32()));
                 let (f, _) = bsdf.eval(n, wo, wi);
-                let g = glossy_lobe(
-                    Vec3::Z,
-                    wi.as_vec3(),
-                    wo.as_vec3(),
-                    alpha,
-                    85f32.to_radians(),
-                );
+                let g = glossy_lobe(Vec3::Z, wi.as_vec3(), wo.as_vec3(), alpha, 85f32.to_radians());
                 // Single precision against double: a relative 1e-3 (α = 400 amplifies the
                 // rounding of cos θm by α).
-                assert!(
-                    (f.r - g).abs() <= 1e-3 * g.max(1e-3),
-                    "α {alpha}: {} vs {g}",
-                    f.r
-                );
+                assert!((f.r - g).abs() <= 1e-3 * g.max(1e-3), "α {alpha}: {} vs {g}", f.r);
             }
         }
     }
@@ -689,10 +610,7 @@ mod tests {
             let want = 0.5 + 0.5 * f64::from(glossy_albedo(theta as f32, alpha, b));
             // 2 * 10^5 samples of a weight within [0, 2]: standard error below 0.003;
             // the quadrature of glossy_albedo is good to about 1%.
-            assert!(
-                (got - want).abs() < 0.015 * want + 0.01,
-                "α {alpha} θ {theta}: {got} vs {want}"
-            );
+            assert!((got - want).abs() < 0.015 * want + 0.01, "α {alpha} θ {theta}: {got} vs {want}");
         }
     }
 
@@ -700,19 +618,9 @@ mod tests {
     fn points_on_a_trapezoid_are_uniform() {
         // Bilinear parameters would crowd the short side; area-uniform points put a fraction
         // of them in the left half (x < 1) equal to that half's share of the area.
-        let corners = [
-            Vec3::ZERO,
-            Vec3::new(2.0, 0.0, 0.0),
-            Vec3::new(1.5, 1.0, 0.0),
-            Vec3::new(0.5, 1.0, 0.0),
-        ];
-        let poly = Polygon::new(
-            &corners,
-            crate::scene::MaterialId(0),
-            Rgb::BLACK,
-            String::new(),
-        )
-        .unwrap();
+        let corners =
+            [Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), Vec3::new(1.5, 1.0, 0.0), Vec3::new(0.5, 1.0, 0.0)];
+        let poly = Polygon::new(&corners, crate::scene::MaterialId(0), Rgb::BLACK, String::new()).unwrap();
         assert!((sampled_area(&poly) - poly.area).abs() < 1e-6);
         let mut rng = Rng::new(3);
         let n = 100_000;

@@ -17,9 +17,8 @@ fn never() -> bool {
 
 /// A quad whose front face looks towards `inside`.
 fn quad_facing(corners: [Vec3; 4], inside: Vec3, material: u32, emission: Rgb) -> Polygon {
-    let make = |c: &[Vec3]| {
-        Polygon::new(c, MaterialId(material), emission, String::new()).expect("test quad")
-    };
+    let make =
+        |c: &[Vec3]| Polygon::new(c, MaterialId(material), emission, String::new()).expect("test quad");
     let p = make(&corners);
     if p.normal.dot(inside - p.centroid()) > 0.0 {
         p
@@ -42,24 +41,14 @@ fn closed_box(material: Material, emission: Rgb) -> Scene {
                 v[(axis + 2) % 3] = b;
                 Vec3::from_array(v)
             };
-            let corners = [
-                corner(-1.0, -1.0),
-                corner(1.0, -1.0),
-                corner(1.0, 1.0),
-                corner(-1.0, 1.0),
-            ];
+            let corners = [corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0)];
             polygons.push(quad_facing(corners, Vec3::ZERO, 0, emission));
         }
     }
     Scene {
         polygons,
         materials: vec![material],
-        camera: Camera::look_at(
-            Vec3::new(0.1, -0.2, 0.3),
-            Vec3::new(1.0, 0.4, -0.7),
-            Vec3::Y,
-            1.6,
-        ),
+        camera: Camera::look_at(Vec3::new(0.1, -0.2, 0.3), Vec3::new(1.0, 0.4, -0.7), Vec3::Y, 1.6),
         degenerate_dropped: 0,
         warnings: Vec::new(),
     }
@@ -111,10 +100,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
     };
     Scene {
         polygons: vec![floor, lamp, plate],
-        materials: vec![
-            Material::lambertian("floor", Rgb::new(0.6, 0.5, 0.4)),
-            gloss,
-        ],
+        materials: vec![Material::lambertian("floor", Rgb::new(0.6, 0.5, 0.4)), gloss],
         camera: Camera::look_at(
             Vec3::new(0.0, 0.9, 2.6),
             Vec3::new(0.0, 0.0, -0.5),
@@ -127,13 +113,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
 }
 
 fn params(width: u32, height: u32, spp: u32, seed: u64) -> ReferenceParams {
-    ReferenceParams {
-        width,
-        height,
-        spp,
-        seed,
-        ..ReferenceParams::default()
-    }
+    ReferenceParams { width, height, spp, seed, ..ReferenceParams::default() }
 }
 
 fn channels(p: Rgb) -> [f32; 3] {
@@ -146,12 +126,7 @@ fn rmse_without_reference_noise(image: &Image, reference: &Image, var_ref: &Imag
     let mut se = 0.0f64;
     let mut var = 0.0f64;
     let mut count = 0usize;
-    for ((a, b), v) in image
-        .pixels
-        .iter()
-        .zip(&reference.pixels)
-        .zip(&var_ref.pixels)
-    {
+    for ((a, b), v) in image.pixels.iter().zip(&reference.pixels).zip(&var_ref.pixels) {
         for c in 0..3 {
             let d = f64::from(channels(*a)[c] - channels(*b)[c]);
             se += d * d;
@@ -164,28 +139,14 @@ fn rmse_without_reference_noise(image: &Image, reference: &Image, var_ref: &Imag
 
 #[test]
 fn closed_box_radiance_is_emission_over_one_minus_reflectance() {
-    let scene = closed_box(
-        Material::lambertian("wall", Rgb::splat(0.5)),
-        Rgb::splat(1.0),
-    );
+    let scene = closed_box(Material::lambertian("wall", Rgb::splat(0.5)), Rgb::splat(1.0));
     let tracer = Tracer::new(&scene);
-    let p = ReferenceParams {
-        max_depth: 1000,
-        ..params(32, 32, 256, 7)
-    };
+    let p = ReferenceParams { max_depth: 1000, ..params(32, 32, 256, 7) };
     let (image, variance) = render_reference_with_variance(&scene, &tracer, &p, &never).unwrap();
     let exact = 2.0f64;
-    let mean = image
-        .pixels
-        .iter()
-        .map(|p| f64::from(p.mean()))
-        .sum::<f64>()
-        / 1024.0;
+    let mean = image.pixels.iter().map(|p| f64::from(p.mean())).sum::<f64>() / 1024.0;
     // 2.6 * 10^5 samples: the mean's own noise is far below the 1% allowed.
-    assert!(
-        (mean - exact).abs() < 0.01 * exact,
-        "mean radiance {mean}, exact {exact}"
-    );
+    assert!((mean - exact).abs() < 0.01 * exact, "mean radiance {mean}, exact {exact}");
     let mut worst_sigma = 0.0f64;
     for (p, v) in image.pixels.iter().zip(&variance.pixels) {
         for c in 0..3 {
@@ -197,10 +158,7 @@ fn closed_box_radiance_is_emission_over_one_minus_reflectance() {
     }
     // 3072 pixel channels: beyond 5 sigma has odds ~2e-3 for all of them together under a
     // normal law; the estimate is deterministic, so this cannot flicker.
-    assert!(
-        worst_sigma < 5.0,
-        "worst pixel {worst_sigma} sigma from {exact}"
-    );
+    assert!(worst_sigma < 5.0, "worst pixel {worst_sigma} sigma from {exact}");
     eprintln!("closed box: mean {mean:.5}, worst pixel {worst_sigma:.2} sigma");
 }
 
@@ -211,8 +169,7 @@ fn form_factor_to_rectangle(x0: f64, x1: f64, z0: f64, z1: f64, h: f64) -> f64 {
     let corner = |x: f64, z: f64| {
         let (a, b) = ((x / h).abs(), (z / h).abs());
         let (ra, rb) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
-        let f =
-            (a / ra * (b / ra).atan() + b / rb * (a / rb).atan()) / (2.0 * std::f64::consts::PI);
+        let f = (a / ra * (b / ra).atan() + b / rb * (a / rb).atan()) / (2.0 * std::f64::consts::PI);
         f * x.signum() * z.signum()
     };
     corner(x1, z1) - corner(x0, z1) - corner(x1, z0) + corner(x0, z0)
@@ -237,20 +194,11 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
         Rgb::BLACK,
     )];
     for &(x0, x1, le) in &halves {
-        let corners = [
-            Vec3::new(x0, h, -0.5),
-            Vec3::new(x1, h, -0.5),
-            Vec3::new(x1, h, 0.5),
-            Vec3::new(x0, h, 0.5),
-        ];
+        let corners =
+            [Vec3::new(x0, h, -0.5), Vec3::new(x1, h, -0.5), Vec3::new(x1, h, 0.5), Vec3::new(x0, h, 0.5)];
         polygons.push(quad_facing(corners, Vec3::ZERO, 1, Rgb::splat(le)));
     }
-    let camera = Camera::look_at(
-        Vec3::new(0.1, 0.9, 0.0),
-        Vec3::new(0.1, 0.0, 0.0),
-        Vec3::Z,
-        1.4,
-    );
+    let camera = Camera::look_at(Vec3::new(0.1, 0.9, 0.0), Vec3::new(0.1, 0.0, 0.0), Vec3::Z, 1.4);
     let scene = Scene {
         polygons,
         materials: vec![
@@ -297,10 +245,7 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
                 })
                 .sum::<f64>()
                 / f64::from(q * q);
-            let (l, v) = (
-                f64::from(image.get(x, y).g),
-                f64::from(variance.get(x, y).g),
-            );
+            let (l, v) = (f64::from(image.get(x, y).g), f64::from(variance.get(x, y).g));
             worst = worst.max((l - exact).abs() / v.sqrt());
             dev_sum += l - exact;
             var_sum += v;
@@ -317,11 +262,7 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
     );
     // 1024 pixels: 5 sigma for any of them, and for the mean, under a normal law.
     assert!(worst < 5.0, "worst pixel {worst} sigma off");
-    assert!(
-        (dev_sum / n).abs() < 5.0 * mean_sigma,
-        "mean off by {} sigma",
-        (dev_sum / n) / mean_sigma
-    );
+    assert!((dev_sum / n).abs() < 5.0 * mean_sigma, "mean off by {} sigma", (dev_sum / n) / mean_sigma);
 }
 
 #[test]
@@ -329,8 +270,7 @@ fn error_falls_as_one_over_root_samples() {
     let scene = open_scene(25.0, 85f32.to_radians());
     let tracer = Tracer::new(&scene);
     let (reference, var_ref) =
-        render_reference_with_variance(&scene, &tracer, &params(16, 16, 4096, 101), &never)
-            .unwrap();
+        render_reference_with_variance(&scene, &tracer, &params(16, 16, 4096, 101), &never).unwrap();
     assert!(reference.mean_luminance() > 0.02, "the scene is lit");
     // Light reflected by the glossy plate onto the floor makes the per-sample radiance
     // heavy-tailed, so one 16-spp image's RMSE is itself noisy: pool the squared errors of four
@@ -396,10 +336,7 @@ fn glossy_closed_box_stays_within_its_albedo_bounds() {
     let emission = 1.0f64;
     let scene = closed_box(wall, Rgb::splat(emission as f32));
     let tracer = Tracer::new(&scene);
-    let p = ReferenceParams {
-        max_depth: 1000,
-        ..params(16, 16, 256, 9)
-    };
+    let p = ReferenceParams { max_depth: 1000, ..params(16, 16, 256, 9) };
     let (image, variance) = render_reference_with_variance(&scene, &tracer, &p, &never).unwrap();
     // With incident radiance between Lmin and Lmax everywhere, outgoing radiance is
     // E + a(θ) L with a the directional albedo, so L lies in [E/(1-a_min), E/(1-a_max)].
@@ -411,32 +348,17 @@ fn glossy_closed_box_stays_within_its_albedo_bounds() {
     let lower = emission / (1.0 - f64::from(rho_d));
     let mut sum = 0.0;
     for (px, v) in image.pixels.iter().zip(&variance.pixels) {
-        assert!(
-            px.is_finite() && v.is_finite(),
-            "pixel {px:?}, variance {v:?}"
-        );
+        assert!(px.is_finite() && v.is_finite(), "pixel {px:?}, variance {v:?}");
         for c in 0..3 {
-            let (l, sigma) = (
-                f64::from(channels(*px)[c]),
-                f64::from(channels(*v)[c]).sqrt(),
-            );
+            let (l, sigma) = (f64::from(channels(*px)[c]), f64::from(channels(*v)[c]).sqrt());
             // Each pixel may stray 5 of its own standard deviations past a bound.
-            assert!(
-                l <= upper + 5.0 * sigma,
-                "radiance {l} above {upper} (sigma {sigma})"
-            );
-            assert!(
-                l >= lower - 5.0 * sigma,
-                "radiance {l} below {lower} (sigma {sigma})"
-            );
+            assert!(l <= upper + 5.0 * sigma, "radiance {l} above {upper} (sigma {sigma})");
+            assert!(l >= lower - 5.0 * sigma, "radiance {l} below {lower} (sigma {sigma})");
             sum += l;
         }
     }
     let mean = sum / (3.0 * image.pixels.len() as f64);
-    assert!(
-        mean > lower && mean < upper,
-        "mean {mean} outside [{lower}, {upper}]"
-    );
+    assert!(mean > lower && mean < upper, "mean {mean} outside [{lower}, {upper}]");
     eprintln!("glossy box: mean {mean:.4} in [{lower:.4}, {upper:.4}]");
 }
 
@@ -447,12 +369,8 @@ fn image_does_not_depend_on_the_thread_count() {
     for spp in [9, 10] {
         let p = params(24, 16, spp, 5);
         let render = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| render_reference_with_variance(&scene, &tracer, &p, &never))
-                .unwrap()
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| render_reference_with_variance(&scene, &tracer, &p, &never)).unwrap()
         };
         assert_eq!(render(1), render(2), "spp {spp}");
     }
@@ -473,26 +391,13 @@ fn cancelled_render_returns_nothing() {
 
 #[test]
 fn extreme_exponents_and_horizon_bounds_stay_finite() {
-    for (alpha, bound) in [
-        (1.0f32, 85f32),
-        (1e6, 85.0),
-        (1.0, 90.0),
-        (1e6, 90.0),
-        (0.0, 90.0),
-    ] {
+    for (alpha, bound) in [(1.0f32, 85f32), (1e6, 85.0), (1.0, 90.0), (1e6, 90.0), (0.0, 90.0)] {
         let scene = open_scene(alpha, bound.to_radians());
         let tracer = Tracer::new(&scene);
         let (image, variance) =
-            render_reference_with_variance(&scene, &tracer, &params(16, 16, 16, 3), &never)
-                .unwrap();
+            render_reference_with_variance(&scene, &tracer, &params(16, 16, 16, 3), &never).unwrap();
         let finite = |im: &Image| im.pixels.iter().all(|p| p.is_finite() && p.r >= 0.0);
-        assert!(
-            finite(&image) && finite(&variance),
-            "α {alpha}, bound {bound}°"
-        );
-        assert!(
-            image.mean_luminance() > 0.0,
-            "α {alpha}, bound {bound}°: lit"
-        );
+        assert!(finite(&image) && finite(&variance), "α {alpha}, bound {bound}°");
+        assert!(image.mean_luminance() > 0.0, "α {alpha}, bound {bound}°: lit");
     }
 }

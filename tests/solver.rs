@@ -1,23 +1,251 @@
 //! The solver against independent truths: closed-box solutions, analytic form factors,
-//! energy and reciprocity of area reflectance, determinism.
+//! energy and reciprocity of area reflectance, linear growth, determinism, and agreement with a
+//! converged path-traced reference of the same scene and BRDF.
 
 mod common;
 
-use trirad::geometry::Tracer;
-use trirad::render::{render_image, View};
+use std::f32::consts::PI;
+
+use glam::Vec3;
+use trirad::brdf::glossy_lobe;
+use trirad::geometry::form_factor::form_factor_disk;
+use trirad::geometry::{PatchGeom, Tracer};
+use trirad::pipeline::{render_scene, RenderSettings};
+use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::render::{render_image, Image, View};
+use trirad::rgb::Rgb;
+use trirad::scene::{load_slice, samples, Material, MaterialId, Polygon, Scene};
+use trirad::solver::estimate::patch_form_factor;
 use trirad::solver::{solve, Quality, Silent};
+
+fn sample(name: &str) -> Scene {
+    load_slice(samples::get(name).expect("sample exists")).expect("sample loads")
+}
+
+fn square(corners: [Vec3; 4]) -> PatchGeom {
+    let p = Polygon::new(&corners, MaterialId(0), Rgb::BLACK, String::new()).expect("square");
+    PatchGeom::root(0, &p)
+}
+
+/// `F_ji` over `j` split into `4^depth` elements: the area-weighted mean of the elements' estimates.
+fn refined_form_factor(j: &PatchGeom, i: &PatchGeom, depth: u32) -> f32 {
+    if depth == 0 {
+        return patch_form_factor(j, i).0;
+    }
+    j.children().iter().map(|c| c.area * refined_form_factor(c, i, depth - 1)).sum::<f32>() / j.area
+}
+
+/// Howell's catalogue C-11: directly opposed parallel a x b rectangles a distance c apart.
+fn parallel_rectangles(a: f64, b: f64, c: f64) -> f64 {
+    let (x, y) = (a / c, b / c);
+    let t1 = ((1.0 + x * x) * (1.0 + y * y) / (1.0 + x * x + y * y)).sqrt().ln();
+    let t2 = x * (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan();
+    let t3 = y * (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan();
+    let t4 = x * x.atan() + y * y.atan();
+    2.0 / (std::f64::consts::PI * x * y) * (t1 + t2 + t3 - t4)
+}
+
+/// Howell's catalogue C-14 with equal sides: perpendicular unit squares sharing an edge.
+const PERPENDICULAR_UNIT_SQUARES: f64 = 0.200_043_8;
+
+#[test]
+fn form_factors_match_the_analytic_values_for_unit_squares() {
+    let v = Vec3::new;
+    let floor = square([v(0., 0., 0.), v(0., 0., 1.), v(1., 0., 1.), v(1., 0., 0.)]);
+    for d in [0.5f32, 1.0, 2.0] {
+        let ceiling = square([v(0., d, 0.), v(1., d, 0.), v(1., d, 1.), v(0., d, 1.)]);
+        let exact = parallel_rectangles(1.0, 1.0, d as f64) as f32;
+        let f = refined_form_factor(&floor, &ceiling, 3);
+        // 64 elements with 4 Gauss points each: well under 1%.
+        assert!((f - exact).abs() < 0.01 * exact, "parallel at {d}: {f} vs {exact}");
+        // The paper's disk estimate at the centres errs by O(Fd^2) (section 4.2).
+        let fd = form_factor_disk(floor.center, floor.normal, ceiling.center, ceiling.normal, ceiling.area);
+        assert!((fd - exact).abs() < 1.5 * fd * fd + 0.01, "disk estimate at {d}: {fd} vs {exact}");
+    }
+    let wall = square([v(0., 0., 0.), v(1., 0., 0.), v(1., 1., 0.), v(0., 1., 0.)]);
+    let floor_z = square([v(0., 0., 0.), v(0., 0., 1.), v(1., 0., 1.), v(1., 0., 0.)]);
+    let f = refined_form_factor(&floor_z, &wall, 4) as f64;
+    // Touching along an edge, the integrand is singular there: 1% still holds at depth 4.
+    assert!((f - PERPENDICULAR_UNIT_SQUARES).abs() < 0.01 * PERPENDICULAR_UNIT_SQUARES, "perpendicular: {f}");
+    let fd = form_factor_disk(floor_z.center, floor_z.normal, wall.center, wall.normal, wall.area);
+    assert!(fd.is_finite() && fd <= 1.0, "disk estimate stays bounded where patches touch: {fd}");
+}
 
 #[test]
 fn closed_box_radiance_is_emission_over_one_minus_reflectance() {
-    let scene = common::furnace(1.0, 0.5);
+    for (e, rho) in [(1.0f32, 0.5f32), (0.25, 0.8)] {
+        let scene = common::furnace(e, rho);
+        let tracer = Tracer::new(&scene);
+        let params = Quality::Normal.params();
+        let (h, report) = solve(&scene, &tracer, &params, &Silent).expect("solve");
+        let view = View::build(&scene, &tracer, &h, &scene.camera, &params, &Silent).expect("view");
+        let img = render_image(&scene, &tracer, &h, &view, 32, 32, &params, &Silent).expect("image");
+        let exact = e / (1.0 - rho);
+        let worst = img.pixels.iter().map(|p| (p.mean() - exact).abs() / exact).fold(0.0, f32::max);
+        assert!(report.residual < params.tolerance, "converged: residual {}", report.residual);
+        // The bound: 1% on every pixel.
+        assert!(worst < 0.01, "E={e} ρ={rho}: worst relative pixel error {worst}");
+    }
+}
+
+/// A closed glossy box split into `4^depth` elements a face.
+fn glossy_box_elements(depth: u32) -> (Vec<PatchGeom>, Material) {
+    let faces = common::box_faces(Vec3::splat(-1.0), Vec3::splat(1.0), 0, Rgb::BLACK);
+    let mut elements: Vec<PatchGeom> =
+        faces.iter().enumerate().map(|(i, f)| PatchGeom::root(i as u32, f)).collect();
+    for _ in 0..depth {
+        elements = elements.iter().flat_map(|e| e.children()).collect();
+    }
+    let mut m = Material::lambertian("glossy", Rgb::BLACK);
+    m.specular = Rgb::splat(0.7);
+    m.exponent = 25.0;
+    (elements, m)
+}
+
+fn area_reflectance(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, m: &Material) -> f32 {
+    // R_ijk = π F_jk S_ijk: light from k reflected at j toward i (section 2.3).
+    let f = patch_form_factor(j, k).0;
+    let wi = (k.center - j.center).normalize();
+    let wr = (i.center - j.center).normalize();
+    PI * f * m.specular.r * glossy_lobe(j.normal, wi, wr, m.exponent, m.theta_bound)
+}
+
+#[test]
+fn area_reflectance_conserves_energy_and_is_reciprocal() {
+    let (el, m) = glossy_box_elements(3);
+    let (fine, _) = glossy_box_elements(4);
+    let albedo_bound = m.specular.r * trirad::brdf::max_glossy_albedo(m.exponent, m.theta_bound);
+    let mut checked = 0;
+    for (a, i) in el.iter().enumerate().step_by(7) {
+        for (b, j) in el.iter().enumerate().step_by(5) {
+            // The midpoint estimate `π F S` is for patches small against their distances
+            // (section 2.3): reflectors away from the box's edges, sources off their face.
+            // Near grazing the α = 25 lobe is narrower than the receivers and the midpoint rule
+            // swings by tens of percent either way, so only incidences up to 70° are checked.
+            let in_face = (j.center - j.normal * j.normal.dot(j.center)).abs().max_element();
+            let theta_i = j.normal.dot((i.center - j.center).normalize()).acos();
+            if i.key.input == j.key.input || a == b || in_face > 0.5 || theta_i > 70f32.to_radians() {
+                continue;
+            }
+            let albedo = m.specular.r * trirad::brdf::glossy_albedo(theta_i, m.exponent, m.theta_bound);
+            let sum: f32 = fine
+                .iter()
+                .filter(|k| k.key.input != j.key.input)
+                .map(|k| area_reflectance(i, j, k, &m))
+                .sum();
+            // Σ_k R_ijk ≤ 1 (property 1), and it is the lobe's directional albedo: over 256
+            // receivers a face the midpoint rule is within 5% of the integral.
+            assert!(
+                sum <= albedo_bound * 1.05 && sum <= 1.0,
+                "Σ_k R = {sum} for ({a},{b}), bound {albedo_bound}"
+            );
+            assert!((sum - albedo).abs() <= 0.05 * albedo, "Σ_k R = {sum}, albedo {albedo}");
+            for k in el.iter().step_by(11).filter(|k| k.key.input != j.key.input && k.key != i.key) {
+                let lhs = i.area * patch_form_factor(i, j).0 * area_reflectance(i, j, k, &m);
+                let rhs = k.area * patch_form_factor(k, j).0 * area_reflectance(k, j, i, &m);
+                // A_i F_ij R_ijk = A_k F_kj R_kji (property 2), within the form-factor
+                // estimates' error: 4-point quadrature of elements of a quarter of the face.
+                let scale = lhs.abs().max(rhs.abs());
+                if scale > 1e-6 {
+                    assert!((lhs - rhs).abs() <= 0.15 * scale + 1e-7, "reciprocity {lhs} vs {rhs}");
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 100, "checked {checked} triples");
+}
+
+#[test]
+fn triples_grow_linearly_with_elements() {
+    for name in ["fig6-parallel", "fig6-perpendicular", "fig6-oriented"] {
+        let scene = sample(name);
+        let eps = if name.ends_with("oriented") { 0.005 } else { 0.1 };
+        let pts = trirad::bench::growth(&scene, eps, 1e-2, 5).expect("growth");
+        let slope = trirad::bench::log_log_slope(&pts, 3);
+        assert!(slope < 1.2, "{name}: slope {slope} over {pts:?}");
+        assert!(
+            pts.windows(2).all(|w| w[1].triples >= w[0].triples),
+            "{name}: triples never fall as n grows"
+        );
+    }
+    let pts = trirad::bench::growth(&sample("fig6-perpendicular"), 0.1, 1e-2, 5).expect("growth");
+    assert!(pts[4].triples > 4 * pts[0].triples, "refinement really follows n: {pts:?}");
+}
+
+#[test]
+fn output_does_not_depend_on_the_thread_count() {
+    let scene = sample("cube-slabs");
+    let settings = RenderSettings {
+        width: 48,
+        height: 48,
+        params: Quality::Draft.params(),
+        ..RenderSettings::default()
+    };
+    let run = |n: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool");
+        pool.install(|| render_scene(&scene, &settings, &Silent).expect("render"))
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.image, b.image);
+    assert_eq!(
+        (a.stats.elements, a.stats.triples, a.stats.iterations),
+        (b.stats.elements, b.stats.triples, b.stats.iterations)
+    );
+    assert!(a.stats.links_by_kind.glossy > 0 && a.stats.links_by_kind.lambertian > 0);
+}
+
+/// Relative RMSE against a noisy reference with the reference's own noise taken out:
+/// `E[(a - r)²] = (a - t)² + Var(r)`, so the error against the truth `t` is estimated by
+/// subtracting the reference's per-pixel variance of the mean.
+fn rel_rmse_denoised(image: &Image, reference: &Image, variance: &Image) -> f32 {
+    let mut se = 0.0f64;
+    let mut var = 0.0f64;
+    let mut mean = 0.0f64;
+    for ((a, r), v) in image.pixels.iter().zip(&reference.pixels).zip(&variance.pixels) {
+        let (a, r) = (a.min_scalar(1.0), r.min_scalar(1.0));
+        let d = a - r;
+        se += ((d.r * d.r + d.g * d.g + d.b * d.b) / 3.0) as f64;
+        if r.max_channel() < 1.0 && v.is_finite() {
+            var += v.mean() as f64;
+        }
+        mean += r.mean() as f64;
+    }
+    let n = image.pixels.len() as f64;
+    (((se - var) / n).max(0.0).sqrt() / (mean / n)) as f32
+}
+
+fn agreement(name: &str, spp: u32) -> (f32, f32) {
+    let scene = sample(name);
     let tracer = Tracer::new(&scene);
-    let params = Quality::Normal.params();
-    let (h, report) = solve(&scene, &tracer, &params, &Silent).expect("solve");
-    let view = View::build(&scene, &tracer, &h, &scene.camera, &params, &Silent).expect("view");
-    let img = render_image(&scene, &tracer, &h, &view, 32, 32, &params, &Silent).expect("image");
-    let exact = 2.0f32;
-    let worst = img.pixels.iter().map(|p| (p.mean() - exact).abs() / exact).fold(0.0, f32::max);
-    eprintln!("iterations {} residual {} worst {worst}", report.iterations, report.residual);
-    // Tolerance: 1% on every pixel, the bound.
-    assert!(worst < 0.01, "worst relative pixel error {worst}");
+    let settings = RenderSettings::default();
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 256, height: 256, spp, seed: 99, max_depth: 64 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = rel_rmse_denoised(&ours.image, &reference, &variance);
+    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+    eprintln!(
+        "{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
+        trirad::render::relative_rmse(&ours.image, &reference)
+    );
+    (rmse, ratio)
+}
+
+#[test]
+fn cornell_box_agrees_with_the_path_traced_reference() {
+    let (rmse, ratio) = agreement("cornell", 256);
+    // The bounds at normal quality, 256x256: 10% relative RMSE, 5% mean luminance.
+    assert!(rmse < 0.10, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.05, "mean ratio {ratio}");
+}
+
+#[test]
+fn glossy_square_agrees_with_the_path_traced_reference() {
+    for name in ["fig9-alpha25", "fig9-alpha100"] {
+        let (rmse, ratio) = agreement(name, 256);
+        // The bounds for glossy scenes: 20% relative RMSE, 10% mean luminance.
+        assert!(rmse < 0.20, "{name}: relative RMSE {rmse}");
+        assert!((ratio - 1.0).abs() < 0.10, "{name}: mean ratio {ratio}");
+    }
 }

@@ -105,7 +105,12 @@ mod tests {
 
     #[test]
     fn back_of_a_polygon_sends_nothing() {
-        let sq = [Vec3::new(-1.0, -1.0, 1.0), Vec3::new(1.0, -1.0, 1.0), Vec3::new(1.0, 1.0, 1.0), Vec3::new(-1.0, 1.0, 1.0)];
+        let sq = [
+            Vec3::new(-1.0, -1.0, 1.0),
+            Vec3::new(1.0, -1.0, 1.0),
+            Vec3::new(1.0, 1.0, 1.0),
+            Vec3::new(-1.0, 1.0, 1.0),
+        ];
         assert_eq!(form_factor_point_polygon(Vec3::ZERO, Vec3::Z, &sq, Vec3::Z), 0.0);
         assert!(form_factor_point_polygon(Vec3::ZERO, Vec3::Z, &sq, -Vec3::Z) > 0.0);
     }

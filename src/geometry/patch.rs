@@ -29,7 +29,11 @@ impl PatchKey {
 
     /// Child `c` (0..4).
     pub fn child(self, c: u8) -> PatchKey {
-        PatchKey { input: self.input, depth: self.depth + 1, path: self.path | (u64::from(c) << (2 * self.depth)) }
+        PatchKey {
+            input: self.input,
+            depth: self.depth + 1,
+            path: self.path | (u64::from(c) << (2 * self.depth)),
+        }
     }
 
     /// The parent, `None` for a root.
@@ -258,7 +262,9 @@ mod tests {
 
     #[test]
     fn locating_a_point_finds_the_child_that_holds_it() {
-        for p in [quad(), Polygon::new(&quad().vertices[..3], MaterialId(0), Rgb::BLACK, String::new()).unwrap()] {
+        for p in
+            [quad(), Polygon::new(&quad().vertices[..3], MaterialId(0), Rgb::BLACK, String::new()).unwrap()]
+        {
             let root = PatchGeom::root(0, &p);
             for (i, uv) in [(0.1, 0.2), (0.7, 0.1), (0.2, 0.6), (0.3, 0.3), (0.9, 0.8)].iter().enumerate() {
                 let uv = Vec2::new(uv.0, uv.1);

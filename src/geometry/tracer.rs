@@ -84,7 +84,7 @@ impl Tracer {
     pub fn visible(&self, a: Vec3, b: Vec3) -> bool {
         let d = b - a;
         let len = d.length();
-        if !(len > 2.0 * self.epsilon) || self.triangles.is_empty() {
+        if len.is_nan() || len <= 2.0 * self.epsilon || self.triangles.is_empty() {
             return true;
         }
         let dir = d / len;

@@ -62,10 +62,7 @@ impl Image {
 
     /// 8-bit sRGB RGB bytes (clamped to [0, 1] radiance).
     pub fn to_srgb8(&self) -> Vec<u8> {
-        self.pixels
-            .iter()
-            .flat_map(|p| p.to_array().map(|c| (srgb_encode(c) * 255.0 + 0.5) as u8))
-            .collect()
+        self.pixels.iter().flat_map(|p| p.to_array().map(|c| (srgb_encode(c) * 255.0 + 0.5) as u8)).collect()
     }
 
     /// PNG bytes (sRGB, 8 bit).

@@ -78,6 +78,24 @@ impl View {
         Ok(View { camera: camera.clone(), triples: links.len(), links, by_patch, eye_patches })
     }
 
+    /// Patches and elements of the hierarchy and the eye refinement together (a split makes
+    /// four children, so the siblings of every eye-refined patch count).
+    pub fn patch_counts(&self, h: &Hierarchy) -> (usize, usize) {
+        let mut keys: std::collections::HashSet<PatchKey> = h.patches.iter().map(|p| p.geom.key).collect();
+        for k in self.eye_patches.keys() {
+            if let Some(parent) = k.parent() {
+                for c in 0..4 {
+                    keys.insert(parent.child(c));
+                }
+            }
+        }
+        let elements = keys
+            .iter()
+            .filter(|k| k.depth >= crate::geometry::patch::MAX_DEPTH || !keys.contains(&k.child(0)))
+            .count();
+        (keys.len(), elements)
+    }
+
     /// Bytes held by the view.
     pub fn bytes(&self) -> usize {
         use std::mem::size_of;
@@ -133,12 +151,14 @@ pub fn render_image(
                     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
                     let mut sum = Rgb::BLACK;
                     for s in 0..side * side {
-                        let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
-                        let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
+                        let sx =
+                            (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
+                        let sy =
+                            (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
                         let dir = cam.ray_direction(sx, sy, aspect);
                         let mut shadow = ShadowSampler {
                             rng: &mut rng,
-                            sample: ((s % side) as u32, (s / side) as u32),
+                            sample: (s % side, s / side),
                             spp_side: side,
                             ray_side: params.shadow_side.max(1),
                         };
@@ -167,7 +187,12 @@ fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Opt
         return None;
     }
     let poly = &scene.polygons[hit.polygon as usize];
-    Some(SurfacePoint { input: hit.polygon, uv: polygon_uv(poly, hit.point), point: hit.point, normal: poly.normal })
+    Some(SurfacePoint {
+        input: hit.polygon,
+        uv: polygon_uv(poly, hit.point),
+        point: hit.point,
+        normal: poly.normal,
+    })
 }
 
 /// Radiance along one eye ray.
@@ -289,7 +314,11 @@ pub fn render_mesh(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, b
             (0..width)
                 .map(|x| {
                     let base_px = base.get(x, y);
-                    let dir = cam.ray_direction((x as f32 + 0.5) / width as f32, (y as f32 + 0.5) / height as f32, aspect);
+                    let dir = cam.ray_direction(
+                        (x as f32 + 0.5) / width as f32,
+                        (y as f32 + 0.5) / height as f32,
+                        aspect,
+                    );
                     let Some(sp) = surface_point(scene, tracer, cam.position, dir) else {
                         return base_px;
                     };
@@ -318,7 +347,11 @@ pub fn render_mesh(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, b
                         uv = local;
                     }
                     let edge_len = PatchGeom::of_key(key, &scene.polygons[sp.input as usize]).area.sqrt();
-                    let d = if tri { uv.x.min(uv.y).min(1.0 - uv.x - uv.y) } else { uv.x.min(uv.y).min(1.0 - uv.x).min(1.0 - uv.y) };
+                    let d = if tri {
+                        uv.x.min(uv.y).min(1.0 - uv.x - uv.y)
+                    } else {
+                        uv.x.min(uv.y).min(1.0 - uv.x).min(1.0 - uv.y)
+                    };
                     if d * edge_len < 0.6 * footprint {
                         Rgb::new(1.0, 1.0, 1.0)
                     } else {

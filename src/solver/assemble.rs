@@ -6,8 +6,8 @@ use std::collections::HashMap;
 
 use super::estimate::{canonical_split, Side};
 use super::refine::{DiffuseLink, TripleLink};
-use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use super::SolverParams;
+use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
 use crate::scene::Scene;
 
@@ -223,7 +223,8 @@ impl Hierarchy {
     /// shadows are resolved to the elements without noise in the image.
     fn expand_to_leaves(&mut self, tracer: &Tracer, params: &SolverParams) {
         use rayon::prelude::*;
-        let leaves: Vec<u32> = (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
+        let leaves: Vec<u32> =
+            (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
         let per_leaf: Vec<(Vec<DLink>, Vec<DLink>)> = leaves
             .par_iter()
             .map(|&e| {
@@ -232,7 +233,8 @@ impl Hierarchy {
                 let mut detail = Vec::new();
                 let mut q = e;
                 loop {
-                    let (s, t) = (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
+                    let (s, t) =
+                        (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
                     for l in &self.dlinks[s..t] {
                         let src = &self.patches[l.src as usize].geom;
                         let (f, spread) = super::estimate::patch_form_factor(eg, src);
@@ -384,7 +386,8 @@ impl Hierarchy {
                 let (Target::Patch(t), Target::Patch(want)) = (node.to, to) else { return None };
                 let tk = self.patches[t as usize].geom.key;
                 let want_to = self.patches[want as usize].geom.key;
-                (tk.depth < want_to.depth && tk.contains(want_to)).then(|| want_to.child_at(tk.depth + 1) as usize)
+                (tk.depth < want_to.depth && tk.contains(want_to))
+                    .then(|| want_to.child_at(tk.depth + 1) as usize)
             }
             _ => None,
         }
@@ -444,7 +447,8 @@ impl Hierarchy {
         use std::mem::size_of;
         self.patches.capacity() * size_of::<Patch>()
             + self.nodes.capacity() * size_of::<Node>()
-            + (self.dlinks.capacity() + self.leaf_links.capacity() + self.detail_links.capacity()) * size_of::<DLink>()
+            + (self.dlinks.capacity() + self.leaf_links.capacity() + self.detail_links.capacity())
+                * size_of::<DLink>()
             + (self.leaf_start.capacity() + self.detail_start.capacity()) * 4
             + self.tlinks.capacity() * size_of::<TLink>()
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4

@@ -180,7 +180,12 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
     let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
     let n = side * side;
-    let mut rng = Rng::new(hash_words(&[seed, u64::from(a.key.input), a.key.path ^ (u64::from(a.key.depth) << 58), 0xE7E]));
+    let mut rng = Rng::new(hash_words(&[
+        seed,
+        u64::from(a.key.input),
+        a.key.path ^ (u64::from(a.key.depth) << 58),
+        0xE7E,
+    ]));
     let eps = tracer.epsilon();
     let mut seen = 0u32;
     for s in 0..n {
@@ -205,7 +210,8 @@ pub fn patch_form_factor(j: &PatchGeom, i: &PatchGeom) -> (f32, f32) {
     let f = |uv: Vec2| form_factor_point_polygon(j.point(uv), j.normal, ci, i.normal);
     let (a, b) = (0.5 - 0.5 / 3f32.sqrt(), 0.5 + 0.5 / 3f32.sqrt());
     let quad = [Vec2::new(a, a), Vec2::new(b, a), Vec2::new(a, b), Vec2::new(b, b)];
-    let tri = [Vec2::new(1.0 / 6.0, 1.0 / 6.0), Vec2::new(2.0 / 3.0, 1.0 / 6.0), Vec2::new(1.0 / 6.0, 2.0 / 3.0)];
+    let tri =
+        [Vec2::new(1.0 / 6.0, 1.0 / 6.0), Vec2::new(2.0 / 3.0, 1.0 / 6.0), Vec2::new(1.0 / 6.0, 2.0 / 3.0)];
     let pts: &[Vec2] = if j.triangle { &tri } else { &quad };
     let (mut sum, mut lo, mut hi) = (0.0f32, f32::INFINITY, 0.0f32);
     for &p in pts {

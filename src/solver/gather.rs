@@ -53,7 +53,10 @@ impl Hierarchy {
                 if s == e {
                     return Rgb::BLACK;
                 }
-                let sum: Rgb = self.leaf_links[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.ff).sum();
+                let sum: Rgb = self.leaf_links[s..e]
+                    .iter()
+                    .map(|l| self.source_radiance(l.src, l.src_node) * l.ff)
+                    .sum();
                 sum * self.rho_d[self.patches[p].geom.key.input as usize]
             })
             .collect();

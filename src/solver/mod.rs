@@ -10,7 +10,7 @@
 //! triples (`R_kji = π F_ji S_kji` with `S` the glossy lobe alone).
 
 mod assemble;
-mod estimate;
+pub mod estimate;
 mod gather;
 mod params;
 pub mod refine;
@@ -91,7 +91,12 @@ pub struct SolveReport {
 }
 
 /// Refine `scene` into a hierarchy of patches, interactions and links (section 3.2).
-pub fn refine(scene: &Scene, tracer: &Tracer, params: &SolverParams, progress: &dyn Progress) -> Result<Hierarchy, SolveError> {
+pub fn refine(
+    scene: &Scene,
+    tracer: &Tracer,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<Hierarchy, SolveError> {
     params.validate()?;
     let ctx = RefineContext::new(scene, tracer, params);
     let (diffuse, triples) = ctx.refine_all(progress)?;
@@ -115,5 +120,13 @@ pub fn solve(
     let refine_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let it = h.iterate(params.max_iterations, params.tolerance, progress)?;
-    Ok((h, SolveReport { refine_s, gather_s: t1.elapsed().as_secs_f64(), iterations: it.iterations, residual: it.residual }))
+    Ok((
+        h,
+        SolveReport {
+            refine_s,
+            gather_s: t1.elapsed().as_secs_f64(),
+            iterations: it.iterations,
+            residual: it.residual,
+        },
+    ))
 }

@@ -74,9 +74,27 @@ impl Quality {
             max_triples: 20_000_000,
         };
         match self {
-            Quality::Draft => SolverParams { feps: 0.05, seps: 0.05, aeps: 3e-3, visibility_rays: 8, spp_side: 1, shadow_side: 2, tolerance: 1e-3, ..base },
+            Quality::Draft => SolverParams {
+                feps: 0.05,
+                seps: 0.05,
+                aeps: 3e-3,
+                visibility_rays: 8,
+                spp_side: 1,
+                shadow_side: 2,
+                tolerance: 1e-3,
+                ..base
+            },
             Quality::Normal => base,
-            Quality::High => SolverParams { feps: 0.003, seps: 0.003, aeps: 3e-4, visibility_rays: 32, spp_side: 3, shadow_side: 3, tolerance: 1e-5, ..base },
+            Quality::High => SolverParams {
+                feps: 0.003,
+                seps: 0.003,
+                aeps: 3e-4,
+                visibility_rays: 32,
+                spp_side: 3,
+                shadow_side: 3,
+                tolerance: 1e-5,
+                ..base
+            },
         }
     }
 }
@@ -104,13 +122,22 @@ impl SolverParams {
             return Err(SolveError::Invalid(format!("aeps must be in [1e-12, 1], got {}", self.aeps)));
         }
         if self.max_iterations == 0 || self.max_iterations > 100_000 {
-            return Err(SolveError::Invalid(format!("max_iterations must be in 1..=100000, got {}", self.max_iterations)));
+            return Err(SolveError::Invalid(format!(
+                "max_iterations must be in 1..=100000, got {}",
+                self.max_iterations
+            )));
         }
         if self.visibility_rays == 0 || self.visibility_rays > 1024 {
-            return Err(SolveError::Invalid(format!("visibility_rays must be in 1..=1024, got {}", self.visibility_rays)));
+            return Err(SolveError::Invalid(format!(
+                "visibility_rays must be in 1..=1024, got {}",
+                self.visibility_rays
+            )));
         }
         if self.shadow_side == 0 || self.shadow_side > 16 {
-            return Err(SolveError::Invalid(format!("shadow_side must be in 1..=16, got {}", self.shadow_side)));
+            return Err(SolveError::Invalid(format!(
+                "shadow_side must be in 1..=16, got {}",
+                self.shadow_side
+            )));
         }
         if self.spp_side == 0 || self.spp_side > 16 {
             return Err(SolveError::Invalid(format!("spp_side must be in 1..=16, got {}", self.spp_side)));

@@ -149,7 +149,10 @@ impl<'a> RefineContext<'a> {
 
     /// Refine every input pair with a Lambertian receiver and every triple family with a glossy
     /// reflector (toward every receiving polygon; the eye is refined with the view).
-    pub fn refine_all(&self, progress: &dyn Progress) -> Result<(Vec<DiffuseLink>, Vec<TripleLink>), SolveError> {
+    pub fn refine_all(
+        &self,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<DiffuseLink>, Vec<TripleLink>), SolveError> {
         let k = self.inputs.len();
         let diffuse_pairs: Vec<(usize, usize)> = (0..k)
             .filter(|&j| self.inputs[j].rho_d.max_channel() > 0.0)
@@ -201,11 +204,20 @@ impl<'a> RefineContext<'a> {
     /// Refine the triples through every glossy reflector toward the eye at `eye`.
     pub fn refine_eye(&self, eye: Vec3, progress: &dyn Progress) -> Result<Vec<TripleLink>, SolveError> {
         let reflectors: Vec<usize> = (0..self.inputs.len())
-            .filter(|&j| self.is_glossy(j as u32) && self.inputs[j].root.normal.dot(eye - self.inputs[j].root.center) > 0.0)
+            .filter(|&j| {
+                self.is_glossy(j as u32)
+                    && self.inputs[j].root.normal.dot(eye - self.inputs[j].root.center) > 0.0
+            })
             .collect();
         let out: Vec<Vec<TripleLink>> = reflectors
             .par_iter()
-            .map(|&j| if progress.cancelled() || self.stopped() { Vec::new() } else { self.refine_triples_toward(j, None, Some(eye)) })
+            .map(|&j| {
+                if progress.cancelled() || self.stopped() {
+                    Vec::new()
+                } else {
+                    self.refine_triples_toward(j, None, Some(eye))
+                }
+            })
             .collect();
         if progress.cancelled() {
             return Err(SolveError::Cancelled);
@@ -230,7 +242,13 @@ impl<'a> RefineContext<'a> {
 
     fn refine_diffuse_input(&self, i: usize, j: usize) -> Vec<DiffuseLink> {
         let (pi, pj) = (&self.inputs[i].root, &self.inputs[j].root);
-        let vis = visibility(self.tracer, pi, pj, ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays), self.params.seed);
+        let vis = visibility(
+            self.tracer,
+            pi,
+            pj,
+            ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays),
+            self.params.seed,
+        );
         let mut out = Vec::new();
         if vis > 0.0 {
             let w = self.inputs[j].rho_d.max_channel() * self.weights.radiance[i] / self.weights.reference;
@@ -249,7 +267,8 @@ impl<'a> RefineContext<'a> {
         let straddles = self.straddles(i, j) || self.straddles(j, i);
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
         let err = w * df;
-        let side = if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
+        let side =
+            if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {
             Side::None => {
                 let ff = patch_form_factor(j, i).0 * vis;
@@ -303,8 +322,12 @@ impl<'a> RefineContext<'a> {
             return parent;
         }
         match k {
-            FarGeom::Patch(p) => visibility(self.tracer, j, &p, self.params.visibility_rays, self.params.seed),
-            FarGeom::Eye(e) => visibility_to_point(self.tracer, j, e, self.params.visibility_rays, self.params.seed),
+            FarGeom::Patch(p) => {
+                visibility(self.tracer, j, &p, self.params.visibility_rays, self.params.seed)
+            }
+            FarGeom::Eye(e) => {
+                visibility_to_point(self.tracer, j, e, self.params.visibility_rays, self.params.seed)
+            }
         }
     }
 
@@ -364,13 +387,17 @@ impl<'a> RefineContext<'a> {
         }
         let info = &self.inputs[j.key.input as usize];
         let far = k.as_far();
-        let Some(est) = triple_estimate(i, j, far, info.rho_s.max_channel(), info.alpha, info.theta_bound, vis_ij) else {
+        let Some(est) =
+            triple_estimate(i, j, far, info.rho_s.max_channel(), info.alpha, info.theta_bound, vis_ij)
+        else {
             return;
         };
         // An error in L_jk reaches a receiving patch k only through its form factor to j
         // (ΔB_k = ρ_k F_kj ΔL_jk); the eye sees L_jk directly.
         let reach = match k {
-            FarGeom::Patch(pk) => form_factor_disk(pk.center, pk.normal, j.center, j.normal, j.area).max(1e-6),
+            FarGeom::Patch(pk) => {
+                form_factor_disk(pk.center, pk.normal, j.center, j.normal, j.area).max(1e-6)
+            }
             FarGeom::Eye(_) => 1.0,
         };
         let (eg, es) = (est.geometric * w * reach, est.reflection * w * reach);
@@ -409,7 +436,11 @@ impl<'a> RefineContext<'a> {
         match choice {
             Split::None => {
                 // Subdivision stopped by Aeps: band limit the lobe to the cone it must cover.
-                let alpha = if reflection_limited { band_limited_exponent(info.alpha, est.gamma_m) } else { info.alpha };
+                let alpha = if reflection_limited {
+                    band_limited_exponent(info.alpha, est.gamma_m)
+                } else {
+                    info.alpha
+                };
                 self.link_triple(i, j, k, vis_ij, alpha, out);
             }
             Split::I => {
@@ -454,7 +485,15 @@ impl<'a> RefineContext<'a> {
 
     /// `Link(ij, jk)`: record `R_kji = π F_ji S_kji` with `S` the glossy lobe at the patch
     /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
-    fn link_triple(&self, i: &PatchGeom, j: &PatchGeom, k: FarGeom, vis: f32, alpha: f32, out: &mut Vec<TripleLink>) {
+    fn link_triple(
+        &self,
+        i: &PatchGeom,
+        j: &PatchGeom,
+        k: FarGeom,
+        vis: f32,
+        alpha: f32,
+        out: &mut Vec<TripleLink>,
+    ) {
         let info = &self.inputs[j.key.input as usize];
         let f = patch_form_factor(j, i).0 * vis;
         let (kc, _) = k.as_far().sphere();
@@ -534,7 +573,8 @@ pub fn radiance_weights(scene: &Scene) -> Weights {
     let e_avg = emitted / area;
     let rho_avg = (reflect / area).min(0.95);
     let ambient = e_avg / (1.0 - rho_avg);
-    let radiance = scene.polygons.iter().zip(&rho).map(|(p, r)| p.emission.max_channel() + r * ambient as f32).collect();
+    let radiance =
+        scene.polygons.iter().zip(&rho).map(|(p, r)| p.emission.max_channel() + r * ambient as f32).collect();
     let mut reference = (rho_avg * ambient) as f32;
     if !(reference > 0.0 && reference.is_finite()) {
         reference = (e_avg as f32).max(f32::MIN_POSITIVE);
