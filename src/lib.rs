@@ -15,4 +15,5 @@ pub mod scene;
 pub use rgb::Rgb;
 pub mod bench;
 pub mod pipeline;
+pub mod service;
 pub mod solver;

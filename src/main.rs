@@ -355,6 +355,11 @@ fn bench(what: &str) -> Result<(), String> {
     }
 }
 
-fn serve(_a: ServeArgs) -> Result<(), String> {
-    Err("the HTTP service is not built yet".into())
+fn serve(a: ServeArgs) -> Result<(), String> {
+    set_threads(a.threads)?;
+    let mut config = trirad::service::Config { addr: a.addr, cache_mb: a.cache_mb, ..Default::default() };
+    if let Some(w) = a.workers {
+        config.workers = w;
+    }
+    trirad::service::serve(config)
 }

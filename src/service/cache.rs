@@ -1,0 +1,92 @@
+//! The hierarchy cache: solved hierarchies keyed by scene and refinement parameters, bounded by
+//! bytes with LRU eviction. Emission is not part of the key: a render that changes only lights
+//! re-gathers over the cached links ([`crate::pipeline::relight`]).
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+use moka::notification::RemovalCause;
+use moka::sync::Cache;
+
+use super::metrics::Metrics;
+use crate::pipeline::{RenderError, Solved};
+use crate::rgb::Rgb;
+use crate::solver::SolverParams;
+
+/// What a hierarchy depends on: the scene's identity and content, and every solver parameter
+/// that changes refinement or gathering (not the view's sampling).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct CacheKey {
+    scene: String,
+    content_hash: u64,
+    params: [u64; 9],
+}
+
+impl CacheKey {
+    /// The key of a solve of scene `scene` (with content hash `content_hash`) under `p`.
+    pub fn new(scene: &str, content_hash: u64, p: &SolverParams) -> CacheKey {
+        let params = [
+            p.feps.to_bits() as u64,
+            p.seps.to_bits() as u64,
+            p.aeps.to_bits() as u64,
+            p.tolerance.to_bits() as u64,
+            p.max_iterations as u64,
+            p.visibility_rays as u64,
+            p.seed,
+            p.max_elements as u64,
+            p.max_triples as u64,
+        ];
+        CacheKey { scene: scene.to_string(), content_hash, params }
+    }
+}
+
+/// A cached solve and the emission it was gathered under.
+pub struct CachedSolve {
+    /// The converged hierarchy.
+    pub solved: Solved,
+    /// Emission per input polygon at solve time.
+    pub emission: Vec<Rgb>,
+}
+
+/// Byte-bounded LRU of solved hierarchies; concurrent misses on one key solve once.
+pub struct HierarchyCache {
+    cache: Cache<CacheKey, Arc<CachedSolve>>,
+}
+
+impl HierarchyCache {
+    /// A cache of at most `bytes` bytes of hierarchy.
+    pub fn new(bytes: u64, metrics: Arc<Metrics>) -> HierarchyCache {
+        let cache = Cache::builder()
+            .max_capacity(bytes)
+            .weigher(|_k: &CacheKey, v: &Arc<CachedSolve>| {
+                u32::try_from(v.solved.hierarchy.bytes()).unwrap_or(u32::MAX)
+            })
+            .eviction_listener(move |_k, _v, cause| {
+                if cause == RemovalCause::Size {
+                    metrics.cache_evictions.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .build();
+        HierarchyCache { cache }
+    }
+
+    /// The cached solve for `key`, or the result of `solve` (run once for concurrent callers).
+    pub fn get_or_solve(
+        &self,
+        key: CacheKey,
+        solve: impl FnOnce() -> Result<CachedSolve, RenderError>,
+    ) -> Result<Arc<CachedSolve>, Arc<RenderError>> {
+        self.cache.try_get_with(key, || solve().map(Arc::new))
+    }
+
+    /// Bytes held (approximate: eviction is applied lazily).
+    pub fn bytes(&self) -> u64 {
+        self.cache.run_pending_tasks();
+        self.cache.weighted_size()
+    }
+
+    /// Entries held.
+    pub fn entries(&self) -> u64 {
+        self.cache.entry_count()
+    }
+}

@@ -1,0 +1,442 @@
+//! Render jobs: shared state, the bounded queue and the worker threads that run them.
+//!
+//! Jobs run on dedicated threads (never on the async runtime); the solver reports progress and
+//! polls cancellation through [`Progress`], which writes into the job's watch channel.
+
+use std::collections::{HashMap, VecDeque};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use parking_lot::{Condvar, Mutex};
+use serde::Serialize;
+use tokio::sync::watch;
+
+use super::cache::{CacheKey, CachedSolve, HierarchyCache};
+use super::metrics::Metrics;
+use super::scenes::SceneEntry;
+use crate::pipeline::{relight, solve_scene, view_scene, RenderError, RenderSettings, Stats};
+use crate::solver::{Phase, Progress, SolveError};
+
+/// Where a job is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Waiting for a worker.
+    Queued,
+    /// On a worker.
+    Running,
+    /// Finished with images.
+    Done,
+    /// Stopped by an error, a timeout or a panic.
+    Failed,
+    /// Stopped by the client.
+    Cancelled,
+}
+
+impl Status {
+    /// Every state, for the metrics.
+    pub const ALL: [Status; 5] =
+        [Status::Queued, Status::Running, Status::Done, Status::Failed, Status::Cancelled];
+
+    /// True once the job can change no more.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Status::Done | Status::Failed | Status::Cancelled)
+    }
+
+    /// The lowercase name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Queued => "queued",
+            Status::Running => "running",
+            Status::Done => "done",
+            Status::Failed => "failed",
+            Status::Cancelled => "cancelled",
+        }
+    }
+}
+
+/// Progress of the current phase.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProgressView {
+    /// Current phase.
+    pub phase: Phase,
+    /// Fraction of it done, 0..=1.
+    pub fraction: f32,
+}
+
+/// The status body of `GET /v1/renders/{id}` (and of each server-sent event).
+#[derive(Clone, Debug, Serialize)]
+pub struct JobView {
+    /// Render id.
+    pub id: String,
+    /// Scene id.
+    pub scene: String,
+    /// Life state.
+    pub status: Status,
+    /// Progress of the current phase.
+    pub progress: ProgressView,
+    /// The statistics contract, once done.
+    pub stats: Option<Stats>,
+    /// Why the job failed or was cancelled.
+    pub error: Option<String>,
+}
+
+/// Encoded results of a finished job.
+pub struct JobOutput {
+    /// sRGB PNG.
+    pub png: Bytes,
+    /// Linear OpenEXR.
+    pub exr: Bytes,
+    /// PNG of the element mesh over the image.
+    pub mesh_png: Bytes,
+}
+
+/// One render job.
+pub struct Job {
+    /// Render id.
+    pub id: String,
+    /// The scene, held even if it is deleted meanwhile.
+    pub scene: Arc<SceneEntry>,
+    /// What to render.
+    pub settings: RenderSettings,
+    cancel: AtomicBool,
+    state: watch::Sender<JobView>,
+    /// Images, once done.
+    pub output: OnceLock<JobOutput>,
+    finished_at: Mutex<Option<Instant>>,
+}
+
+impl Job {
+    /// A queued job.
+    pub fn new(id: String, scene: Arc<SceneEntry>, settings: RenderSettings) -> Job {
+        let view = JobView {
+            id: id.clone(),
+            scene: scene.id.clone(),
+            status: Status::Queued,
+            progress: ProgressView { phase: Phase::Refine, fraction: 0.0 },
+            stats: None,
+            error: None,
+        };
+        Job {
+            id,
+            scene,
+            settings,
+            cancel: AtomicBool::new(false),
+            state: watch::channel(view).0,
+            output: OnceLock::new(),
+            finished_at: Mutex::new(None),
+        }
+    }
+
+    /// The current status.
+    pub fn view(&self) -> JobView {
+        self.state.borrow().clone()
+    }
+
+    /// A receiver of status updates (server-sent events).
+    pub fn subscribe(&self) -> watch::Receiver<JobView> {
+        self.state.subscribe()
+    }
+
+    /// Ask the job to stop; a queued job is cancelled at once by the caller's queue removal.
+    pub fn request_cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    fn cancel_requested(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// Move to a terminal state unless already in one; returns whether it did.
+    pub fn finish(&self, status: Status, stats: Option<Stats>, error: Option<String>) -> bool {
+        let changed = self.state.send_if_modified(|v| {
+            if v.status.is_terminal() {
+                return false;
+            }
+            v.status = status;
+            v.stats = stats;
+            v.error = error;
+            if status == Status::Done {
+                v.progress.fraction = 1.0;
+            }
+            true
+        });
+        if changed {
+            *self.finished_at.lock() = Some(Instant::now());
+        }
+        changed
+    }
+
+    /// When the job reached a terminal state.
+    pub fn finished_at(&self) -> Option<Instant> {
+        *self.finished_at.lock()
+    }
+}
+
+/// The solver's view of a job: progress into the watch channel, cancellation from the flag or
+/// the deadline.
+struct JobProgress<'a> {
+    job: &'a Job,
+    deadline: Instant,
+}
+
+impl Progress for JobProgress<'_> {
+    fn report(&self, phase: Phase, fraction: f32) {
+        let fraction = if fraction.is_finite() { fraction.clamp(0.0, 1.0) } else { 0.0 };
+        self.job.state.send_if_modified(|v| {
+            if v.status != Status::Running {
+                return false;
+            }
+            // Notify subscribers on a phase change or a step of at least 1%.
+            let notify = v.progress.phase != phase
+                || (v.progress.fraction - fraction).abs() >= 0.01
+                || fraction == 1.0;
+            if notify {
+                v.progress = ProgressView { phase, fraction };
+            }
+            notify
+        });
+    }
+
+    fn cancelled(&self) -> bool {
+        self.job.cancel_requested() || Instant::now() >= self.deadline
+    }
+}
+
+/// The bounded FIFO of queued jobs.
+pub struct Queue {
+    jobs: Mutex<VecDeque<Arc<Job>>>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+impl Queue {
+    /// A queue of at most `capacity` waiting jobs.
+    pub fn new(capacity: usize) -> Queue {
+        Queue { jobs: Mutex::new(VecDeque::new()), ready: Condvar::new(), capacity }
+    }
+
+    /// Enqueue, or `Err(len)` when full.
+    pub fn push(&self, job: Arc<Job>) -> Result<(), usize> {
+        let mut q = self.jobs.lock();
+        if q.len() >= self.capacity {
+            return Err(q.len());
+        }
+        q.push_back(job);
+        self.ready.notify_one();
+        Ok(())
+    }
+
+    /// Remove a waiting job; true when it was waiting.
+    pub fn remove(&self, id: &str) -> bool {
+        let mut q = self.jobs.lock();
+        let before = q.len();
+        q.retain(|j| j.id != id);
+        q.len() != before
+    }
+
+    /// Jobs waiting.
+    pub fn waiting(&self) -> usize {
+        self.jobs.lock().len()
+    }
+
+    fn pop(&self) -> Arc<Job> {
+        let mut q = self.jobs.lock();
+        loop {
+            if let Some(job) = q.pop_front() {
+                return job;
+            }
+            self.ready.wait(&mut q);
+        }
+    }
+}
+
+/// Every job by id, with the expiry of finished ones.
+pub struct Jobs {
+    map: Mutex<HashMap<String, Arc<Job>>>,
+    next: AtomicU64,
+    ttl: Duration,
+    max_finished: usize,
+}
+
+impl Jobs {
+    /// A registry that forgets finished jobs after `ttl` and keeps at most `max_finished`.
+    pub fn new(ttl: Duration, max_finished: usize) -> Jobs {
+        Jobs { map: Mutex::new(HashMap::new()), next: AtomicU64::new(0), ttl, max_finished }
+    }
+
+    /// A new, unique render id.
+    pub fn fresh_id(&self) -> String {
+        let n = self.next.fetch_add(1, Ordering::Relaxed) + 1;
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
+        format!("r{n}-{:08x}", nanos ^ (n as u32).wrapping_mul(0x9e37_79b9))
+    }
+
+    /// Register a job.
+    pub fn insert(&self, job: Arc<Job>) {
+        self.map.lock().insert(job.id.clone(), job);
+    }
+
+    /// Forget a job (a refused submission).
+    pub fn remove(&self, id: &str) {
+        self.map.lock().remove(id);
+    }
+
+    /// Look a job up.
+    pub fn get(&self, id: &str) -> Option<Arc<Job>> {
+        self.map.lock().get(id).cloned()
+    }
+
+    /// Every job, newest id order not guaranteed.
+    pub fn all(&self) -> Vec<Arc<Job>> {
+        self.map.lock().values().cloned().collect()
+    }
+
+    /// Jobs per state.
+    pub fn counts(&self) -> Vec<(&'static str, usize)> {
+        let views: Vec<Status> = self.map.lock().values().map(|j| j.state.borrow().status).collect();
+        Status::ALL.iter().map(|s| (s.name(), views.iter().filter(|v| *v == s).count())).collect()
+    }
+
+    /// Drop finished jobs past their time, then the oldest beyond the count bound.
+    pub fn prune(&self) {
+        let now = Instant::now();
+        let mut map = self.map.lock();
+        map.retain(|_, j| j.finished_at().is_none_or(|t| now.duration_since(t) < self.ttl));
+        let mut finished: Vec<(Instant, String)> =
+            map.values().filter_map(|j| j.finished_at().map(|t| (t, j.id.clone()))).collect();
+        if finished.len() > self.max_finished {
+            finished.sort();
+            for (_, id) in &finished[..finished.len() - self.max_finished] {
+                map.remove(id);
+            }
+        }
+    }
+}
+
+/// What the workers share.
+pub struct WorkerContext {
+    /// Waiting jobs.
+    pub queue: Arc<Queue>,
+    /// Solved hierarchies.
+    pub cache: Arc<HierarchyCache>,
+    /// Counters.
+    pub metrics: Arc<Metrics>,
+    /// Most time a job may run.
+    pub job_timeout: Duration,
+}
+
+/// Start `n` worker threads.
+pub fn spawn_workers(n: usize, ctx: Arc<WorkerContext>) -> Result<(), String> {
+    for i in 0..n {
+        let ctx = ctx.clone();
+        std::thread::Builder::new()
+            .name(format!("trirad-worker-{i}"))
+            .spawn(move || loop {
+                let job = ctx.queue.pop();
+                run(&job, &ctx);
+            })
+            .map_err(|e| format!("cannot start worker thread: {e}"))?;
+    }
+    Ok(())
+}
+
+/// Run one job to a terminal state; a panic fails the job, not the worker.
+fn run(job: &Job, ctx: &WorkerContext) {
+    if job.cancel_requested() {
+        job.finish(Status::Cancelled, None, Some("cancelled".into()));
+        return;
+    }
+    job.state.send_modify(|v| v.status = Status::Running);
+    let progress = JobProgress { job, deadline: Instant::now() + ctx.job_timeout };
+    let result = catch_unwind(AssertUnwindSafe(|| render(job, ctx, &progress)));
+    match result {
+        Ok(Ok((stats, output))) => {
+            let _ = job.output.set(output);
+            job.finish(Status::Done, Some(stats), None);
+        }
+        Ok(Err(RenderError::Solve(SolveError::Cancelled))) if job.cancel_requested() => {
+            job.finish(Status::Cancelled, None, Some("cancelled".into()));
+        }
+        Ok(Err(RenderError::Solve(SolveError::Cancelled))) => {
+            let msg = format!("the job passed its time limit of {} s", ctx.job_timeout.as_secs());
+            job.finish(Status::Failed, None, Some(msg));
+        }
+        Ok(Err(e)) => {
+            job.finish(Status::Failed, None, Some(e.to_string()));
+        }
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            tracing::error!(job = %job.id, panic = %what, "render panicked");
+            job.finish(Status::Failed, None, Some("internal error: the render panicked".into()));
+        }
+    }
+}
+
+/// The render itself: the cached (or fresh) solve, a relight when the emission differs, the view.
+fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Stats, JobOutput), RenderError> {
+    let t0 = Instant::now();
+    let settings = &job.settings;
+    let entry = &job.scene;
+    let mut scene = entry.scene.clone();
+    let unmatched = scene.override_lights(&settings.lights);
+    let tracer = entry.tracer();
+    let emission: Vec<_> = scene.polygons.iter().map(|p| p.emission).collect();
+    let key = CacheKey::new(&entry.id, entry.content_hash, &settings.params);
+    let mut miss = false;
+    let cached = loop {
+        let res = ctx.cache.get_or_solve(key.clone(), || {
+            miss = true;
+            let solved = solve_scene(&scene, tracer, &settings.params, progress)?;
+            ctx.metrics.observe_solve(solved.report.refine_s + solved.report.gather_s);
+            Ok(CachedSolve { solved, emission: emission.clone() })
+        });
+        match res {
+            Ok(c) => break c,
+            // Another job's solve of this key was cancelled: solve it ourselves.
+            Err(e) if *e == RenderError::Solve(SolveError::Cancelled) && !progress.cancelled() => continue,
+            Err(e) => return Err((*e).clone()),
+        }
+    };
+    let relit;
+    let solved = if cached.emission == emission {
+        &cached.solved
+    } else {
+        relit = relight(&scene, &cached.solved, &settings.params, progress)?;
+        &relit
+    };
+    let mut settings = settings.clone();
+    settings.mesh = true;
+    let mut out = view_scene(&scene, tracer, solved, &settings, progress)?;
+    let counter = if miss { &ctx.metrics.cache_misses } else { &ctx.metrics.cache_hits };
+    counter.fetch_add(1, Ordering::Relaxed);
+    if !miss {
+        out.stats.cache = "hit".into();
+        out.stats.timings_s.refine = 0.0;
+        if std::ptr::eq(solved, &cached.solved) {
+            out.stats.timings_s.gather = 0.0;
+        }
+    }
+    for name in unmatched {
+        out.stats.warnings.push(format!("light override {name:?} matches no emitting material or node"));
+    }
+    out.stats.timings_s.total = t0.elapsed().as_secs_f64();
+    let enc =
+        |e: crate::render::image::ImageError| RenderError::Invalid(format!("image encoding failed: {e}"));
+    let mesh = out.mesh.as_ref().unwrap_or(&out.image);
+    let output = JobOutput {
+        png: Bytes::from(out.image.png_bytes().map_err(enc)?),
+        exr: Bytes::from(out.image.exr_bytes().map_err(enc)?),
+        mesh_png: Bytes::from(mesh.png_bytes().map_err(enc)?),
+    };
+    Ok((out.stats, output))
+}

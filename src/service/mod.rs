@@ -1,0 +1,293 @@
+//! The HTTP render service (DESIGN.md, "HTTP contract"): scenes, render jobs on worker
+//! threads, a byte-bounded hierarchy cache, Prometheus metrics and problem+json errors.
+//!
+//! [`app`] builds the router over an [`AppState`] so tests can drive it; [`run`] serves it on a
+//! listener; [`serve`] is the CLI's entry point.
+
+mod cache;
+mod error;
+mod jobs;
+mod metrics;
+mod renders;
+mod scenes;
+
+use std::future::Future;
+use std::ops::Deref;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, State};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use tower_http::limit::RequestBodyLimitLayer;
+use tower_http::trace::TraceLayer;
+
+pub use error::{ApiError, PROBLEM_JSON};
+pub use jobs::{JobView, Status};
+
+use cache::HierarchyCache;
+use jobs::{Jobs, Queue, WorkerContext};
+use metrics::{Gauges, Metrics};
+use scenes::Scenes;
+
+/// The OpenAPI description served at `GET /openapi.yaml`.
+pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
+
+/// Bounds on what one client can ask for.
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Largest request body (a scene upload), in bytes.
+    pub body_bytes: usize,
+    /// Most jobs waiting for a worker; more get `429`.
+    pub max_queue: usize,
+    /// Largest image width and height.
+    pub max_dimension: u32,
+    /// Most time one job may run before it fails.
+    pub job_timeout: Duration,
+    /// How long a finished job (and its images) is kept.
+    pub finished_ttl: Duration,
+    /// Most finished jobs kept; the oldest go first.
+    pub max_finished: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            body_bytes: 64 << 20,
+            max_queue: 64,
+            max_dimension: 4096,
+            job_timeout: Duration::from_secs(600),
+            finished_ttl: Duration::from_secs(3600),
+            max_finished: 256,
+        }
+    }
+}
+
+/// Service configuration.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Address to listen on.
+    pub addr: String,
+    /// Render jobs run at once.
+    pub workers: usize,
+    /// Hierarchy cache bound in MB.
+    pub cache_mb: u64,
+    /// Request and job limits.
+    pub limits: Limits,
+}
+
+/// One worker on two cores or fewer (the solver is parallel itself), else half the cores.
+pub fn default_workers() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cores <= 2 {
+        1
+    } else {
+        cores / 2
+    }
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            addr: "127.0.0.1:8080".into(),
+            workers: default_workers(),
+            cache_mb: 512,
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Everything the handlers share.
+pub struct Shared {
+    /// The configuration.
+    pub config: Config,
+    scenes: Scenes,
+    jobs: Jobs,
+    queue: Arc<Queue>,
+    cache: Arc<HierarchyCache>,
+    metrics: Arc<Metrics>,
+}
+
+/// The handlers' state: cheap to clone.
+#[derive(Clone)]
+pub struct AppState(Arc<Shared>);
+
+impl Deref for AppState {
+    type Target = Shared;
+    fn deref(&self) -> &Shared {
+        &self.0
+    }
+}
+
+impl AppState {
+    /// Register the sample scenes and start the worker threads.
+    pub fn new(config: Config) -> Result<AppState, String> {
+        if config.workers == 0 || config.workers > 1024 {
+            return Err(format!("workers must be in 1..=1024, got {}", config.workers));
+        }
+        if config.limits.max_queue == 0 {
+            return Err("the queue length limit must be at least 1".into());
+        }
+        let metrics = Arc::new(Metrics::default());
+        let cache = Arc::new(HierarchyCache::new(config.cache_mb.saturating_mul(1 << 20), metrics.clone()));
+        let queue = Arc::new(Queue::new(config.limits.max_queue));
+        let ctx = WorkerContext {
+            queue: queue.clone(),
+            cache: cache.clone(),
+            metrics: metrics.clone(),
+            job_timeout: config.limits.job_timeout,
+        };
+        jobs::spawn_workers(config.workers, Arc::new(ctx))?;
+        let jobs = Jobs::new(config.limits.finished_ttl, config.limits.max_finished);
+        Ok(AppState(Arc::new(Shared { scenes: Scenes::with_samples(), jobs, queue, cache, metrics, config })))
+    }
+}
+
+/// The router with every route of `openapi.yaml`.
+pub fn app(state: AppState) -> Router {
+    let limit = state.config.limits.body_bytes;
+    Router::new()
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics))
+        .route("/openapi.yaml", get(openapi))
+        .route("/v1/scenes", get(scenes::list).post(scenes::upload))
+        .route("/v1/scenes/{id}", get(scenes::get).delete(scenes::delete))
+        .route("/v1/renders", get(renders::list).post(renders::create))
+        .route("/v1/renders/{id}", get(renders::get).delete(renders::cancel))
+        .route("/v1/renders/{id}/image.png", get(renders::png))
+        .route("/v1/renders/{id}/image.exr", get(renders::exr))
+        .route("/v1/renders/{id}/mesh.png", get(renders::mesh))
+        .route("/v1/renders/{id}/events", get(renders::events))
+        .fallback(fallback)
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(RequestBodyLimitLayer::new(limit))
+        .layer(axum::middleware::map_response_with_state(state.clone(), problemize))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+/// Serve on `listener` until `shutdown` completes; also expires finished jobs periodically.
+pub async fn run(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), String> {
+    let pruner = state.clone();
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs(30));
+        loop {
+            tick.tick().await;
+            pruner.jobs.prune();
+        }
+    });
+    axum::serve(listener, app(state))
+        .with_graceful_shutdown(shutdown)
+        .await
+        .map_err(|e| format!("server: {e}"))
+}
+
+/// Start the service on `config.addr` and serve until Ctrl-C or SIGTERM.
+pub fn serve(config: Config) -> Result<(), String> {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,tower_http=info".into()),
+        )
+        .try_init();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the async runtime: {e}"))?;
+    let addr = config.addr.clone();
+    let state = AppState::new(config)?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(&addr)
+            .await
+            .map_err(|e| format!("cannot listen on {addr}: {e}"))?;
+        tracing::info!("trirad listening on http://{}", listener.local_addr().map_err(|e| e.to_string())?);
+        run(listener, state, shutdown_signal()).await
+    })
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+    tracing::info!("shutting down");
+}
+
+/// A body extraction failure as a problem: too large, or unreadable.
+fn body_error(state: &AppState, e: BytesRejection) -> ApiError {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        ApiError::PayloadTooLarge(format!(
+            "request body larger than the limit of {} bytes",
+            state.config.limits.body_bytes
+        ))
+    } else {
+        ApiError::BadRequest(format!("cannot read the request body: {e}"))
+    }
+}
+
+/// Turn any error response not already a problem (the body-limit layer's 413, axum's 405) into
+/// one, keeping its status and headers such as `Allow`.
+async fn problemize(State(state): State<AppState>, resp: Response) -> Response {
+    let status = resp.status();
+    let is_problem =
+        resp.headers().get(header::CONTENT_TYPE).is_some_and(|v| v.as_bytes() == PROBLEM_JSON.as_bytes());
+    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+        return resp;
+    }
+    let detail = match status {
+        StatusCode::PAYLOAD_TOO_LARGE => {
+            format!("request body larger than the limit of {} bytes", state.config.limits.body_bytes)
+        }
+        StatusCode::METHOD_NOT_ALLOWED => "method not allowed on this resource".to_string(),
+        StatusCode::NOT_FOUND => "no such resource".to_string(),
+        s => s.canonical_reason().unwrap_or("error").to_string(),
+    };
+    let (mut parts, _) = resp.into_parts();
+    let fresh = error::problem(status, &detail);
+    parts.headers.remove(header::CONTENT_LENGTH);
+    parts.headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    let (_, body) = fresh.into_parts();
+    Response::from_parts(parts, body)
+}
+
+async fn fallback() -> ApiError {
+    ApiError::NotFound("no such route: see GET /openapi.yaml".into())
+}
+
+async fn healthz() -> impl IntoResponse {
+    axum::Json(serde_json::json!({ "status": "ok" }))
+}
+
+async fn metrics(State(state): State<AppState>) -> Response {
+    let gauges = Gauges {
+        jobs: state.jobs.counts(),
+        queue_length: state.queue.waiting(),
+        cache_bytes: state.cache.bytes(),
+        cache_entries: state.cache.entries(),
+        scenes: state.scenes.count(),
+    };
+    let text = state.metrics.render(&gauges);
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response()
+}
+
+async fn openapi() -> Response {
+    ([(header::CONTENT_TYPE, "application/yaml")], OPENAPI_YAML).into_response()
+}

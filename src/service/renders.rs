@@ -1,0 +1,274 @@
+//! The `/v1/renders` routes: submit, poll, fetch images, cancel, follow events.
+
+use std::collections::BTreeMap;
+use std::convert::Infallible;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use glam::Vec3;
+use serde::Deserialize;
+
+use super::jobs::{Job, JobView, Status};
+use super::{ApiError, AppState};
+use crate::pipeline::{validate, RenderSettings};
+use crate::rgb::Rgb;
+use crate::scene::Camera;
+use crate::solver::Quality;
+
+/// The body of `POST /v1/renders`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderRequest {
+    scene: String,
+    #[serde(default = "default_size")]
+    width: u32,
+    #[serde(default = "default_size")]
+    height: u32,
+    quality: Option<Quality>,
+    solver: Option<SolverOverrides>,
+    #[serde(default)]
+    lights: BTreeMap<String, [f32; 3]>,
+    camera: Option<CameraSpec>,
+}
+
+fn default_size() -> u32 {
+    256
+}
+
+/// Solver knobs overriding the quality preset.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SolverOverrides {
+    feps: Option<f32>,
+    seps: Option<f32>,
+    aeps: Option<f32>,
+    max_iterations: Option<u32>,
+    visibility_rays: Option<u32>,
+    seed: Option<u64>,
+}
+
+/// A look-at camera.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSpec {
+    position: [f32; 3],
+    target: [f32; 3],
+    up: Option<[f32; 3]>,
+    yfov_deg: Option<f32>,
+}
+
+impl RenderRequest {
+    /// The pipeline settings, checked against the service limits and the pipeline's rules.
+    fn settings(&self, max_dim: u32, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
+        if !(1..=max_dim).contains(&self.width) || !(1..=max_dim).contains(&self.height) {
+            return Err(ApiError::BadRequest(format!(
+                "image size {}x{} out of range: width and height must be in 1..={max_dim}",
+                self.width, self.height
+            )));
+        }
+        let mut params = self.quality.unwrap_or(Quality::Normal).params();
+        if let Some(s) = &self.solver {
+            params.feps = s.feps.unwrap_or(params.feps);
+            params.seps = s.seps.unwrap_or(params.seps);
+            params.aeps = s.aeps.unwrap_or(params.aeps);
+            params.max_iterations = s.max_iterations.unwrap_or(params.max_iterations);
+            params.visibility_rays = s.visibility_rays.unwrap_or(params.visibility_rays);
+            params.seed = s.seed.unwrap_or(params.seed);
+        }
+        let lights = self.lights.iter().map(|(k, c)| (k.clone(), Rgb::new(c[0], c[1], c[2]))).collect();
+        let camera = match &self.camera {
+            None => None,
+            Some(c) => Some(camera(c, default_camera)?),
+        };
+        let settings =
+            RenderSettings { width: self.width, height: self.height, params, lights, camera, mesh: true };
+        validate(&settings).map_err(|e| ApiError::BadRequest(e.to_string()))?;
+        Ok(settings)
+    }
+}
+
+fn camera(c: &CameraSpec, default: &Camera) -> Result<Camera, ApiError> {
+    let position = Vec3::from_array(c.position);
+    let target = Vec3::from_array(c.target);
+    let up = Vec3::from_array(c.up.unwrap_or([0.0, 1.0, 0.0]));
+    if !(position.is_finite() && target.is_finite() && up.is_finite()) {
+        return Err(ApiError::BadRequest("camera: position, target and up must be finite".into()));
+    }
+    let forward = target - position;
+    if forward.length() <= 1e-6 * position.length().max(1.0) {
+        return Err(ApiError::BadRequest("camera: target must differ from position".into()));
+    }
+    if forward.cross(up).length() <= 1e-6 * forward.length() * up.length() {
+        return Err(ApiError::BadRequest(
+            "camera: up must be non-zero and not parallel to the view direction".into(),
+        ));
+    }
+    let yfov = match c.yfov_deg {
+        None => default.yfov,
+        Some(d) if d.is_finite() && d > 0.0 && d < 180.0 => d.to_radians(),
+        Some(d) => {
+            return Err(ApiError::BadRequest(format!("camera: yfov_deg must be in (0, 180), got {d}")))
+        }
+    };
+    Ok(Camera::look_at(position, target, up, yfov))
+}
+
+/// `POST /v1/renders`: validate, queue, answer `202` with the status.
+pub async fn create(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    if let Some(ct) = headers.get(header::CONTENT_TYPE) {
+        let ct = ct.to_str().unwrap_or("").split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+        if ct != "application/json" && !ct.ends_with("+json") {
+            return Err(ApiError::UnsupportedMediaType(format!(
+                "content type {ct:?} is not accepted: send application/json"
+            )));
+        }
+    }
+    let body = body.map_err(|e| super::body_error(&state, e))?;
+    let req: RenderRequest = serde_json::from_slice(&body)
+        .map_err(|e| ApiError::BadRequest(format!("invalid render request: {e}")))?;
+    let entry = state.scenes.get(&req.scene).ok_or_else(|| {
+        ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
+    })?;
+    let settings = req.settings(state.config.limits.max_dimension, &entry.scene.camera)?;
+    state.jobs.prune();
+    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry, settings));
+    state.jobs.insert(job.clone());
+    if let Err(len) = state.queue.push(job.clone()) {
+        state.jobs.remove(&job.id);
+        state.metrics.rejected.fetch_add(1, Ordering::Relaxed);
+        return Err(ApiError::QueueFull(len));
+    }
+    let location = format!("/v1/renders/{}", job.id);
+    Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], Json(job.view())).into_response())
+}
+
+fn find(state: &AppState, id: &str) -> Result<Arc<Job>, ApiError> {
+    state
+        .jobs
+        .get(id)
+        .ok_or_else(|| ApiError::NotFound(format!("no render with id {id:?} (finished renders expire)")))
+}
+
+/// `GET /v1/renders`: every known job's status.
+pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
+    let mut views: Vec<JobView> = state.jobs.all().iter().map(|j| j.view()).collect();
+    views.sort_by(|a, b| a.id.cmp(&b.id));
+    Json(serde_json::json!({ "renders": views }))
+}
+
+/// `GET /v1/renders/{id}`.
+pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobView>, ApiError> {
+    Ok(Json(find(&state, &id)?.view()))
+}
+
+/// `DELETE /v1/renders/{id}`: cancel (a finished job is left as it is); answers the status.
+pub async fn cancel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<JobView>, ApiError> {
+    let job = find(&state, &id)?;
+    job.request_cancel();
+    if state.queue.remove(&id) {
+        job.finish(Status::Cancelled, None, Some("cancelled".into()));
+    }
+    Ok(Json(job.view()))
+}
+
+/// Which encoded image.
+#[derive(Clone, Copy)]
+enum Kind {
+    Png,
+    Exr,
+    Mesh,
+}
+
+async fn image(state: AppState, id: String, headers: HeaderMap, kind: Kind) -> Result<Response, ApiError> {
+    let job = find(&state, &id)?;
+    let Some(out) = job.output.get() else {
+        let v = job.view();
+        return Err(ApiError::Conflict(format!("render {id:?} is {}: no image yet", v.status.name())));
+    };
+    let (bytes, ctype, tag) = match kind {
+        Kind::Png => (&out.png, "image/png", "png"),
+        Kind::Exr => (&out.exr, "image/x-exr", "exr"),
+        Kind::Mesh => (&out.mesh_png, "image/png", "mesh"),
+    };
+    let etag = format!("\"{id}-{tag}\"");
+    let cache = HeaderValue::from_static("private, max-age=3600, immutable");
+    let etag_value = HeaderValue::from_str(&etag).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let matches = headers
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.split(',').any(|t| t.trim() == etag || t.trim() == "*"));
+    if matches {
+        return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, etag_value), (header::CACHE_CONTROL, cache)])
+            .into_response());
+    }
+    Ok((
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static(ctype)),
+            (header::ETAG, etag_value),
+            (header::CACHE_CONTROL, cache),
+        ],
+        bytes.clone(),
+    )
+        .into_response())
+}
+
+/// `GET /v1/renders/{id}/image.png`.
+pub async fn png(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    h: HeaderMap,
+) -> Result<Response, ApiError> {
+    image(s, id, h, Kind::Png).await
+}
+
+/// `GET /v1/renders/{id}/image.exr`.
+pub async fn exr(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    h: HeaderMap,
+) -> Result<Response, ApiError> {
+    image(s, id, h, Kind::Exr).await
+}
+
+/// `GET /v1/renders/{id}/mesh.png`.
+pub async fn mesh(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    h: HeaderMap,
+) -> Result<Response, ApiError> {
+    image(s, id, h, Kind::Mesh).await
+}
+
+/// `GET /v1/renders/{id}/events`: the status as server-sent `status` events, one per change,
+/// ending after the terminal state.
+pub async fn events(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let rx = find(&state, &id)?.subscribe();
+    let stream = futures_util::stream::unfold((rx, true, false), |(mut rx, first, done)| async move {
+        if done {
+            return None;
+        }
+        if !first && rx.changed().await.is_err() {
+            return None;
+        }
+        let view = rx.borrow_and_update().clone();
+        let terminal = view.status.is_terminal();
+        let event =
+            Event::default().event("status").json_data(&view).unwrap_or_else(|_| Event::default().data("{}"));
+        Some((Ok::<_, Infallible>(event), (rx, false, terminal)))
+    });
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()).into_response())
+}

@@ -1,0 +1,243 @@
+//! The scene registry and the `/v1/scenes` routes.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::hash::{DefaultHasher, Hash, Hasher};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use parking_lot::RwLock;
+use serde::Serialize;
+
+use super::{ApiError, AppState};
+use crate::geometry::Tracer;
+use crate::scene::{load_slice, samples, Scene};
+
+/// A registered scene: the imported geometry, its ray tracer (built on first use) and a content
+/// hash of everything the hierarchy depends on except emission.
+pub struct SceneEntry {
+    /// The id clients use.
+    pub id: String,
+    /// The imported scene, without light overrides.
+    pub scene: Scene,
+    /// Hash of geometry and materials: part of the hierarchy cache key.
+    pub content_hash: u64,
+    /// True for the built-in sample scenes.
+    pub sample: bool,
+    tracer: OnceLock<Tracer>,
+}
+
+impl SceneEntry {
+    /// Wrap an imported scene.
+    pub fn new(id: String, scene: Scene, sample: bool) -> SceneEntry {
+        let content_hash = content_hash(&scene);
+        SceneEntry { id, scene, content_hash, sample, tracer: OnceLock::new() }
+    }
+
+    /// The ray tracer over the scene's polygons (emission overrides do not change geometry, so
+    /// one tracer serves every render of the scene).
+    pub fn tracer(&self) -> &Tracer {
+        self.tracer.get_or_init(|| Tracer::new(&self.scene))
+    }
+
+    /// What `GET /v1/scenes/{id}` says.
+    pub fn info(&self) -> SceneInfo {
+        let s = &self.scene;
+        let mut emitters: BTreeMap<String, (BTreeSet<String>, [f32; 3])> = BTreeMap::new();
+        for p in s.polygons.iter().filter(|p| !p.emission.is_black()) {
+            let e =
+                emitters.entry(s.material_of(p).name.clone()).or_insert_with(|| (BTreeSet::new(), [0.0; 3]));
+            if !p.node_name.is_empty() {
+                e.0.insert(p.node_name.clone());
+            }
+            e.1 = [p.emission.r, p.emission.g, p.emission.b];
+        }
+        SceneInfo {
+            id: self.id.clone(),
+            sample: self.sample,
+            input_patches: s.polygons.len(),
+            materials: s.materials.iter().map(|m| m.name.clone()).collect(),
+            lights: emitters
+                .into_iter()
+                .map(|(material, (nodes, emission))| LightInfo {
+                    material,
+                    nodes: nodes.into_iter().collect(),
+                    emission,
+                })
+                .collect(),
+            degenerate_dropped: s.degenerate_dropped,
+            warnings: s.warnings.clone(),
+        }
+    }
+}
+
+/// Hash of polygons (corners, materials, node names) and materials, emission left out: two
+/// renders that differ only in light share a hierarchy.
+fn content_hash(scene: &Scene) -> u64 {
+    let mut h = DefaultHasher::new();
+    for p in &scene.polygons {
+        for c in p.corners() {
+            c.to_array().map(f32::to_bits).hash(&mut h);
+        }
+        p.material.0.hash(&mut h);
+        p.node_name.hash(&mut h);
+        p.emission.is_black().hash(&mut h);
+    }
+    for m in &scene.materials {
+        m.name.hash(&mut h);
+        [
+            m.diffuse.r,
+            m.diffuse.g,
+            m.diffuse.b,
+            m.specular.r,
+            m.specular.g,
+            m.specular.b,
+            m.exponent,
+            m.theta_bound,
+        ]
+        .map(f32::to_bits)
+        .hash(&mut h);
+    }
+    h.finish()
+}
+
+/// An emitting material and the nodes that use it: the names a render's `lights` may override.
+#[derive(Serialize)]
+pub struct LightInfo {
+    /// Material name.
+    pub material: String,
+    /// Node names of the emitting polygons.
+    pub nodes: Vec<String>,
+    /// Emitted radiance of the file.
+    pub emission: [f32; 3],
+}
+
+/// The JSON description of a scene.
+#[derive(Serialize)]
+pub struct SceneInfo {
+    /// Scene id.
+    pub id: String,
+    /// Built in.
+    pub sample: bool,
+    /// Input patches after import.
+    pub input_patches: usize,
+    /// Material names.
+    pub materials: Vec<String>,
+    /// Emitters that `lights` can override.
+    pub lights: Vec<LightInfo>,
+    /// Degenerate triangles dropped.
+    pub degenerate_dropped: usize,
+    /// Import warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Every registered scene by id.
+#[derive(Default)]
+pub struct Scenes {
+    map: RwLock<HashMap<String, Arc<SceneEntry>>>,
+    next: AtomicU64,
+}
+
+impl Scenes {
+    /// Import every sample scene under its own name; a sample that fails is logged and skipped.
+    pub fn with_samples() -> Scenes {
+        let scenes = Scenes::default();
+        for name in samples::names() {
+            let Some(bytes) = samples::get(name) else { continue };
+            match load_slice(bytes) {
+                Ok(scene) => scenes.insert(Arc::new(SceneEntry::new(name.to_string(), scene, true))),
+                Err(e) => tracing::warn!("sample scene {name}: {e}"),
+            }
+        }
+        scenes
+    }
+
+    /// Look a scene up.
+    pub fn get(&self, id: &str) -> Option<Arc<SceneEntry>> {
+        self.map.read().get(id).cloned()
+    }
+
+    /// Register (or replace) a scene.
+    pub fn insert(&self, entry: Arc<SceneEntry>) {
+        self.map.write().insert(entry.id.clone(), entry);
+    }
+
+    /// Number of scenes.
+    pub fn count(&self) -> usize {
+        self.map.read().len()
+    }
+
+    fn fresh_id(&self) -> String {
+        let n = self.next.fetch_add(1, Ordering::Relaxed);
+        format!("scene-{}", n + 1)
+    }
+}
+
+/// `POST /v1/scenes`: import a glTF (JSON or binary) body.
+pub async fn upload(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let ctype = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
+    let mime = ctype.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+    if !matches!(
+        mime.as_str(),
+        "" | "model/gltf+json" | "application/json" | "model/gltf-binary" | "application/octet-stream"
+    ) {
+        return Err(ApiError::UnsupportedMediaType(format!(
+            "content type {ctype:?} is not a glTF scene: use model/gltf+json, application/json or model/gltf-binary"
+        )));
+    }
+    let body = body.map_err(|e| super::body_error(&state, e))?;
+    if body.is_empty() {
+        return Err(ApiError::BadRequest("empty body: expected a glTF 2.0 file".into()));
+    }
+    let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&body))))
+        .await
+        .map_err(|e| ApiError::Internal(format!("import task: {e}")))?;
+    let scene = match imported {
+        Ok(Ok(scene)) => scene,
+        Ok(Err(e)) => return Err(ApiError::BadRequest(format!("glTF import failed: {e}"))),
+        Err(_) => return Err(ApiError::BadRequest("glTF import failed: the file is malformed".into())),
+    };
+    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false));
+    state.scenes.insert(entry.clone());
+    let location = format!("/v1/scenes/{}", entry.id);
+    Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(entry.info())).into_response())
+}
+
+/// `GET /v1/scenes`.
+pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
+    let mut ids: Vec<(String, bool, usize)> =
+        state.scenes.map.read().values().map(|e| (e.id.clone(), e.sample, e.scene.polygons.len())).collect();
+    ids.sort();
+    let scenes: Vec<_> = ids
+        .into_iter()
+        .map(|(id, sample, n)| serde_json::json!({"id": id, "sample": sample, "input_patches": n}))
+        .collect();
+    Json(serde_json::json!({ "scenes": scenes }))
+}
+
+/// `GET /v1/scenes/{id}`.
+pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<SceneInfo>, ApiError> {
+    let entry = state.scenes.get(&id).ok_or_else(|| not_found(&id))?;
+    Ok(Json(entry.info()))
+}
+
+/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; renders already submitted keep
+/// their scene.
+pub async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
+    state.scenes.map.write().remove(&id).ok_or_else(|| not_found(&id))?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+fn not_found(id: &str) -> ApiError {
+    ApiError::NotFound(format!("no scene with id {id:?}"))
+}
