@@ -1,1 +1,413 @@
 openapi: 3.1.0
+info:
+  title: trirad render service
+  version: 0.1.0
+  description: |
+    Glossy and diffuse global illumination by hierarchical three-point transport.
+    Scenes are glTF 2.0 files; renders are asynchronous jobs run on worker threads with a
+    bounded queue. Solved hierarchies are cached by scene and refinement parameters: a render
+    that changes only lights re-gathers without refining, one that changes only the camera or
+    the image size redoes only the view. Every error is an RFC 9457 problem
+    (`application/problem+json`). The sample scenes are registered at start under their names
+    (for example `cornell`); they may be deleted like uploaded scenes. Finished renders expire
+    after one hour, and at most 256 are kept (oldest dropped first).
+paths:
+  /healthz:
+    get:
+      summary: Liveness check.
+      responses:
+        '200':
+          description: The service is up.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status]
+                properties:
+                  status: {type: string, const: ok}
+  /metrics:
+    get:
+      summary: Prometheus metrics (text exposition format 0.0.4).
+      description: |
+        trirad_jobs{state}, trirad_queue_length, trirad_scenes, trirad_cache_bytes,
+        trirad_cache_entries, trirad_cache_hits_total, trirad_cache_misses_total,
+        trirad_cache_evictions_total, trirad_rejected_total and the trirad_solve_seconds histogram.
+      responses:
+        '200':
+          description: Metrics.
+          content:
+            text/plain:
+              schema: {type: string}
+  /openapi.yaml:
+    get:
+      summary: This description.
+      responses:
+        '200':
+          description: The OpenAPI document.
+          content:
+            application/yaml:
+              schema: {type: string}
+  /v1/scenes:
+    get:
+      summary: List registered scenes.
+      responses:
+        '200':
+          description: Every scene, sorted by id.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [scenes]
+                properties:
+                  scenes:
+                    type: array
+                    items:
+                      type: object
+                      required: [id, sample, input_patches]
+                      properties:
+                        id: {type: string}
+                        sample: {type: boolean}
+                        input_patches: {type: integer, minimum: 0}
+    post:
+      summary: Upload a glTF 2.0 scene (JSON with embedded data URIs, or GLB).
+      description: |
+        The file never reaches the filesystem: external `uri`s are refused. An absent content
+        type is accepted and sniffed.
+      requestBody:
+        required: true
+        content:
+          model/gltf+json:
+            schema: {type: string, format: binary}
+          application/json:
+            schema: {type: object}
+          model/gltf-binary:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+      responses:
+        '201':
+          description: Imported.
+          headers:
+            Location:
+              description: /v1/scenes/{id}
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Scene'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+  /v1/scenes/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: Describe a scene, with the light names renders may override.
+      responses:
+        '200':
+          description: The scene.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Scene'}
+        '404': {$ref: '#/components/responses/NotFound'}
+    delete:
+      summary: Forget a scene (sample scenes too); submitted renders keep their copy.
+      responses:
+        '204':
+          description: Deleted.
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/renders:
+    get:
+      summary: List known render jobs.
+      responses:
+        '200':
+          description: Every job not yet expired.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [renders]
+                properties:
+                  renders:
+                    type: array
+                    items: {$ref: '#/components/schemas/RenderStatus'}
+    post:
+      summary: Submit a render job.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/RenderRequest'}
+      responses:
+        '202':
+          description: Queued.
+          headers:
+            Location:
+              description: /v1/renders/{id}
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422':
+          description: The request names an unknown scene.
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '429':
+          description: The queue is full.
+          headers:
+            Retry-After:
+              description: Seconds to wait.
+              schema: {type: integer}
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+  /v1/renders/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: Status, progress and (once done) statistics of a job.
+      responses:
+        '200':
+          description: The status.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '404': {$ref: '#/components/responses/NotFound'}
+    delete:
+      summary: Cancel a job (it stops within a second); a finished job is left as it is.
+      responses:
+        '200':
+          description: The status after the request.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/renders/{id}/image.png:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+      - {name: If-None-Match, in: header, required: false, schema: {type: string}}
+    get:
+      summary: The image, sRGB 8-bit PNG.
+      responses:
+        '200': {$ref: '#/components/responses/Png'}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409': {$ref: '#/components/responses/NotDone'}
+  /v1/renders/{id}/image.exr:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+      - {name: If-None-Match, in: header, required: false, schema: {type: string}}
+    get:
+      summary: The image, linear radiance, 32-bit float OpenEXR.
+      responses:
+        '200':
+          description: The image.
+          headers:
+            ETag: {schema: {type: string}}
+            Cache-Control: {schema: {type: string}}
+          content:
+            image/x-exr:
+              schema: {type: string, format: binary}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409': {$ref: '#/components/responses/NotDone'}
+  /v1/renders/{id}/mesh.png:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+      - {name: If-None-Match, in: header, required: false, schema: {type: string}}
+    get:
+      summary: The element mesh drawn over the image (PNG); every render makes one.
+      responses:
+        '200': {$ref: '#/components/responses/Png'}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409': {$ref: '#/components/responses/NotDone'}
+  /v1/renders/{id}/events:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: Status updates as server-sent events.
+      description: |
+        One `status` event (data: a RenderStatus as JSON) at once and one per change (phase,
+        1% of progress, state); the stream ends after the terminal state.
+      responses:
+        '200':
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema: {type: string}
+        '404': {$ref: '#/components/responses/NotFound'}
+components:
+  responses:
+    BadRequest:
+      description: Malformed JSON, an unknown field, a parameter out of range or a broken glTF file; the detail names it.
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    NotFound:
+      description: No such scene, render or route.
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    NotDone:
+      description: The render is queued, running, failed or cancelled.
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    PayloadTooLarge:
+      description: The body is larger than the limit (64 MB by default).
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    UnsupportedMediaType:
+      description: The content type is not accepted by this route.
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    NotModified:
+      description: The client's copy (If-None-Match) is current.
+      headers:
+        ETag: {schema: {type: string}}
+        Cache-Control: {schema: {type: string}}
+    Png:
+      description: The image.
+      headers:
+        ETag: {schema: {type: string}}
+        Cache-Control: {schema: {type: string}}
+      content:
+        image/png:
+          schema: {type: string, format: binary}
+  schemas:
+    Problem:
+      type: object
+      required: [type, title, status, detail]
+      properties:
+        type: {type: string}
+        title: {type: string}
+        status: {type: integer}
+        detail: {type: string}
+    Rgb:
+      type: array
+      items: {type: number, minimum: 0}
+      minItems: 3
+      maxItems: 3
+    Vec3:
+      type: array
+      items: {type: number}
+      minItems: 3
+      maxItems: 3
+    Scene:
+      type: object
+      required: [id, sample, input_patches, materials, lights, degenerate_dropped, warnings]
+      properties:
+        id: {type: string}
+        sample: {type: boolean}
+        input_patches: {type: integer, minimum: 0}
+        materials:
+          type: array
+          items: {type: string}
+        lights:
+          description: Emitters; `material` or any of `nodes` may be used as a key of a render's `lights`.
+          type: array
+          items:
+            type: object
+            required: [material, nodes, emission]
+            properties:
+              material: {type: string}
+              nodes:
+                type: array
+                items: {type: string}
+              emission: {$ref: '#/components/schemas/Rgb'}
+        degenerate_dropped: {type: integer, minimum: 0}
+        warnings:
+          type: array
+          items: {type: string}
+    RenderRequest:
+      type: object
+      additionalProperties: false
+      required: [scene]
+      properties:
+        scene: {type: string, description: A scene id.}
+        width: {type: integer, minimum: 1, maximum: 4096, default: 256}
+        height: {type: integer, minimum: 1, maximum: 4096, default: 256}
+        quality: {type: string, enum: [draft, normal, high], default: normal}
+        solver:
+          description: Overrides of the quality preset.
+          type: object
+          additionalProperties: false
+          properties:
+            feps: {type: number, exclusiveMinimum: 0}
+            seps: {type: number, exclusiveMinimum: 0}
+            aeps: {type: number, minimum: 1.0e-12, maximum: 1}
+            max_iterations: {type: integer, minimum: 1, maximum: 100000}
+            visibility_rays: {type: integer, minimum: 1, maximum: 1024}
+            seed: {type: integer, minimum: 0}
+        lights:
+          description: Emitted radiance by emitting material or node name.
+          type: object
+          additionalProperties: {$ref: '#/components/schemas/Rgb'}
+        camera:
+          type: object
+          additionalProperties: false
+          required: [position, target]
+          properties:
+            position: {$ref: '#/components/schemas/Vec3'}
+            target: {$ref: '#/components/schemas/Vec3'}
+            up: {$ref: '#/components/schemas/Vec3'}
+            yfov_deg: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 180}
+    RenderStatus:
+      type: object
+      required: [id, scene, status, progress, stats, error]
+      properties:
+        id: {type: string}
+        scene: {type: string}
+        status: {type: string, enum: [queued, running, done, failed, cancelled]}
+        progress:
+          type: object
+          required: [phase, fraction]
+          properties:
+            phase: {type: string, enum: [load, refine, gather, image]}
+            fraction: {type: number, minimum: 0, maximum: 1}
+        stats:
+          oneOf:
+            - type: 'null'
+            - {$ref: '#/components/schemas/Stats'}
+        error: {type: [string, 'null']}
+    Stats:
+      description: The statistics contract of DESIGN.md.
+      type: object
+      required: [input_patches, patches, elements, triples, potential_triples, links_by_kind, eye_triples,
+                 iterations, residual, degenerate_dropped, timings_s, cache, peak_mb, warnings]
+      properties:
+        input_patches: {type: integer}
+        patches: {type: integer}
+        elements: {type: integer}
+        triples: {type: integer}
+        potential_triples: {type: number}
+        links_by_kind:
+          type: object
+          required: [glossy, lambertian]
+          properties:
+            glossy: {type: integer}
+            lambertian: {type: integer}
+        eye_triples: {type: integer}
+        iterations: {type: integer}
+        residual: {type: number}
+        degenerate_dropped: {type: integer}
+        timings_s:
+          type: object
+          required: [load, refine, gather, image, total]
+          properties:
+            load: {type: number}
+            refine: {type: number}
+            gather: {type: number}
+            image: {type: number}
+            total: {type: number}
+        cache: {type: string, enum: [hit, miss]}
+        peak_mb: {type: number}
+        warnings:
+          type: array
+          items: {type: string}
