@@ -422,3 +422,18 @@ fn every_documented_route_answers_a_documented_status() {
         assert!(codes.contains(&s), "{method} {path}: status {s} not among {codes:?}");
     }
 }
+
+#[test]
+fn finished_jobs_beyond_the_count_bound_expire_oldest_first() {
+    let limits = Limits { max_finished: 1, ..Limits::default() };
+    let base = &start(Config { workers: 1, limits, ..Config::default() });
+    let c = client();
+    let body = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"});
+    let a = submit_ok(&c, base, &body);
+    wait(&c, base, &a, Duration::from_secs(30));
+    let b = submit_ok(&c, base, &body);
+    wait(&c, base, &b, Duration::from_secs(30));
+    let _ = submit_ok(&c, base, &body);
+    assert_eq!(c.get(format!("{base}/v1/renders/{a}")).send().unwrap().status(), StatusCode::NOT_FOUND);
+    assert_eq!(c.get(format!("{base}/v1/renders/{b}")).send().unwrap().status(), StatusCode::OK);
+}
