@@ -24,7 +24,6 @@ use crate::solver::{Hierarchy, Phase, Progress, RefineContext, SolveError, Solve
 struct EyeLink {
     src: PatchGeom,
     radiance: Rgb,
-    alpha: f32,
     vis: f32,
 }
 
@@ -63,7 +62,7 @@ impl View {
             let radiance = h.source_radiance(src_idx, node.unwrap_or(u32::MAX));
             let poly = &scene.polygons[t.src.input as usize];
             let start = links.len() as u32;
-            links.push(EyeLink { src: PatchGeom::of_key(t.src, poly), radiance, alpha: t.alpha, vis: t.vis });
+            links.push(EyeLink { src: PatchGeom::of_key(t.src, poly), radiance, vis: t.vis });
             let e = by_patch.entry(t.j).or_insert((start, start));
             e.1 = start + 1;
             let mut k = t.j;
@@ -125,7 +124,40 @@ fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
     }
 }
 
-/// Render the image of `view` over the solved hierarchy `h`.
+/// `π F(x, src) fg(src -> x -> eye)`: the glossy transport from a source patch to the eye
+/// through the point `x`. A source near `x` subtends directions over which the lobe varies, so
+/// it is split (up to three levels) until each piece is small against its distance, and the
+/// lobe is taken at each piece's centre.
+fn glossy_transport(
+    x: Vec3,
+    n: Vec3,
+    src: &PatchGeom,
+    wr: Vec3,
+    alpha: f32,
+    theta_bound: f32,
+    depth: u32,
+) -> f32 {
+    let d2 = (src.center - x).length_squared();
+    if depth < 3 && src.radius * src.radius > 0.01 * d2 {
+        return src
+            .children()
+            .iter()
+            .map(|c| glossy_transport(x, n, c, wr, alpha, theta_bound, depth + 1))
+            .sum();
+    }
+    let f = point_form_factor(x, n, src);
+    if f <= 0.0 {
+        return 0.0;
+    }
+    let wi = (src.center - x).normalize_or_zero();
+    PI * f * glossy_lobe(n, wi, wr, alpha, theta_bound)
+}
+
+/// Eye samples per side in pixels whose first samples meet different surfaces.
+const EDGE_SPP_SIDE: u32 = 8;
+
+/// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
+/// pixel, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge between surfaces.
 #[allow(clippy::too_many_arguments)]
 pub fn render_image(
     scene: &Scene,
@@ -149,22 +181,40 @@ pub fn render_image(
             let row = (0..width)
                 .map(|x| {
                     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
-                    let mut sum = Rgb::BLACK;
-                    for s in 0..side * side {
-                        let sx =
-                            (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
-                        let sy =
-                            (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
-                        let dir = cam.ray_direction(sx, sy, aspect);
-                        let mut shadow = ShadowSampler {
-                            rng: &mut rng,
-                            sample: (s % side, s / side),
-                            spp_side: side,
-                            ray_side: params.shadow_side.max(1),
-                        };
-                        sum += shade(scene, tracer, h, view, cam.position, dir, &mut shadow);
+                    let pixel = |side: u32, rng: &mut Rng| {
+                        let mut sum = Rgb::BLACK;
+                        let mut first: Option<Option<u32>> = None;
+                        let mut mixed = false;
+                        for s in 0..side * side {
+                            let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32)
+                                / width as f32;
+                            let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32)
+                                / height as f32;
+                            let dir = cam.ray_direction(sx, sy, aspect);
+                            let mut shadow = ShadowSampler {
+                                rng,
+                                sample: (s % side, s / side),
+                                spp_side: side,
+                                ray_side: params.shadow_side.max(1),
+                            };
+                            let (radiance, hit) =
+                                shade(scene, tracer, h, view, cam.position, dir, &mut shadow);
+                            sum += radiance;
+                            match first {
+                                None => first = Some(hit),
+                                Some(f) => mixed |= f != hit,
+                            }
+                        }
+                        (sum / (side * side) as f32, mixed)
+                    };
+                    let (value, mixed) = pixel(side, &mut rng);
+                    if mixed && side < EDGE_SPP_SIDE {
+                        // The pixel straddles an edge between surfaces (or a silhouette): its
+                        // value is a coverage fraction, which a few samples estimate poorly.
+                        pixel(EDGE_SPP_SIDE, &mut rng).0
+                    } else {
+                        value
                     }
-                    sum / (side * side) as f32
                 })
                 .collect();
             if y % 16 == 0 {
@@ -234,9 +284,9 @@ fn shade(
     eye: Vec3,
     dir: Vec3,
     shadow: &mut ShadowSampler<'_>,
-) -> Rgb {
+) -> (Rgb, Option<u32>) {
     let Some(sp) = surface_point(scene, tracer, eye, dir) else {
-        return Rgb::BLACK;
+        return (Rgb::BLACK, None);
     };
     let eps = tracer.epsilon();
     let x = sp.point + sp.normal * eps;
@@ -266,6 +316,9 @@ fn shade(
         out += h.patches[p as usize].b - out + correction * rho_d;
     }
     // Glossy part: the eye triples into the reflector's patches along the path to the point.
+    // Each is evaluated with this pixel's own eye direction and the material's exponent: band
+    // limiting (section 4.3) stands in for a lobe the mesh cannot resolve, which the view,
+    // evaluated per pixel with the source split where near, does not need.
     let mat = scene.material_of(&scene.polygons[sp.input as usize]);
     if mat.is_glossy() && !view.by_patch.is_empty() {
         let wr = (eye - sp.point).normalize_or_zero();
@@ -276,17 +329,12 @@ fn shade(
         loop {
             if let Some(&(s, e)) = view.by_patch.get(&key) {
                 for l in &view.links[s as usize..e as usize] {
-                    let f = point_form_factor(x, sp.normal, &l.src);
-                    if f <= 0.0 {
-                        continue;
-                    }
-                    let wi = (l.src.center - sp.point).normalize_or_zero();
-                    let fg = glossy_lobe(sp.normal, wi, wr, l.alpha, mat.theta_bound);
-                    if fg <= 0.0 {
+                    let t = glossy_transport(x, sp.normal, &l.src, wr, mat.exponent, mat.theta_bound, 0);
+                    if t <= 0.0 {
                         continue;
                     }
                     let v = if l.vis < 1.0 { shadow.visible_fraction(tracer, x, &l.src) } else { 1.0 };
-                    gathered += l.radiance * (PI * f * fg * v);
+                    gathered += l.radiance * (t * v);
                 }
             }
             if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {
@@ -298,7 +346,7 @@ fn shade(
         }
         out += gathered * mat.specular;
     }
-    out
+    (out, Some(sp.input))
 }
 
 /// The element mesh drawn over an image: leaf edges of the patch quadtrees (and of the eye
