@@ -73,3 +73,55 @@ pub fn log_log_slope(points: &[GrowthPoint], last: usize) -> f64 {
         0.0
     }
 }
+
+/// Timings of one sample scene's solve: refinement (hierarchy and eye triples) plus gathering,
+/// the figure the performance targets name, over `reps` runs.
+#[derive(Clone, Debug, Serialize)]
+pub struct SolveTiming {
+    /// Scene name.
+    pub scene: String,
+    /// Elements (hierarchy and eye refinement).
+    pub elements: usize,
+    /// Linked triples.
+    pub triples: usize,
+    /// Median seconds of refine + gather.
+    pub median_s: f64,
+    /// Fastest run.
+    pub min_s: f64,
+    /// Median seconds of the image at the given size.
+    pub image_s: f64,
+    /// Memory of the hierarchy and view in MB.
+    pub peak_mb: f64,
+}
+
+/// Time `reps` renders of `scene` with `settings`.
+pub fn solve_timing(
+    name: &str,
+    scene: &Scene,
+    settings: &RenderSettings,
+    reps: usize,
+) -> Result<SolveTiming, RenderError> {
+    let mut solve = Vec::new();
+    let mut image = Vec::new();
+    let mut last = None;
+    for _ in 0..reps.max(1) {
+        let r = render_scene(scene, settings, &Silent)?;
+        solve.push(r.stats.timings_s.refine + r.stats.timings_s.gather);
+        image.push(r.stats.timings_s.image);
+        last = Some(r.stats);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let stats = last.unwrap_or_default();
+    Ok(SolveTiming {
+        scene: name.to_string(),
+        elements: stats.elements,
+        triples: stats.triples,
+        min_s: solve.iter().copied().fold(f64::INFINITY, f64::min),
+        median_s: median(&mut solve),
+        image_s: median(&mut image),
+        peak_mb: stats.peak_mb,
+    })
+}

@@ -44,7 +44,8 @@ enum Command {
     Serve(ServeArgs),
     /// Render one image.
     Render(RenderArgs),
-    /// Measurements: `growth` prints triples against n for the Figure 6 pairs.
+    /// Measurements: `growth` (triples against n for the Figure 6 pairs), `solve` (solve and
+    /// image times of every sample scene at draft and normal quality, 256x256, median of 5).
     Bench {
         /// Which measurement: growth.
         what: String,
@@ -351,7 +352,23 @@ fn bench(what: &str) -> Result<(), String> {
             }
             Ok(())
         }
-        other => Err(format!("unknown benchmark {other:?}: expected growth")),
+        "solve" => {
+            println!("scene,quality,elements,triples,solve_median_s,solve_min_s,image_s,peak_mb");
+            for name in samples::names() {
+                let scene = load_scene(name)?;
+                for quality in [Quality::Draft, Quality::Normal] {
+                    let settings = RenderSettings { params: quality.params(), ..RenderSettings::default() };
+                    let t =
+                        trirad::bench::solve_timing(name, &scene, &settings, 5).map_err(|e| e.to_string())?;
+                    println!(
+                        "{name},{quality:?},{},{},{:.4},{:.4},{:.3},{:.2}",
+                        t.elements, t.triples, t.median_s, t.min_s, t.image_s, t.peak_mb
+                    );
+                }
+            }
+            Ok(())
+        }
+        other => Err(format!("unknown benchmark {other:?}: expected growth or solve")),
     }
 }
 

@@ -154,7 +154,11 @@ fn glossy_transport(
 }
 
 /// Eye samples per side in pixels whose first samples meet different surfaces.
-const EDGE_SPP_SIDE: u32 = 8;
+const EDGE_SPP_SIDE: u32 = 6;
+
+/// Share of an element's gathered radiance under which a link is taken at the element's value
+/// rather than re-evaluated at the pixel.
+const DETAIL_SHARE: f32 = 0.002;
 
 /// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
 /// pixel, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge between surfaces.
@@ -305,13 +309,20 @@ fn shade(
         }
         let mut correction = Rgb::BLACK;
         let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
+        // A link that brings under DETAIL_SHARE of the element's radiance cannot change the
+        // pixel by more than that however its form factor varies: the element's value stands.
+        let floor = DETAIL_SHARE * (h.patches[p as usize].b.max_channel() - out.max_channel()).max(0.0);
         for l in &h.detail_links[s..e] {
+            let radiance = h.source_radiance(l.src, l.src_node);
+            if (radiance * rho_d).max_channel() * l.ff < floor {
+                continue;
+            }
             let src = &h.patches[l.src as usize].geom;
             let mut f = point_form_factor(x, sp.normal, src);
             if l.vis < 1.0 && f > 0.0 {
                 f *= shadow.visible_fraction(tracer, x, src);
             }
-            correction += h.source_radiance(l.src, l.src_node) * (f - l.ff);
+            correction += radiance * (f - l.ff);
         }
         out += h.patches[p as usize].b - out + correction * rho_d;
     }
