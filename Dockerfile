@@ -3,13 +3,12 @@ FROM rust:1-bookworm AS builder
 WORKDIR /build
 # Dependencies first, so source edits do not rebuild them: a stub crate with the real manifest.
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir -p src benches && echo 'fn main() {}' > src/main.rs && touch src/lib.rs \
+RUN mkdir -p src && echo 'fn main() {}' > src/main.rs && touch src/lib.rs \
     && cargo fetch --locked \
     && (cargo build --release --locked --bin trirad || true) \
     && rm -rf src
 COPY src ./src
 COPY scenes ./scenes
-COPY benches ./benches
 COPY openapi.yaml ./
 # The stub's artefacts are older than the sources; touch so cargo rebuilds the crate itself.
 RUN touch src/lib.rs src/main.rs && cargo build --release --locked --bin trirad
