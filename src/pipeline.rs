@@ -268,7 +268,8 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
         let (src, dst) = if k > 4096 {
             (total - finest[j], total - finest[j])
         } else {
-            let s: f64 = finest.iter().enumerate().filter(|&(i, _)| i != j && faces(i, j)).map(|(_, n)| n).sum();
+            let s: f64 =
+                finest.iter().enumerate().filter(|&(i, _)| i != j && faces(i, j)).map(|(_, n)| n).sum();
             (s, s)
         };
         sum += src * finest[j] * (dst + 1.0);

@@ -495,7 +495,12 @@ impl<'a> RefineContext<'a> {
         out: &mut Vec<TripleLink>,
     ) {
         let info = &self.inputs[j.key.input as usize];
-        let f = patch_form_factor(j, i).0 * vis;
+        // Toward the eye the view re-evaluates every link per pixel, so the cheap disk estimate
+        // suffices for the stored value; toward a patch the gather uses it as it is.
+        let f = match k {
+            FarGeom::Patch(_) => patch_form_factor(j, i).0,
+            FarGeom::Eye(_) => form_factor_disk(j.center, j.normal, i.center, i.normal, i.area),
+        } * vis;
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
