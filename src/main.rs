@@ -46,13 +46,10 @@ enum Command {
     Render(RenderArgs),
     /// Measurements: `growth` (triples against n for the Figure 6 pairs), `solve` (solve and
     /// image times of every sample scene at draft and normal quality, 256x256, median of 5).
-    Bench {
-        /// Which measurement: growth.
-        what: String,
-        /// Worker threads.
-        #[arg(long)]
-        threads: Option<usize>,
-    },
+    ///
+    /// `trade` sweeps Feps = Seps, Aeps and the presets on sample scenes against a converged
+    /// path-traced reference and writes DIR/trade.csv, pathtracer.csv, trade.png, growth.png.
+    Bench(BenchArgs),
     /// Path-trace a converged Monte Carlo reference (same camera and pixel filter as render).
     Reference(ReferenceArgs),
     /// Compare two EXR images: relative RMSE (clamped to 1) and mean-luminance ratio.
@@ -68,6 +65,30 @@ enum Command {
     },
     /// List the sample scenes.
     Samples,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Which measurement: growth, solve or trade.
+    what: String,
+    /// Worker threads.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// trade: output folder (references are cached there).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// trade: comma-separated scene names or paths (default cornell,fig9-alpha100,cube-slabs).
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<String>,
+    /// trade: image width and height (default 128; 32 with --quick).
+    #[arg(long)]
+    size: Option<u32>,
+    /// trade: samples per pixel of the converged reference (default 1024; 64 with --quick).
+    #[arg(long)]
+    ref_spp: Option<u32>,
+    /// trade: tiny images, a small reference and a reduced sweep (for tests).
+    #[arg(long)]
+    quick: bool,
 }
 
 #[derive(clap::Args)]
@@ -152,7 +173,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Serve(a)) => serve(a),
         Some(Command::Render(a)) => render(a),
-        Some(Command::Bench { what, threads }) => set_threads(threads).and_then(|_| bench(&what)),
+        Some(Command::Bench(a)) => set_threads(a.threads).and_then(|_| bench(&a)),
         Some(Command::Reference(a)) => reference(a),
         Some(Command::Compare { image, reference, diff }) => compare(&image, &reference, diff.as_deref()),
         Some(Command::Samples) => {
@@ -334,8 +355,8 @@ fn compare(image: &Path, reference: &Path, diff: Option<&Path>) -> Result<(), St
     Ok(())
 }
 
-fn bench(what: &str) -> Result<(), String> {
-    match what {
+fn bench(args: &BenchArgs) -> Result<(), String> {
+    match args.what.as_str() {
         "growth" => {
             println!("scene,aeps,n,elements,triples");
             for name in ["fig6-parallel", "fig6-perpendicular", "fig6-oriented"] {
@@ -368,7 +389,40 @@ fn bench(what: &str) -> Result<(), String> {
             }
             Ok(())
         }
-        other => Err(format!("unknown benchmark {other:?}: expected growth or solve")),
+        "trade" => {
+            use trirad::bench::{plot, trade};
+            let dir = args.out.as_deref().ok_or("bench trade needs --out DIR")?;
+            let mut config =
+                if args.quick { trade::TradeConfig::quick() } else { trade::TradeConfig::full() };
+            if !args.scenes.is_empty() {
+                config.scenes = args.scenes.clone();
+            }
+            config.size = args.size.unwrap_or(config.size);
+            config.ref_spp = args.ref_spp.unwrap_or(config.ref_spp);
+            let t0 = Instant::now();
+            let result =
+                trade::run(&config, dir, &|line| eprintln!("[{:7.1} s] {line}", t0.elapsed().as_secs_f64()))?;
+            plot::trade_plot(&dir.join("trade.png"), &result)?;
+            let scene = load_scene("fig6-parallel")?;
+            let steps = if args.quick { 3 } else { 6 };
+            let curves = trirad::bench::growth_by_exponent(&scene, &[25.0, 100.0, 500.0], 0.002, 1e-2, steps)
+                .map_err(|e| e.to_string())?;
+            plot::growth_plot(&dir.join("growth.png"), &curves)?;
+            for (e, c) in &curves {
+                let pts: Vec<String> = c.iter().map(|p| format!("n={} triples={}", p.n, p.triples)).collect();
+                eprintln!(
+                    "growth exponent {e}: {}; log-log slope {:.3}",
+                    pts.join(", "),
+                    trirad::bench::log_log_slope(c, 3)
+                );
+            }
+            if !plot::font_available() {
+                eprintln!("no TrueType font found (set TRIRAD_PLOT_FONT): plots drawn without text");
+            }
+            print!("{}", trade::trade_csv(&result.rows));
+            Ok(())
+        }
+        other => Err(format!("unknown benchmark {other:?}: expected growth, solve or trade")),
     }
 }
 

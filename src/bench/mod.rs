@@ -1,5 +1,8 @@
 //! Measurements behind `trirad bench`: growth of triples with the number of elements (the
-//! paper's Figures 7 and 8).
+//! paper's Figures 7 and 8), solve timings, and the speed/accuracy trade ([`trade`], [`plot`]).
+
+pub mod plot;
+pub mod trade;
 
 use serde::Serialize;
 
@@ -124,4 +127,25 @@ pub fn solve_timing(
         image_s: median(&mut image),
         peak_mb: stats.peak_mb,
     })
+}
+
+/// Growth curves of `scene` with every glossy material's exponent set to each of `exponents`
+/// in turn (the paper's Figures 7 and 8 for 25, 100 and 500).
+pub fn growth_by_exponent(
+    scene: &Scene,
+    exponents: &[f32],
+    eps: f32,
+    aeps0: f32,
+    steps: usize,
+) -> Result<Vec<(f32, Vec<GrowthPoint>)>, RenderError> {
+    exponents
+        .iter()
+        .map(|&e| {
+            let mut s = scene.clone();
+            for m in s.materials.iter_mut().filter(|m| m.is_glossy()) {
+                m.exponent = e;
+            }
+            growth(&s, eps, aeps0, steps).map(|g| (e, g))
+        })
+        .collect()
 }
