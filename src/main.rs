@@ -253,6 +253,13 @@ fn render(a: RenderArgs) -> Result<(), String> {
             return Err(format!("--out {}: the name must end in .png or .exr", out.display()));
         }
     }
+    // Fail before the solve, not after it, when an output cannot be written.
+    for path in a.out.iter().chain(&a.mesh).chain(&a.stats) {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(format!("cannot write {}: no such directory {}", path.display(), dir.display()));
+        }
+    }
     let t0 = Instant::now();
     let scene = load_scene(&a.scene)?;
     let load_s = t0.elapsed().as_secs_f64();

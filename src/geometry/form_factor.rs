@@ -61,10 +61,40 @@ pub fn form_factor_point_polygon(p: Vec3, n: Vec3, corners: &[Vec3], nc: Vec3) -
         if len <= 1e-12 {
             continue;
         }
-        let angle = len.atan2(a.dot(b));
+        let angle = atan2_fast(len, a.dot(b));
         sum += angle * n.dot(cross) / len;
     }
     (sum.abs() / (2.0 * PI)).min(1.0)
+}
+
+/// `atan2(y, x)` for `y >= 0` (the angle between two vectors, from the length of their cross
+/// product and their dot product), to within 1e-6 rad: an odd polynomial for atan on
+/// [0, 1] and the usual octant reductions. The polygon form factor spends most of its time here.
+#[inline]
+pub fn atan2_fast(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax > ay { (ay, ax) } else { (ax, ay) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let t = lo / hi;
+    let t2 = t * t;
+    // Least-squares fit of atan(t) on [0, 1] at Chebyshev nodes: max error 2.7e-7.
+    let p = 0.006_842_629_f32;
+    let p = p * t2 - 0.033_725_95;
+    let p = p * t2 + 0.079_811_22;
+    let p = p * t2 - 0.132_475_24;
+    let p = p * t2 + 0.198_132_14;
+    let p = p * t2 - 0.333_183_03;
+    let p = p * t2 + 0.999_996_6;
+    let mut r = p * t;
+    if ay > ax {
+        r = std::f32::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    r
 }
 
 #[cfg(test)]
@@ -101,6 +131,17 @@ mod tests {
         let corner = 1.0 / (2.0 * std::f64::consts::PI)
             * (2.0 * x / (1.0 + x * x).sqrt() * (x / (1.0 + x * x).sqrt()).atan());
         assert!((f as f64 - 4.0 * corner).abs() < 1e-5, "{f} vs {}", 4.0 * corner);
+    }
+
+    #[test]
+    fn fast_atan2_matches_the_library() {
+        let mut worst = 0.0f32;
+        for i in 0..=2000 {
+            let a = std::f32::consts::PI * i as f32 / 2000.0;
+            let (y, x) = (a.sin().abs(), a.cos());
+            worst = worst.max((atan2_fast(y, x) - y.atan2(x)).abs());
+        }
+        assert!(worst < 1e-6, "worst {worst}");
     }
 
     #[test]
