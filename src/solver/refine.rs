@@ -444,41 +444,73 @@ impl<'a> RefineContext<'a> {
                 self.link_triple(i, j, k, vis_ij, alpha, out);
             }
             Split::I => {
-                for ci in i.children() {
-                    if in_front_of(&ci, j, self.eps()) {
-                        let v = self.child_visibility(vis_ij, &ci, j);
-                        if v > 0.0 {
-                            self.refine_triple(&ci, j, k, v, vis_jk, w, out);
-                        }
-                    }
-                }
+                let tasks: Vec<TripleTask> = i
+                    .children()
+                    .into_iter()
+                    .filter(|ci| in_front_of(ci, j, self.eps()))
+                    .map(|ci| (ci, *j, k, self.child_visibility(vis_ij, &ci, j), vis_jk))
+                    .collect();
+                self.run_triples(tasks, w, out);
             }
             Split::K => {
-                if let FarGeom::Patch(pk) = k {
-                    for ck in pk.children() {
-                        if in_front_of(&ck, j, self.eps()) {
-                            let v = self.child_visibility_far(vis_jk, j, FarGeom::Patch(ck));
-                            if v > 0.0 {
-                                self.refine_triple(i, j, FarGeom::Patch(ck), vis_ij, v, w, out);
-                            }
-                        }
-                    }
-                }
+                let FarGeom::Patch(pk) = k else { return };
+                let tasks: Vec<TripleTask> = pk
+                    .children()
+                    .into_iter()
+                    .filter(|ck| in_front_of(ck, j, self.eps()))
+                    .map(|ck| {
+                        (
+                            *i,
+                            *j,
+                            FarGeom::Patch(ck),
+                            vis_ij,
+                            self.child_visibility_far(vis_jk, j, FarGeom::Patch(ck)),
+                        )
+                    })
+                    .collect();
+                self.run_triples(tasks, w, out);
             }
             Split::J => {
-                for cj in j.children() {
-                    if !in_front_of(i, &cj, self.eps()) {
-                        continue;
-                    }
-                    let vij = self.child_visibility(vis_ij, i, &cj);
-                    if vij <= 0.0 {
-                        continue;
-                    }
-                    let vjk = self.child_visibility_far(vis_jk, &cj, k);
-                    if vjk > 0.0 {
-                        self.refine_triple(i, &cj, k, vij, vjk, w, out);
-                    }
-                }
+                let tasks: Vec<TripleTask> = j
+                    .children()
+                    .into_iter()
+                    .filter(|cj| in_front_of(i, cj, self.eps()))
+                    .map(|cj| {
+                        let vij = self.child_visibility(vis_ij, i, &cj);
+                        let vjk = if vij > 0.0 { self.child_visibility_far(vis_jk, &cj, k) } else { 0.0 };
+                        (*i, cj, k, vij, vjk)
+                    })
+                    .collect();
+                self.run_triples(tasks, w, out);
+            }
+        }
+    }
+
+    /// Refine the children of a split: in parallel near the top of the recursion (a single
+    /// input triple, such as a lamp over a glossy square, would otherwise run on one core),
+    /// appending their links in child order so the result does not depend on the thread count.
+    fn run_triples(&self, tasks: Vec<TripleTask>, w: f32, out: &mut Vec<TripleLink>) {
+        let tasks: Vec<TripleTask> = tasks.into_iter().filter(|t| t.3 > 0.0 && t.4 > 0.0).collect();
+        let shallow = tasks.first().is_some_and(|t| {
+            let kd = match t.2 {
+                FarGeom::Patch(p) => p.key.depth,
+                FarGeom::Eye(_) => 0,
+            };
+            u32::from(t.0.key.depth) + u32::from(t.1.key.depth) + u32::from(kd) <= PARALLEL_DEPTH
+        });
+        if shallow {
+            let parts: Vec<Vec<TripleLink>> = tasks
+                .par_iter()
+                .map(|(ci, cj, ck, vij, vjk)| {
+                    let mut part = Vec::new();
+                    self.refine_triple(ci, cj, *ck, *vij, *vjk, w, &mut part);
+                    part
+                })
+                .collect();
+            out.extend(parts.into_iter().flatten());
+        } else {
+            for (ci, cj, ck, vij, vjk) in tasks {
+                self.refine_triple(&ci, &cj, ck, vij, vjk, w, out);
             }
         }
     }
@@ -511,6 +543,12 @@ impl<'a> RefineContext<'a> {
         }
     }
 }
+
+/// One recursive call of the triple refinement: `(i, j, k, vis_ij, vis_jk)`.
+type TripleTask = (PatchGeom, PatchGeom, FarGeom, f32, f32);
+
+/// Summed quadtree depth of a triple down to which its children are refined in parallel.
+const PARALLEL_DEPTH: u32 = 4;
 
 /// Corners a patch really has.
 fn corner_count(p: &PatchGeom) -> usize {
