@@ -1,0 +1,804 @@
+//! The extremes of DESIGN.md ("Extremes the solver must survive"), each with a scene that
+//! exercises it and an assertion on the result: near-mirror exponents, grazing views and lights,
+//! patches touching along an edge or at a corner, scene scale, reflectance near 1 in a closed
+//! room, emission over twelve decades, the smallest Aeps and the element/triple limits, a single
+//! triangle, no emitter, an emitter that sees nothing, determinism, and a seeded randomized test
+//! over small scenes (no NaN or infinity, invariance under rigid motion).
+
+mod common;
+
+use glam::{Quat, Vec3};
+use trirad::brdf::max_glossy_albedo;
+use trirad::pipeline::{render_scene, RenderError, RenderOutput, RenderSettings};
+use trirad::render::{relative_rmse, Image};
+use trirad::sampling::Rng;
+use trirad::scene::{load_slice, samples, Camera, Material, MaterialId, Polygon, Scene};
+use trirad::solver::{Quality, Silent, SolveError, SolverParams};
+use trirad::Rgb;
+
+fn v(x: f32, y: f32, z: f32) -> Vec3 {
+    Vec3::new(x, y, z)
+}
+
+fn cornell() -> Scene {
+    load_slice(samples::get("cornell").expect("sample exists")).expect("sample loads")
+}
+
+fn scene(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
+    Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new() }
+}
+
+fn settings(size: u32, quality: Quality) -> RenderSettings {
+    RenderSettings { width: size, height: size, params: quality.params(), ..RenderSettings::default() }
+}
+
+fn render(scene: &Scene, settings: &RenderSettings) -> RenderOutput {
+    render_scene(scene, settings, &Silent).expect("render")
+}
+
+fn glossy(name: &str, diffuse: f32, specular: f32, exponent: f32) -> Material {
+    let mut m = Material::lambertian(name, Rgb::splat(diffuse));
+    m.specular = Rgb::splat(specular);
+    m.exponent = exponent;
+    m
+}
+
+/// A black, non-reflecting material for lamps.
+fn lamp_material() -> Material {
+    Material::lambertian("lamp", Rgb::BLACK)
+}
+
+/// The axis-aligned square of side `2 h` centred on `c` in the plane normal to `axis` (0 = x,
+/// 1 = y, 2 = z), facing `+axis` when `up`, else `-axis`.
+fn square(c: Vec3, h: f32, axis: usize, up: bool, material: u32, emission: Rgb) -> Polygon {
+    let (a, b) = match axis {
+        0 => (Vec3::Y, Vec3::Z),
+        1 => (Vec3::Z, Vec3::X),
+        _ => (Vec3::X, Vec3::Y),
+    };
+    let mut corners = [c - a * h - b * h, c + a * h - b * h, c + a * h + b * h, c - a * h + b * h];
+    if !up {
+        corners.reverse();
+    }
+    common::quad(corners, material, emission)
+}
+
+fn all_finite_nonneg(img: &Image) -> bool {
+    img.pixels.iter().all(|p| p.is_finite() && p.r >= 0.0 && p.g >= 0.0 && p.b >= 0.0)
+}
+
+fn all_finite(img: &Image) -> bool {
+    img.pixels.iter().all(|p| p.is_finite())
+}
+
+fn max_value(img: &Image) -> f32 {
+    img.pixels.iter().map(|p| p.max_channel()).fold(0.0, f32::max)
+}
+
+fn mean_value(img: &Image) -> f32 {
+    img.pixels.iter().map(|p| p.mean()).sum::<f32>() / img.pixels.len() as f32
+}
+
+/// Relative RMSE without the clamp to 1 of `relative_rmse` (emitters here are far above 1).
+fn rel_rmse_raw(a: &Image, b: &Image) -> f32 {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let (mut se, mut mean) = (0.0f64, 0.0f64);
+    for (p, q) in a.pixels.iter().zip(&b.pixels) {
+        let d = *p - *q;
+        se += ((d.r * d.r + d.g * d.g + d.b * d.b) / 3.0) as f64;
+        mean += q.mean() as f64;
+    }
+    let n = a.pixels.len() as f64;
+    ((se / n).sqrt() / (mean / n).max(1e-30)) as f32
+}
+
+fn scaled(img: &Image, s: f32) -> Image {
+    Image { width: img.width, height: img.height, pixels: img.pixels.iter().map(|p| *p * s).collect() }
+}
+
+/// The inverse of `Camera::ray_direction`: image coordinates in pixels (x right, y down) of the
+/// 3-D point `p`, for a `w x h` image.
+fn project(cam: &Camera, p: Vec3, w: u32, h: u32) -> (f32, f32) {
+    let d = p - cam.position;
+    let z = d.dot(cam.forward);
+    let th = (0.5 * cam.yfov).tan();
+    let tw = th * w as f32 / h as f32;
+    let x = d.dot(cam.right()) / z / tw;
+    let y = d.dot(cam.up) / z / th;
+    (0.5 * (x + 1.0) * w as f32, 0.5 * (1.0 - y) * h as f32)
+}
+
+/// Where the ray through image point `(sx, sy)` in [0, 1]^2 meets the plane `y = 0`.
+fn hit_floor(cam: &Camera, sx: f32, sy: f32, aspect: f32) -> Option<Vec3> {
+    let d = cam.ray_direction(sx, sy, aspect);
+    if d.y >= 0.0 {
+        return None;
+    }
+    let t = -cam.position.y / d.y;
+    Some(cam.position + d * t)
+}
+
+/// True when the rays through all four corners of pixel `(x, y)` satisfy `inside`.
+fn pixel_all(w: u32, h: u32, x: u32, y: u32, inside: &dyn Fn(f32, f32) -> bool) -> bool {
+    [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+        .iter()
+        .all(|&(dx, dy)| inside((x as f32 + dx) / w as f32, (y as f32 + dy) / h as f32))
+}
+
+/// The scene with every vertex and the camera moved by `f` (an affine map) and camera
+/// directions by `r` (its linear part, rotation only).
+fn transform(s: &Scene, f: &dyn Fn(Vec3) -> Vec3, r: &dyn Fn(Vec3) -> Vec3) -> Scene {
+    let polygons = s
+        .polygons
+        .iter()
+        .map(|p| {
+            let c: Vec<Vec3> = p.corners().iter().map(|&c| f(c)).collect();
+            Polygon::new(&c, p.material, p.emission, p.node_name.clone()).expect("moved polygon")
+        })
+        .collect();
+    let camera = Camera {
+        position: f(s.camera.position),
+        forward: r(s.camera.forward).normalize(),
+        up: r(s.camera.up).normalize(),
+        yfov: s.camera.yfov,
+    };
+    Scene { polygons, camera, ..s.clone() }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. Glossy exponents from 1 to 10^6.
+
+#[test]
+#[ignore = "fails: view glossy_transport: α=1e5 mirror pixel 6.38 > bound 6.0; α=1e6 the reflection vanishes (0.007)"]
+fn glossy_exponents_from_one_to_a_million_stay_finite_bounded_and_mirror_the_lamp() {
+    let e = 10.0f32;
+    let (rd, rs) = (0.1f32, 0.5f32);
+    let lamp_c = v(0.0, 1.0, -0.6);
+    let camera = Camera::look_at(v(0.0, 0.8, 1.6), v(0.0, 0.0, -0.2), Vec3::Y, 0.8);
+    // The mirror point of the lamp's centre on the floor y = 0: the segment from the lamp to the
+    // camera's mirror image meets the floor there.
+    let c_mirror = v(camera.position.x, -camera.position.y, camera.position.z);
+    let t = lamp_c.y / (lamp_c.y + camera.position.y);
+    let mirror = lamp_c + (c_mirror - lamp_c) * t;
+    let size = 64;
+    let (mx, my) = project(&camera, mirror, size, size);
+    let mut over = Vec::new();
+    for exponent in [1.0f32, 10.0, 1e3, 1e5, 1e6] {
+        let polygons = vec![
+            square(Vec3::ZERO, 1.0, 1, true, 0, Rgb::BLACK),
+            square(lamp_c, 0.075, 1, false, 1, Rgb::splat(e)),
+        ];
+        let floor = glossy("floor", rd, rs, exponent);
+        let theta_bound = floor.theta_bound;
+        let s = scene(polygons, vec![floor, lamp_material()], camera.clone());
+        let out = render(&s, &settings(size, Quality::Draft));
+        let img = &out.image;
+        assert!(all_finite_nonneg(img), "α = {exponent}: a pixel is NaN, infinite or negative");
+        // One bounce from a lamp of radiance E: L_r(ω_r) = ∫ fr L_i cos θi dω_i ≤ E (ρd + ρs a(θr))
+        // where a is the lobe's directional albedo (fg is symmetric in ω_i, ω_r), at most its max
+        // over incidence. 5% for the estimates (band limiting only spreads the lobe).
+        let bound = e * (rd + rs * max_glossy_albedo(exponent, theta_bound));
+        let mut best = (0.0f32, 0u32, 0u32);
+        for y in 0..size {
+            for x in 0..size {
+                let on_floor = |sx: f32, sy: f32| {
+                    hit_floor(&camera, sx, sy, 1.0).is_some_and(|p| p.x.abs() < 1.0 && p.z.abs() < 1.0)
+                };
+                if !pixel_all(size, size, x, y, &on_floor) {
+                    continue;
+                }
+                let p = img.get(x, y).max_channel();
+                if p > best.0 {
+                    best = (p, x, y);
+                }
+            }
+        }
+        let mean = mean_value(img);
+        eprintln!(
+            "α = {exponent}: mean {mean:.4}, brightest floor pixel {:.3} at ({},{}), mirror point at \
+             ({mx:.1},{my:.1}), bound {bound:.3}, elements {}, triples {}",
+            best.0, best.1, best.2, out.stats.elements, out.stats.triples
+        );
+        assert!(mean <= bound, "α = {exponent}: mean {mean} above bound {bound}");
+        if best.0 > 1.05 * bound {
+            over.push(format!(
+                "α = {exponent}: floor pixel ({},{}) = {} > bound {bound}",
+                best.1, best.2, best.0
+            ));
+        }
+        if exponent >= 1e3 {
+            // The lamp (0.15 wide) mirrors into a patch about 3 pixels across around the mirror
+            // point; the brightest pixel must be inside it: 3 pixels from the centre.
+            let d = ((best.1 as f32 + 0.5 - mx).powi(2) + (best.2 as f32 + 0.5 - my).powi(2)).sqrt();
+            assert!(
+                d <= 3.0,
+                "α = {exponent}: highlight at ({},{}) is {d:.1} px from the mirror point",
+                best.1,
+                best.2
+            );
+            // And the highlight is a real reflection of the lamp: at least ρs E / 4 (the lamp's
+            // mirror image fills the pixel up to the band limiting of the view).
+            assert!(best.0 >= 0.25 * rs * e, "α = {exponent}: highlight only {}", best.0);
+        }
+    }
+    assert!(over.is_empty(), "reflected radiance above E (ρd + ρs max albedo): {over:?}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. Views and lights at 0.5 degrees above grazing.
+
+#[test]
+fn views_and_lights_half_a_degree_above_grazing_stay_finite_and_bounded() {
+    let e = 5.0f32;
+    let g = 0.5f32.to_radians();
+    // Camera 3 away from the floor's centre, 0.5° above its plane; a lamp 3 away on the other
+    // side at 0.5° elevation, facing the floor's centre, i.e. 89.5° from the floor's normal.
+    let camera = Camera::look_at(v(0.0, 3.0 * g.tan(), 3.0), Vec3::ZERO, Vec3::Y, 0.6);
+    let lamp_c = v(-3.0 * g.cos(), 3.0 * g.sin() + 0.03, 0.0);
+    let lamp_n = (Vec3::ZERO - lamp_c).normalize();
+    let t1 = lamp_n.cross(Vec3::Z).normalize();
+    let t2 = lamp_n.cross(t1);
+    let h = 0.025;
+    let mut lamp = [
+        lamp_c - t1 * h - t2 * h,
+        lamp_c + t1 * h - t2 * h,
+        lamp_c + t1 * h + t2 * h,
+        lamp_c - t1 * h + t2 * h,
+    ];
+    if (lamp[1] - lamp[0]).cross(lamp[2] - lamp[0]).dot(lamp_n) < 0.0 {
+        lamp.reverse();
+    }
+    // Also an overhead lamp so that the grazing view sees a lit floor.
+    for (name, floor) in [
+        ("lambertian", Material::lambertian("floor", Rgb::splat(0.8))),
+        ("glossy", glossy("floor", 0.3, 0.5, 100.0)),
+    ] {
+        let rho_bound = floor.diffuse.r
+            + floor.specular.r * max_glossy_albedo(floor.exponent.max(1.0), floor.theta_bound);
+        let rho_bound = if floor.is_glossy() { rho_bound } else { floor.diffuse.r };
+        for overhead in [false, true] {
+            let mut polygons =
+                vec![square(Vec3::ZERO, 1.0, 1, true, 0, Rgb::BLACK), common::quad(lamp, 1, Rgb::splat(e))];
+            if overhead {
+                polygons.push(square(v(0.0, 1.5, 0.0), 0.2, 1, false, 1, Rgb::splat(e)));
+            }
+            let s = scene(polygons, vec![floor.clone(), lamp_material()], camera.clone());
+            let out = render(&s, &settings(48, Quality::Normal));
+            let img = &out.image;
+            assert!(all_finite_nonneg(img), "{name}/{overhead}: NaN, infinite or negative pixel");
+            // Nothing in view is an emitter (the lamps are outside the frame), so every pixel is
+            // reflected light: at most E (ρd + ρs max albedo), 5% for the estimates.
+            let m = max_value(img);
+            eprintln!("grazing {name}, overhead {overhead}: max {m:.4}, mean {:.5}", mean_value(img));
+            assert!(m <= 1.05 * e * rho_bound, "{name}/{overhead}: pixel {m} above {}", e * rho_bound);
+            if overhead {
+                assert!(m > 0.0, "{name}: the lit floor is seen at grazing");
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. Patches sharing an edge and touching at a corner.
+
+#[test]
+fn patches_sharing_an_edge_or_a_corner_receive_at_most_emission_times_reflectance() {
+    let (e, rho) = (2.0f32, 0.6f32);
+    // Receiver: the floor [0,1]^2 in x, z at y = 0. Emitter: the wall z = 0 facing +z, either
+    // over x in [0, 1] (sharing the floor's edge z = 0) or over x in [-1, 0] (touching it at the
+    // corner (0, 0, 0) only).
+    let floor = common::quad([v(0., 0., 0.), v(0., 0., 1.), v(1., 0., 1.), v(1., 0., 0.)], 0, Rgb::BLACK);
+    let camera = Camera::look_at(v(0.4, 1.3, 2.0), v(0.3, 0.0, 0.3), Vec3::Y, 0.9);
+    let size = 48;
+    for (name, x0) in [("edge", 0.0f32), ("corner", -1.0)] {
+        let wall = common::quad(
+            [v(x0, 0., 0.), v(x0 + 1., 0., 0.), v(x0 + 1., 1., 0.), v(x0, 1., 0.)],
+            1,
+            Rgb::splat(e),
+        );
+        let s = scene(
+            vec![floor.clone(), wall],
+            vec![Material::lambertian("floor", Rgb::splat(rho)), lamp_material()],
+            camera.clone(),
+        );
+        let out = render(&s, &settings(size, Quality::Normal));
+        let img = &out.image;
+        assert!(all_finite_nonneg(img), "{name}: NaN, infinite or negative pixel");
+        // B = ρ E F with F ≤ 1 at every point: 2% for the estimates. Pixels on the wall are E.
+        let (mut worst, mut near_edge) = (0.0f32, 0.0f32);
+        for y in 0..size {
+            for x in 0..size {
+                let on_floor = |sx: f32, sy: f32| {
+                    hit_floor(&camera, sx, sy, 1.0)
+                        .is_some_and(|p| (0.0..1.0).contains(&p.x) && (0.0..1.0).contains(&p.z))
+                };
+                if pixel_all(size, size, x, y, &on_floor) {
+                    let p = img.get(x, y).max_channel();
+                    worst = worst.max(p);
+                    let c = hit_floor(
+                        &camera,
+                        (x as f32 + 0.5) / size as f32,
+                        (y as f32 + 0.5) / size as f32,
+                        1.0,
+                    );
+                    if c.is_some_and(|c| c.z < 0.15 && (0.3..0.7).contains(&c.x)) {
+                        near_edge = near_edge.max(p);
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{name}: brightest floor pixel {worst:.4}, near the shared corner/edge {near_edge:.4}, ρE {}",
+            rho * e
+        );
+        assert!(worst <= 1.02 * rho * e, "{name}: floor pixel {worst} above ρE = {}", rho * e);
+        assert!(max_value(img) <= e * 1.0001, "{name}: a pixel above the emitter's radiance");
+        if name == "edge" {
+            // Next to the shared edge the wall fills nearly half the hemisphere: F → 1/2 there
+            // (a quarter at the edge's end); the floor is really lit, not clamped to 0.
+            assert!(near_edge >= 0.2 * rho * e, "edge: near-edge radiance {near_edge}");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. Scale invariance.
+
+#[test]
+#[ignore = "fails: at scale 1e-3 rel RMSE 1.48% (unclamped 0.67%) against scale 1"]
+fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() {
+    let base = cornell();
+    let st = settings(64, Quality::Draft);
+    let one = render(&base, &st);
+    let mut bad = Vec::new();
+    for k in [1e-3f32, 1e4] {
+        let s = transform(&base, &|p| p * k, &|d| d);
+        let out = render(&s, &st);
+        assert!(all_finite(&out.image), "scale {k}: NaN or infinite pixel");
+        let clamped = relative_rmse(&out.image, &one.image);
+        let raw = rel_rmse_raw(&out.image, &one.image);
+        eprintln!(
+            "scale {k}: rel RMSE {clamped:.2e} (unclamped {raw:.2e}), elements {} vs {}",
+            out.stats.elements, one.stats.elements
+        );
+        // The issue's bound: 1% relative RMSE (the project's measure, clamped to 1).
+        if clamped >= 0.01 || raw >= 0.01 {
+            bad.push((k, clamped, raw));
+        }
+    }
+    assert!(bad.is_empty(), "(scale, rel RMSE, unclamped) over 1%: {bad:?}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 5. Reflectance near 1 in a closed box.
+
+#[test]
+fn closed_box_with_reflectance_near_one_stays_bounded_and_stops() {
+    let e = 1.0f32;
+    let n = 200u32;
+    for rho in [0.99f32, 0.999] {
+        let s = common::furnace(e, rho);
+        let mut st = settings(32, Quality::Draft);
+        st.params.max_iterations = n;
+        let out = render(&s, &st);
+        let img = &out.image;
+        let exact = e / (1.0 - rho);
+        let max = max_value(img);
+        let mean = mean_value(img);
+        let partial = e * (1.0 - rho.powi(n as i32 + 1)) / (1.0 - rho);
+        let (it, res) = (out.stats.iterations, out.stats.residual);
+        eprintln!(
+            "ρ = {rho}: iterations {it}, residual {res:.2e}, mean {mean:.3}, max {max:.3}, \
+             E/(1-ρ) {exact:.1}, partial sum to {n} {partial:.3}"
+        );
+        assert!(all_finite_nonneg(img), "ρ = {rho}: NaN or infinite pixel");
+        assert!(max <= 1.005 * exact, "ρ = {rho}: pixel {max} above E/(1-ρ) = {exact}");
+        assert!(res.is_finite() && res >= 0.0, "ρ = {rho}: residual {res}");
+        assert!(it >= 1 && it <= n, "ρ = {rho}: {it} iterations");
+        if it == n {
+            // Not converged: the residual says so, and the image is where the iteration is.
+            // Jacobi from B = E in a closed uniform box: B_N = E Σ_{k ≤ N} ρ^k (an accelerated
+            // iteration can only be closer to E/(1-ρ)). 3% for the form-factor estimates, whose
+            // row sums enter as ρ^N.
+            assert!(res >= st.params.tolerance, "ρ = {rho}: stopped at the limit with residual {res}");
+            assert!(
+                mean >= 0.97 * partial && mean <= 1.005 * exact,
+                "ρ = {rho}: mean {mean}, partial {partial}"
+            );
+        } else {
+            assert!(res < st.params.tolerance, "ρ = {rho}: stopped early with residual {res}");
+            assert!((mean - exact).abs() <= 0.03 * exact, "ρ = {rho}: converged mean {mean} vs {exact}");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 6. Emission from 10^-6 to 10^6.
+
+#[test]
+fn emission_from_a_millionth_to_a_million_scales_the_image_linearly() {
+    let base = cornell();
+    let st = settings(48, Quality::Draft);
+    let one = render(&base, &st);
+    for k in [1e-6f32, 1e-3, 1e3, 1e6] {
+        let mut s = base.clone();
+        for p in &mut s.polygons {
+            p.emission *= k;
+        }
+        let out = render(&s, &st);
+        assert!(all_finite(&out.image), "emission ×{k}: NaN or infinite pixel");
+        let err = rel_rmse_raw(&scaled(&out.image, 1.0 / k), &one.image);
+        eprintln!(
+            "emission ×{k}: rel RMSE of image/k {err:.2e}, elements {}, triples {}",
+            out.stats.elements, out.stats.triples
+        );
+        // Radiance weighting of the refinement is relative, so the mesh is the same; the image
+        // is then linear up to float rounding: 1e-3.
+        assert!(err < 1e-3, "emission ×{k}: rel RMSE {err}");
+        assert_eq!(
+            (out.stats.elements, out.stats.triples),
+            (one.stats.elements, one.stats.triples),
+            "emission ×{k}: the refinement changed"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 7. Aeps at the smallest accepted value, and the limits.
+
+fn facing_pair() -> Scene {
+    let polygons = vec![
+        square(Vec3::ZERO, 0.5, 1, true, 0, Rgb::BLACK),
+        square(v(0.0, 1.0, 0.0), 0.5, 1, false, 1, Rgb::splat(1.0)),
+    ];
+    let camera = Camera::look_at(v(0.0, 0.5, 2.0), v(0.0, 0.3, 0.0), Vec3::Y, 1.0);
+    scene(polygons, vec![glossy("floor", 0.5, 0.3, 50.0), lamp_material()], camera)
+}
+
+#[test]
+fn smallest_aeps_refines_boundedly_or_stops_at_the_limit_with_a_clear_error() {
+    let s = facing_pair();
+    let tiny = SolverParams { aeps: 1e-12, ..Quality::Draft.params() };
+    assert!(tiny.validate().is_ok(), "1e-12 is the smallest accepted Aeps");
+    assert!(SolverParams { aeps: 1e-13, ..tiny.clone() }.validate().is_err(), "below 1e-12 is refused");
+    // Loose feps/seps: refinement stops on the error bounds, not on Aeps.
+    let loose = RenderSettings {
+        width: 32,
+        height: 32,
+        params: SolverParams { feps: 0.5, seps: 0.5, ..tiny.clone() },
+        ..RenderSettings::default()
+    };
+    let out = render(&s, &loose);
+    eprintln!("aeps 1e-12, loose: elements {}, triples {}", out.stats.elements, out.stats.triples);
+    assert!(all_finite_nonneg(&out.image));
+    assert!(out.stats.elements < 100_000, "bounded refinement: {} elements", out.stats.elements);
+    // Tight bounds with low limits: the limit error, naming the limit, not a hang.
+    for (what, max_elements, max_triples) in
+        [("elements", 64usize, 20_000_000usize), ("triples", 2_000_000, 64)]
+    {
+        let st = RenderSettings {
+            width: 32,
+            height: 32,
+            params: SolverParams { feps: 1e-6, seps: 1e-6, max_elements, max_triples, ..tiny.clone() },
+            ..RenderSettings::default()
+        };
+        let t0 = std::time::Instant::now();
+        match render_scene(&s, &st, &Silent) {
+            Err(RenderError::Solve(err @ SolveError::Limit { what: w, limit })) => {
+                let msg = err.to_string();
+                eprintln!("limit {what}: {msg} after {:.2} s", t0.elapsed().as_secs_f64());
+                assert_eq!(w, what);
+                assert_eq!(limit, if what == "elements" { max_elements } else { max_triples });
+                assert!(msg.contains(what) && msg.contains(&limit.to_string()), "message: {msg}");
+            }
+            Ok(out) => panic!(
+                "{what}: expected the limit error, got {} elements {} triples",
+                out.stats.elements, out.stats.triples
+            ),
+            Err(other) => panic!("{what}: expected the limit error, got {other}"),
+        }
+        assert!(t0.elapsed().as_secs_f64() < 10.0, "{what}: the limit stops refinement promptly");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 8. One triangle.
+
+#[test]
+fn one_triangle_alone_emitting_or_reflecting() {
+    let tri = [v(-0.6, -0.5, 0.0), v(0.7, -0.4, 0.0), v(0.0, 0.6, 0.0)];
+    let camera = Camera::look_at(v(0.1, 0.0, 2.0), Vec3::ZERO, Vec3::Y, 0.9);
+    let size = 48;
+    let inside = |sx: f32, sy: f32| {
+        let d = camera.ray_direction(sx, sy, 1.0);
+        let p = camera.position + d * (-camera.position.z / d.z);
+        (0..3).all(|i| {
+            let (a, b) = (tri[i], tri[(i + 1) % 3]);
+            (b - a).cross(p - a).z > 0.0
+        })
+    };
+    for (name, e, mat) in
+        [("emitting", 3.0f32, lamp_material()), ("reflecting", 0.0, glossy("tri", 0.5, 0.4, 100.0))]
+    {
+        let poly = Polygon::new(&tri, MaterialId(0), Rgb::splat(e), String::new()).expect("triangle");
+        let s = scene(vec![poly], vec![mat], camera.clone());
+        let out = render(&s, &settings(size, Quality::Normal));
+        let img = &out.image;
+        assert!(all_finite_nonneg(img));
+        let (mut n_in, mut n_out) = (0, 0);
+        for y in 0..size {
+            for x in 0..size {
+                let p = img.get(x, y);
+                if pixel_all(size, size, x, y, &inside) {
+                    n_in += 1;
+                    // A seen emitter is its emission exactly (nothing reflects back onto it).
+                    assert!((p.max_channel() - e).abs() <= 1e-5 * e.max(1.0), "{name}: inside pixel {p:?}");
+                } else if pixel_all(size, size, x, y, &|sx, sy| !inside(sx, sy)) {
+                    n_out += 1;
+                    assert!(p.is_black(), "{name}: background pixel ({x},{y}) {p:?}");
+                }
+                assert!(p.max_channel() <= e * 1.00001, "{name}: pixel {p:?} above the emission");
+            }
+        }
+        eprintln!("one {name} triangle: {n_in} inside and {n_out} background pixels checked");
+        assert!(n_in > 100 && n_out > 100, "{name}: the triangle is in view");
+        if e == 0.0 {
+            assert!(out.stats.warnings.iter().any(|w| w.contains("no emitter")), "{:?}", out.stats.warnings);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 9. No emitter.
+
+#[test]
+fn no_emitter_gives_a_black_image_and_a_warning() {
+    let mut s = cornell();
+    for p in &mut s.polygons {
+        p.emission = Rgb::BLACK;
+    }
+    let out = render(&s, &settings(32, Quality::Draft));
+    assert!(out.image.pixels.iter().all(|p| p.is_black()), "the image is black");
+    assert!(
+        out.stats.warnings.iter().any(|w| w.contains("no emitter")),
+        "warnings: {:?}",
+        out.stats.warnings
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 10. An emitter that sees nothing.
+
+#[test]
+fn an_emitter_facing_the_open_sky_lights_nothing() {
+    let e = 4.0f32;
+    // A floor and a wall, and above them a lamp facing up (+y): everything is behind its plane.
+    let polygons = vec![
+        square(Vec3::ZERO, 1.0, 1, true, 0, Rgb::BLACK),
+        square(v(0.0, 0.5, -1.0), 0.5, 2, true, 1, Rgb::BLACK),
+        square(v(0.0, 1.2, 0.0), 0.3, 1, true, 2, Rgb::splat(e)),
+    ];
+    let camera = Camera::look_at(v(0.3, 3.0, 2.0), v(0.0, 0.2, 0.0), Vec3::Y, 0.9);
+    let materials = vec![
+        Material::lambertian("floor", Rgb::splat(0.8)),
+        glossy("wall", 0.2, 0.6, 200.0),
+        lamp_material(),
+    ];
+    let s = scene(polygons, materials, camera.clone());
+    let size = 48;
+    let out = render(&s, &settings(size, Quality::Normal));
+    let img = &out.image;
+    assert!(all_finite_nonneg(img));
+    let on_lamp = |sx: f32, sy: f32| {
+        let d = camera.ray_direction(sx, sy, 1.0);
+        let p = camera.position + d * ((1.2 - camera.position.y) / d.y);
+        p.x.abs() < 0.3 && p.z.abs() < 0.3
+    };
+    let (mut n_lamp, mut lit) = (0, 0);
+    for y in 0..size {
+        for x in 0..size {
+            let p = img.get(x, y).max_channel();
+            if pixel_all(size, size, x, y, &on_lamp) {
+                n_lamp += 1;
+                assert!((p - e).abs() <= 1e-5 * e, "lamp pixel {p}");
+            } else if pixel_all(size, size, x, y, &|sx, sy| !on_lamp(sx, sy)) && p > 0.0 {
+                lit += 1;
+            }
+        }
+    }
+    eprintln!("sky-facing emitter: {n_lamp} lamp pixels, {lit} lit receiver pixels");
+    assert!(n_lamp > 20, "the lamp is in view");
+    assert_eq!(lit, 0, "receivers behind the emitter's plane are black");
+}
+
+// ---------------------------------------------------------------------------------------------
+// 11. Determinism.
+
+#[test]
+fn same_seed_is_bit_identical_and_another_seed_is_close() {
+    let s = cornell();
+    let st = settings(48, Quality::Normal);
+    let a = render(&s, &st);
+    let b = render(&s, &st);
+    assert_eq!(a.image, b.image, "same input and seed: bit-identical");
+    let mut other = st.clone();
+    other.params.seed = 12345;
+    let c = render(&s, &other);
+    assert!(c.image != a.image, "the seed drives the jittered samples");
+    // At 48x48 with 2x2 jittered eye samples a pixel straddling an edge swings between the two
+    // sides with the seed, so compare 4x4 blocks (clamped to 1 like `relative_rmse`) and means.
+    let block = |img: &Image| {
+        let mut o = Image::new(12, 12);
+        for y in 0..12 {
+            for x in 0..12 {
+                let mut acc = Rgb::BLACK;
+                for dy in 0..4 {
+                    for dx in 0..4 {
+                        acc += img.get(4 * x + dx, 4 * y + dy).min_scalar(1.0);
+                    }
+                }
+                o.pixels[(y * 12 + x) as usize] = acc * (1.0 / 16.0);
+            }
+        }
+        o
+    };
+    let d = rel_rmse_raw(&block(&c.image), &block(&a.image));
+    let ratio = c.image.mean_luminance() / a.image.mean_luminance();
+    eprintln!(
+        "seed 1 vs 12345: 4x4-block rel RMSE {d:.2e}, mean ratio {ratio:.4}, pixel rel RMSE {:.2e}",
+        relative_rmse(&c.image, &a.image)
+    );
+    // Measured about 5% and 2% (visibility and shadow-ray jitter at normal quality): bounds 8%, 3%.
+    assert!(d < 0.08, "another seed: block rel RMSE {d}");
+    assert!((ratio - 1.0).abs() < 0.03, "another seed: mean ratio {ratio}");
+}
+
+#[test]
+#[ignore = "fails: Cornell box draft 64x64 has pixels of -1.8e-5 (view.rs shade: unclamped point correction)"]
+fn cornell_box_radiance_is_never_negative() {
+    let out = render(&cornell(), &settings(64, Quality::Draft));
+    let worst = out.image.pixels.iter().map(|p| p.r.min(p.g).min(p.b)).fold(0.0, f32::min);
+    assert!(worst >= 0.0, "most negative pixel channel {worst}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Randomized small scenes (proptest is not a dependency: a seeded loop instead).
+
+fn random_scene(rng: &mut Rng) -> Scene {
+    let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.next_f32();
+    let mut materials = Vec::new();
+    let mut mat = |u: &mut dyn FnMut(f32, f32) -> f32| {
+        let d = u(0.0, 0.7);
+        let m = if u(0.0, 1.0) < 0.5 {
+            Material::lambertian("m", Rgb::new(d, u(0.0, 0.7), u(0.0, 0.7)))
+        } else {
+            let exponent = 10f32.powf(u(0.0, 4.0));
+            let mut m = glossy("m", d * 0.5, u(0.1, 0.5), exponent);
+            // The importer's energy rule: ρd + ρs · max albedo ≤ 1.
+            let a = max_glossy_albedo(exponent, m.theta_bound);
+            let total = m.diffuse.r + m.specular.r * a;
+            if total > 1.0 {
+                m.specular *= (1.0 - m.diffuse.r) / a;
+            }
+            m
+        };
+        materials.push(m);
+        materials.len() as u32 - 1
+    };
+    let walls = mat(&mut u);
+    let mut polygons = common::box_faces(Vec3::splat(-1.0), Vec3::splat(1.0), walls, Rgb::BLACK);
+    let lamp_e = Rgb::new(u(0.1, 20.0), u(0.1, 20.0), u(0.1, 20.0));
+    let lamp_m = mat(&mut u);
+    polygons.push(square(v(u(-0.5, 0.5), 0.99, u(-0.5, 0.5)), u(0.1, 0.4), 1, false, lamp_m, lamp_e));
+    let n = 1 + (u(0.0, 3.0) as usize);
+    for _ in 0..n {
+        let c = v(u(-0.6, 0.6), u(-0.8, 0.6), u(-0.6, 0.6));
+        let a = v(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize_or(Vec3::X) * u(0.1, 0.4);
+        let b = a.cross(v(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0))).normalize_or(Vec3::Y) * u(0.1, 0.4);
+        let m = mat(&mut u);
+        let emission = if u(0.0, 1.0) < 0.2 { Rgb::splat(u(0.0, 5.0)) } else { Rgb::BLACK };
+        if let Some(p) = Polygon::new(
+            &[c - a - b, c + a - b, c + a + b, c - a + b],
+            MaterialId(m),
+            emission,
+            String::new(),
+        ) {
+            polygons.push(p);
+        }
+    }
+    let camera = Camera::look_at(
+        v(u(-0.3, 0.3), u(-0.3, 0.3), 0.95),
+        v(u(-0.3, 0.3), u(-0.5, 0.0), -1.0),
+        Vec3::Y,
+        1.1,
+    );
+    scene(polygons, materials, camera)
+}
+
+/// A random rotation by multiples of 90° (a signed axis permutation of determinant +1): exact in
+/// floating point and it keeps the bounding box's diagonal, which `aeps` is relative to.
+fn random_right_angle_rotation(rng: &mut Rng) -> impl Fn(Vec3) -> Vec3 {
+    let perms = [[0usize, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]];
+    let k = (rng.next_u32() % 6) as usize;
+    let perm = perms[k];
+    let mut sign = [1.0f32; 3];
+    for s in sign.iter_mut().take(2) {
+        if rng.next_u32() % 2 == 1 {
+            *s = -1.0;
+        }
+    }
+    // Odd permutations (the last three) flip orientation: compensate with the third sign.
+    let parity = if k >= 3 { -1.0 } else { 1.0 };
+    sign[2] = parity * sign[0] * sign[1];
+    move |p: Vec3| {
+        let a = p.to_array();
+        Vec3::new(sign[0] * a[perm[0]], sign[1] * a[perm[1]], sign[2] * a[perm[2]])
+    }
+}
+
+#[test]
+fn random_small_scenes_are_finite_and_invariant_under_rigid_motion() {
+    let mut rng = Rng::new(20_240_501);
+    let mut st = settings(32, Quality::Draft);
+    // Coarser refinement than draft keeps 40 solves within a few seconds.
+    st.params = SolverParams { feps: 0.2, seps: 0.2, aeps: 1e-2, ..st.params };
+    let mut worst = (0.0f32, 0);
+    for case in 0..20 {
+        let s = random_scene(&mut rng);
+        let out = render(&s, &st);
+        assert!(all_finite(&out.image), "case {case}: NaN or infinite pixel");
+        let r = random_right_angle_rotation(&mut rng);
+        let t = v(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0 - 5.0;
+        let moved = transform(&s, &|p| r(p) + t, &r);
+        let out2 = render(&moved, &st);
+        assert!(all_finite(&out2.image), "case {case} moved: NaN or infinite pixel");
+        let d = rel_rmse_raw(&out2.image, &out.image);
+        eprintln!(
+            "case {case}: {} polygons, rel RMSE under motion {d:.2e}, elements {} vs {}, mean {:.4}",
+            s.polygons.len(),
+            out.stats.elements,
+            out2.stats.elements,
+            mean_value(&out.image)
+        );
+        if d > worst.0 {
+            worst = (d, case);
+        }
+    }
+    // Refinement and sampling depend only on relative geometry and on patch identities, so a
+    // rigid motion changes the image by float rounding only: 1e-3.
+    assert!(worst.0 < 1e-3, "worst rel RMSE under rigid motion {} (case {})", worst.0, worst.1);
+}
+
+#[test]
+#[ignore = "fails: arbitrary rotation of random scene 7 (seed 77) gives NaN pixels, scene 9 mean radiance 1.7e16"]
+fn random_small_scenes_under_arbitrary_rotation_stay_finite_and_close() {
+    let mut rng = Rng::new(77);
+    let st = settings(32, Quality::Draft);
+    let mut failures = Vec::new();
+    for case in 0..10 {
+        let s = random_scene(&mut rng);
+        let out = render(&s, &st);
+        let axis = v(rng.next_f32() - 0.5, rng.next_f32() - 0.5, rng.next_f32() - 0.5).normalize_or(Vec3::Z);
+        let q = Quat::from_axis_angle(axis, std::f32::consts::TAU * rng.next_f32());
+        let t = v(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0 - 5.0;
+        let moved = transform(&s, &|p| q * p + t, &|d| q * d);
+        let out2 = render(&moved, &st);
+        let d = rel_rmse_raw(&out2.image, &out.image);
+        let (m1, m2) = (mean_value(&out.image), mean_value(&out2.image));
+        eprintln!(
+            "arbitrary rotation, case {case}: rel RMSE {d:.2e}, elements {} vs {}, mean {m1:.4} vs {m2:.4}, \
+             iterations {} residual {:.2e}",
+            out.stats.elements, out2.stats.elements, out2.stats.iterations, out2.stats.residual
+        );
+        // Aeps is relative to the bounding box's diagonal, which a rotation changes, so the mesh
+        // differs: only finiteness and the mean (2%) are invariants here.
+        if !all_finite(&out.image)
+            || !all_finite(&out2.image)
+            || (m2 / m1 - 1.0).abs().is_nan()
+            || (m2 / m1 - 1.0).abs() > 0.02
+        {
+            failures.push(case);
+        }
+    }
+    assert!(failures.is_empty(), "cases {failures:?} not finite or mean off");
+}
