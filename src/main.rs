@@ -133,6 +133,9 @@ struct RenderArgs {
     feps: Option<f32>,
     #[arg(long)]
     seps: Option<f32>,
+    /// Bound on the secant (grazing) part of the reflection error; defaults to --seps.
+    #[arg(long)]
+    ceps: Option<f32>,
     /// Smallest splittable area, as a fraction of the squared scene diagonal.
     #[arg(long)]
     aeps: Option<f32>,
@@ -269,6 +272,10 @@ fn render(a: RenderArgs) -> Result<(), String> {
     }
     if let Some(v) = a.seps {
         params.seps = v;
+        params.ceps = v;
+    }
+    if let Some(v) = a.ceps {
+        params.ceps = v;
     }
     if let Some(v) = a.aeps {
         params.aeps = v;

@@ -149,7 +149,6 @@ fn transform(s: &Scene, f: &dyn Fn(Vec3) -> Vec3, r: &dyn Fn(Vec3) -> Vec3) -> S
 // 1. Glossy exponents from 1 to 10^6.
 
 #[test]
-#[ignore = "fails: view glossy_transport: α=1e5 mirror pixel 6.38 > bound 6.0; α=1e6 the reflection vanishes (0.007)"]
 fn glossy_exponents_from_one_to_a_million_stay_finite_bounded_and_mirror_the_lamp() {
     let e = 10.0f32;
     let (rd, rs) = (0.1f32, 0.5f32);
@@ -345,7 +344,7 @@ fn patches_sharing_an_edge_or_a_corner_receive_at_most_emission_times_reflectanc
 // 4. Scale invariance.
 
 #[test]
-#[ignore = "fails: at scale 1e-3 rel RMSE 1.48% (unclamped 0.67%) against scale 1"]
+#[ignore = "fails: at scale 1e-3 rel RMSE 1.5% (unclamped 0.7%) against scale 1; 1e4 agrees to 3e-5; cause not found yet"]
 fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() {
     let base = cornell();
     let st = settings(64, Quality::Draft);
@@ -654,7 +653,6 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
 }
 
 #[test]
-#[ignore = "fails: Cornell box draft 64x64 has pixels of -1.8e-5 (view.rs shade: unclamped point correction)"]
 fn cornell_box_radiance_is_never_negative() {
     let out = render(&cornell(), &settings(64, Quality::Draft));
     let worst = out.image.pixels.iter().map(|p| p.r.min(p.g).min(p.b)).fold(0.0, f32::min);
@@ -770,7 +768,6 @@ fn random_small_scenes_are_finite_and_invariant_under_rigid_motion() {
 }
 
 #[test]
-#[ignore = "fails: arbitrary rotation of random scene 7 (seed 77) gives NaN pixels, scene 9 mean radiance 1.7e16"]
 fn random_small_scenes_under_arbitrary_rotation_stay_finite_and_close() {
     let mut rng = Rng::new(77);
     let st = settings(32, Quality::Draft);
@@ -790,8 +787,9 @@ fn random_small_scenes_under_arbitrary_rotation_stay_finite_and_close() {
              iterations {} residual {:.2e}",
             out.stats.elements, out2.stats.elements, out2.stats.iterations, out2.stats.residual
         );
-        // Aeps is relative to the bounding box's diagonal, which a rotation changes, so the mesh
-        // differs: only finiteness and the mean (2%) are invariants here.
+        // Aeps is relative to the total surface area, which a rotation keeps, but the refinement
+        // still sees rounding-level differences in every coordinate; the mean (2%) and
+        // finiteness are the invariants checked.
         if !all_finite(&out.image)
             || !all_finite(&out2.image)
             || (m2 / m1 - 1.0).abs().is_nan()

@@ -43,16 +43,16 @@ pub fn finest_elements(scene: &Scene, aeps_abs: f32) -> f64 {
 /// Triples against `n` for `scene`: error bounds fixed at `eps` (Feps = Seps, the paper's 0.1),
 /// Aeps divided by 4 at each of `steps` points from `aeps0`.
 pub fn growth(scene: &Scene, eps: f32, aeps0: f32, steps: usize) -> Result<Vec<GrowthPoint>, RenderError> {
-    let scale = scene.scale();
     let mut out = Vec::new();
     let mut aeps = aeps0;
     for _ in 0..steps {
-        let params = SolverParams { feps: eps, seps: eps, aeps, spp_side: 1, ..Quality::Normal.params() };
+        let params =
+            SolverParams { feps: eps, seps: eps, ceps: eps, aeps, spp_side: 1, ..Quality::Normal.params() };
         let settings = RenderSettings { width: 16, height: 16, params, ..RenderSettings::default() };
         let r = render_scene(scene, &settings, &Silent)?;
         out.push(GrowthPoint {
             aeps,
-            n: finest_elements(scene, aeps * scale * scale),
+            n: finest_elements(scene, settings.params.aeps_area(scene)),
             elements: r.stats.elements,
             triples: r.stats.triples,
         });

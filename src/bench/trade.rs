@@ -208,7 +208,7 @@ pub fn sweep(
     let mut rows = Vec::new();
     for &feps in &config.feps {
         for &aeps in &config.aeps {
-            let params = SolverParams { feps, seps: feps, aeps, ..Quality::Normal.params() };
+            let params = SolverParams { feps, seps: feps, ceps: feps, aeps, ..Quality::Normal.params() };
             rows.push(measure(name, "sweep", scene, params, config.size, reference)?);
         }
     }

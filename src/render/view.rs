@@ -9,7 +9,7 @@ use std::f32::consts::PI;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::brdf::glossy_lobe;
+use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
@@ -125,9 +125,11 @@ fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
 }
 
 /// `π F(x, src) fg(src -> x -> eye)`: the glossy transport from a source patch to the eye
-/// through the point `x`. A source near `x` subtends directions over which the lobe varies, so
-/// it is split (up to three levels) until each piece is small against its distance, and the
-/// lobe is taken at each piece's centre.
+/// through the point `x`, integrated over the source at the lobe's resolution. A source far off
+/// the mirror direction contributes nothing; a source wider than the lobe is split (three levels
+/// at most) and, where still wider, the lobe is band limited to the piece's angular size
+/// (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source blurs the reflection
+/// rather than lose it between quadrature points.
 fn glossy_transport(
     x: Vec3,
     n: Vec3,
@@ -137,8 +139,20 @@ fn glossy_transport(
     theta_bound: f32,
     depth: u32,
 ) -> f32 {
-    let d2 = (src.center - x).length_squared();
-    if depth < 3 && src.radius * src.radius > 0.01 * d2 {
+    let d = src.center - x;
+    let dist = d.length();
+    if dist <= 0.0 {
+        return 0.0;
+    }
+    let size = (src.radius / dist).min(1.0).asin();
+    // Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
+    let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
+    let mirror = 2.0 * n.dot(wr) * n - wr;
+    let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
+    if off > size + 4.0 * lobe {
+        return 0.0;
+    }
+    if size > lobe && depth < 3 {
         return src
             .children()
             .iter()
@@ -149,8 +163,8 @@ fn glossy_transport(
     if f <= 0.0 {
         return 0.0;
     }
-    let wi = (src.center - x).normalize_or_zero();
-    PI * f * glossy_lobe(n, wi, wr, alpha, theta_bound)
+    let alpha = if size > lobe { band_limited_exponent(alpha, 0.5 * size) } else { alpha };
+    PI * f * glossy_lobe(n, d / dist, wr, alpha, theta_bound)
 }
 
 /// Eye samples per side in pixels whose first samples meet different surfaces.
@@ -357,6 +371,9 @@ fn shade(
         }
         out += gathered * mat.specular;
     }
+    // The per-point correction of an element's radiance can undershoot in a deep shadow by a
+    // rounding's worth; radiance is never negative.
+    let out = Rgb::new(out.r.max(0.0), out.g.max(0.0), out.b.max(0.0));
     (out, Some(sp.input))
 }
 

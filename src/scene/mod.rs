@@ -208,6 +208,12 @@ impl Scene {
         (hi - lo).length().max(f32::MIN_POSITIVE)
     }
 
+    /// Total surface area of the input polygons: the area scale Aeps is measured against
+    /// (unlike the bounding box, it does not change when the scene is rotated).
+    pub fn total_area(&self) -> f32 {
+        self.polygons.iter().map(|p| p.area as f64).sum::<f64>() as f32
+    }
+
     /// True when some polygon emits light.
     pub fn has_emitter(&self) -> bool {
         self.polygons.iter().any(|p| !p.emission.is_black())

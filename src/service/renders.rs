@@ -77,6 +77,8 @@ impl RenderRequest {
         if let Some(s) = &self.solver {
             params.feps = s.feps.unwrap_or(params.feps);
             params.seps = s.seps.unwrap_or(params.seps);
+            // The secant (grazing) bound follows seps unless the service grows a knob for it.
+            params.ceps = s.seps.unwrap_or(params.ceps);
             params.aeps = s.aeps.unwrap_or(params.aeps);
             params.max_iterations = s.max_iterations.unwrap_or(params.max_iterations);
             params.visibility_rays = s.visibility_rays.unwrap_or(params.visibility_rays);

@@ -63,8 +63,10 @@ pub struct Weights {
 pub struct TripleEstimate {
     /// `π ΔF S`: the form-factor part (appendix, first term).
     pub geometric: f32,
-    /// `π ΔS F`: the reflection part (appendix, cosine and secant terms).
+    /// `π ΔS F`: the reflection part from the facet distribution (appendix, `Δcos^α θm` term).
     pub reflection: f32,
+    /// The two secant terms of the appendix (`Δsec θi`, `Δsec θr`), tested against Ceps.
+    pub secant: f32,
     /// Half-angle of the half-vector cone, for band limiting.
     pub gamma_m: f32,
     /// `Fd_ji`, the disk estimate of the form factor from `j` to `i`.
@@ -134,12 +136,10 @@ pub fn triple_estimate(
     // ΔF from the larger of the two disk estimates: a coarse j near a small i is coarse too.
     let df = form_factor_error(fd_ji.max(form_factor_disk(i.center, i.normal, j.center, n, j.area)), vis_ij);
     let geometric = c * df * cos_m.max * sec_i.max * sec_r.max;
-    let reflection = c
-        * fd_ji
-        * (cos_m.half_width() * sec_i.max * sec_r.max
-            + sec_i.half_width() * cos_m.max * sec_r.max
-            + sec_r.half_width() * cos_m.max * sec_i.max);
-    Some(TripleEstimate { geometric, reflection, gamma_m, fd_ji, fd_jk })
+    let reflection = c * fd_ji * cos_m.half_width() * sec_i.max * sec_r.max;
+    let secant =
+        c * fd_ji * (sec_i.half_width() * cos_m.max * sec_r.max + sec_r.half_width() * cos_m.max * sec_i.max);
+    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk })
 }
 
 /// True when some corner of `p` lies strictly in front of the plane of `q`.

@@ -11,8 +11,12 @@ pub struct SolverParams {
     pub feps: f32,
     /// Bound on the reflection error of a triple, `π ΔS F`, radiance-weighted.
     pub seps: f32,
-    /// Smallest patch area that may still be split, as a fraction of the squared scene size
-    /// (bounding-box diagonal), so that the mesh does not change when the scene is scaled.
+    /// Bound on the secant part of the reflection error (the appendix's Ceps: the errors of
+    /// `sec θi` and `sec θr`, which grow near grazing), radiance-weighted.
+    #[serde(default = "default_ceps")]
+    pub ceps: f32,
+    /// Smallest patch area that may still be split, as a fraction of the scene's total surface
+    /// area, so that the mesh does not change when the scene is scaled or moved.
     pub aeps: f32,
     /// Most Jacobi gather iterations.
     pub max_iterations: u32,
@@ -58,12 +62,15 @@ impl std::str::FromStr for Quality {
 }
 
 impl Quality {
-    /// The parameters of this preset.
+    /// The parameters of this preset. Chosen from measurements (`trirad bench trade`,
+    /// docs/TRADE.md): past these bounds refinement buys little accuracy on the sample scenes,
+    /// and `high` gains mostly from its denser eye and shadow sampling.
     pub fn params(self) -> SolverParams {
         let base = SolverParams {
             feps: 0.01,
             seps: 0.01,
-            aeps: 1e-3,
+            ceps: 0.01,
+            aeps: 2e-3,
             max_iterations: 100,
             tolerance: 1e-4,
             visibility_rays: 16,
@@ -77,7 +84,8 @@ impl Quality {
             Quality::Draft => SolverParams {
                 feps: 0.05,
                 seps: 0.05,
-                aeps: 3e-3,
+                ceps: 0.05,
+                aeps: 6e-3,
                 visibility_rays: 8,
                 spp_side: 1,
                 shadow_side: 2,
@@ -86,9 +94,10 @@ impl Quality {
             },
             Quality::Normal => base,
             Quality::High => SolverParams {
-                feps: 0.003,
-                seps: 0.003,
-                aeps: 3e-4,
+                feps: 0.005,
+                seps: 0.005,
+                ceps: 0.005,
+                aeps: 1e-3,
                 visibility_rays: 32,
                 spp_side: 3,
                 shadow_side: 3,
@@ -99,6 +108,10 @@ impl Quality {
     }
 }
 
+fn default_ceps() -> f32 {
+    Quality::Normal.params().ceps
+}
+
 impl Default for SolverParams {
     fn default() -> Self {
         Quality::Normal.params()
@@ -106,6 +119,11 @@ impl Default for SolverParams {
 }
 
 impl SolverParams {
+    /// Aeps in the scene's units of area.
+    pub fn aeps_area(&self, scene: &crate::scene::Scene) -> f32 {
+        self.aeps * scene.total_area()
+    }
+
     /// Check every knob is in range; the message names the first that is not.
     pub fn validate(&self) -> Result<(), SolveError> {
         let pos = |name: &str, v: f32| {
@@ -117,6 +135,7 @@ impl SolverParams {
         };
         pos("feps", self.feps)?;
         pos("seps", self.seps)?;
+        pos("ceps", self.ceps)?;
         pos("tolerance", self.tolerance)?;
         if !(self.aeps.is_finite() && self.aeps >= 1e-12 && self.aeps <= 1.0) {
             return Err(SolveError::Invalid(format!("aeps must be in [1e-12, 1], got {}", self.aeps)));

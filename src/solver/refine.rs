@@ -107,11 +107,10 @@ impl<'a> RefineContext<'a> {
             })
             .collect();
         let weights = radiance_weights(scene);
-        let scale = scene.scale();
         RefineContext {
             scene,
             tracer,
-            aeps_abs: params.aeps * scale * scale,
+            aeps_abs: params.aeps_area(scene),
             params: params.clone(),
             weights,
             inputs,
@@ -400,12 +399,13 @@ impl<'a> RefineContext<'a> {
             }
             FarGeom::Eye(_) => 1.0,
         };
-        let (eg, es) = (est.geometric * w * reach, est.reflection * w * reach);
-        if eg < self.params.feps && es < self.params.seps {
+        let (eg, es, ec) = (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
+        if eg < self.params.feps && es < self.params.seps && ec < self.params.ceps {
             self.link_triple(i, j, k, vis_ij, info.alpha, out);
             return;
         }
-        let reflection_limited = es >= self.params.seps;
+        // The secant errors are errors of reflection too: SubdivS handles both.
+        let reflection_limited = es >= self.params.seps || ec >= self.params.ceps;
         let k_geom = k.patch();
         let ij_node = self.is_glossy(i.key.input);
         let cij = canonical_split(i, Some(j), self.aeps_abs);
@@ -536,9 +536,26 @@ impl<'a> RefineContext<'a> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        let s = glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound);
+        let mut s = glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound);
+        if let FarGeom::Patch(pk) = k {
+            // Energy (section 2.2, property 1): the light j reflects into any one receiver is at
+            // most its albedo, π F_jk ρs·S̄ ≤ 1 - ρd, and by reciprocity the same holds summed over
+            // the sources. Where the patches are too coarse for the lobe the centre value S can
+            // break that by orders of magnitude and make the iteration diverge: bound it.
+            let f_jk = form_factor_disk(j.center, j.normal, pk.center, pk.normal, pk.area);
+            let f_ji = form_factor_disk(j.center, j.normal, i.center, i.normal, i.area);
+            let room = (1.0 - info.rho_d.max_channel()).max(0.0);
+            let cap = room / (PI * f_jk.max(f_ji).max(1e-12) * info.rho_s.max_channel().max(1e-12));
+            s = s.min(cap);
+        }
         let r = info.rho_s * (PI * f * s);
-        if r.max_channel() > 0.0 && r.is_finite() && self.count_link() {
+        // Toward the eye the lobe at the centres says little (the view integrates it per pixel
+        // over the source), so a link that carries any form factor is kept.
+        let carries = match k {
+            FarGeom::Patch(_) => r.max_channel() > 0.0,
+            FarGeom::Eye(_) => f > 0.0,
+        };
+        if carries && r.is_finite() && self.count_link() {
             out.push(TripleLink { src: i.key, j: j.key, k: k.key(), r, alpha, vis });
         }
     }
