@@ -56,7 +56,7 @@ impl TradeConfig {
             size: 128,
             ref_spp: 1024,
             feps: vec![0.1, 0.05, 0.02, 0.01, 0.005],
-            aeps: vec![3e-3, 1e-3, 3e-4],
+            aeps: vec![6e-3, 2e-3, 6e-4],
             pt_spp: vec![4, 16, 64, 256],
             presets: true,
         }
