@@ -399,9 +399,26 @@ impl<'a> RefineContext<'a> {
             }
             FarGeom::Eye(_) => 1.0,
         };
-        let (eg, es, ec) = (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
+        let (mut eg, es, ec) =
+            (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
+        // A source straddling the reflector's plane (or the reflector the source's) is only
+        // partly in front: the centre-based estimates can read zero while half of it shines.
+        // Split it until it is clear of the plane, as the Lambertian refinement does.
+        // Along the line where they cross the pieces keep straddling, so this stops 16 Aeps
+        // short of the finest level: a few pieces' worth of light rather than a line of them.
+        let coarse = 16.0 * self.aeps_abs;
+        if (i.area > coarse && self.straddles(i, j)) || (j.area > coarse && self.straddles(j, i)) {
+            eg = eg.max(self.params.feps);
+        }
         if eg < self.params.feps && es < self.params.seps && ec < self.params.ceps {
-            self.link_triple(i, j, k, vis_ij, info.alpha, out);
+            // Toward a patch the stored S stands for the lobe's average over the triple's cones:
+            // band limit it to the half-vector cone so a lobe narrower than the receiver is not
+            // read as zero between the centres (toward the eye the view integrates per pixel).
+            let alpha = match k {
+                FarGeom::Patch(_) => band_limited_exponent(info.alpha, est.gamma_m),
+                FarGeom::Eye(_) => info.alpha,
+            };
+            self.link_triple(i, j, k, vis_ij, alpha, out);
             return;
         }
         // The secant errors are errors of reflection too: SubdivS handles both.
@@ -531,7 +548,12 @@ impl<'a> RefineContext<'a> {
         // suffices for the stored value; toward a patch the gather uses it as it is.
         let f = match k {
             FarGeom::Patch(_) => patch_form_factor(j, i).0,
-            FarGeom::Eye(_) => form_factor_disk(j.center, j.normal, i.center, i.normal, i.area),
+            FarGeom::Eye(_) => match form_factor_disk(j.center, j.normal, i.center, i.normal, i.area) {
+                // The centres do not face each other (a pair stopped by Aeps while straddling):
+                // the clipped polygon form factor says whether any part does.
+                fd if fd > 0.0 => fd,
+                _ => patch_form_factor(j, i).0,
+            },
         } * vis;
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
