@@ -233,12 +233,10 @@ pub fn render_scene(
     Ok(out)
 }
 
-/// Element triples of the naive method at the finest subdivision Aeps allows (the paper's
-/// Table 1 count): for every reflecting input `j`, the elements of the inputs facing it as
-/// sources, times its own, times the receivers facing it plus the eye. Facing tests are
-/// skipped (all pairs counted) above 4096 inputs.
-pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
-    let finest: Vec<f64> = scene
+/// Elements of each input polygon at the finest subdivision Aeps allows (every split while
+/// the area is above Aeps makes four).
+pub fn finest_element_counts(scene: &Scene, aeps_abs: f32) -> Vec<f64> {
+    scene
         .polygons
         .iter()
         .map(|p| {
@@ -250,7 +248,15 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
             }
             n
         })
-        .collect();
+        .collect()
+}
+
+/// Element triples of the naive method at the finest subdivision Aeps allows (the paper's
+/// Table 1 count): for every reflecting input `j`, the elements of the inputs facing it as
+/// sources, times its own, times the receivers facing it plus the eye. Facing tests are
+/// skipped (all pairs counted) above 4096 inputs.
+pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
+    let finest = finest_element_counts(scene, aeps_abs);
     let k = scene.polygons.len();
     let total: f64 = finest.iter().sum();
     let faces = |a: usize, b: usize| {

@@ -25,19 +25,7 @@ pub struct GrowthPoint {
 
 /// The finest element count Aeps allows over the whole scene.
 pub fn finest_elements(scene: &Scene, aeps_abs: f32) -> f64 {
-    scene
-        .polygons
-        .iter()
-        .map(|p| {
-            let mut n = 1.0f64;
-            let mut a = p.area;
-            while a > aeps_abs && n < 1e18 {
-                a /= 4.0;
-                n *= 4.0;
-            }
-            n
-        })
-        .sum()
+    crate::pipeline::finest_element_counts(scene, aeps_abs).iter().sum()
 }
 
 /// Triples against `n` for `scene`: error bounds fixed at `eps` (Feps = Seps, the paper's 0.1),

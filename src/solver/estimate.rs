@@ -151,9 +151,7 @@ pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
 /// Fraction of `rays` jittered segments between `a` and `b` that reach unoccluded: stratified
 /// points on both patches, seeded by the pair's names so the estimate is reproducible.
 pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed: u64) -> f32 {
-    let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
-    let n = side * side;
-    let mut rng = Rng::new(hash_words(&[
+    let rng = Rng::new(hash_words(&[
         seed,
         u64::from(a.key.input),
         a.key.path ^ (u64::from(a.key.depth) << 58),
@@ -161,37 +159,41 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
         b.key.path ^ (u64::from(b.key.depth) << 58),
     ]));
     let eps = tracer.epsilon();
-    let mut seen = 0u32;
-    for s in 0..n {
-        let (sx, sy) = ((s % side) as f32, (s / side) as f32);
-        // Stratified on the first end, uniform on the second.
-        let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
-        let ub = Vec2::new(rng.next_f32(), rng.next_f32());
-        let pa = a.point(ua) + a.normal * eps;
-        let pb = b.point(ub) + b.normal * eps;
-        if tracer.visible(pa, pb) {
-            seen += 1;
-        }
-    }
-    seen as f32 / n as f32
+    // Stratified on the first end, uniform on the second.
+    visible_fraction(tracer, a, rays, rng, |rng| {
+        b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps
+    })
 }
 
 /// Visibility between patch `a` and a point (the eye).
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
-    let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
-    let n = side * side;
-    let mut rng = Rng::new(hash_words(&[
+    let rng = Rng::new(hash_words(&[
         seed,
         u64::from(a.key.input),
         a.key.path ^ (u64::from(a.key.depth) << 58),
         0xE7E,
     ]));
+    visible_fraction(tracer, a, rays, rng, |_| p)
+}
+
+/// Shared loop of the visibility estimates: `rays` (rounded up to a square) stratified points
+/// on `a`, each tested against the far end `target` gives.
+fn visible_fraction(
+    tracer: &Tracer,
+    a: &PatchGeom,
+    rays: u32,
+    mut rng: Rng,
+    target: impl Fn(&mut Rng) -> Vec3,
+) -> f32 {
+    let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
+    let n = side * side;
     let eps = tracer.epsilon();
     let mut seen = 0u32;
     for s in 0..n {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
         let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
-        if tracer.visible(a.point(ua) + a.normal * eps, p) {
+        let pa = a.point(ua) + a.normal * eps;
+        if tracer.visible(pa, target(&mut rng)) {
             seen += 1;
         }
     }
