@@ -249,3 +249,19 @@ fn glossy_square_agrees_with_the_path_traced_reference() {
         assert!((ratio - 1.0).abs() < 0.10, "{name}: mean ratio {ratio}");
     }
 }
+
+#[test]
+fn expansion_to_elements_stops_at_the_link_limit_before_allocating() {
+    let scene = sample("cornell");
+    let tracer = Tracer::new(&scene);
+    let mut params = Quality::Draft.params();
+    let (h, _) = solve(&scene, &tracer, &params, &Silent).expect("solve");
+    let (links, expanded) = (h.dlinks.len() + h.tlinks.len(), h.leaf_links.len());
+    assert!(expanded > 2 * links, "the expansion is larger than the refinement: {expanded} vs {links}");
+    // A limit the refinement passes but the expansion would not: a clear error, no allocation.
+    params.max_triples = (links + expanded) / 2;
+    match solve(&scene, &tracer, &params, &Silent) {
+        Err(e) => assert!(e.to_string().contains("element links"), "{e}"),
+        Ok(_) => panic!("expected the element-link limit with {} allowed", params.max_triples),
+    }
+}

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use super::estimate::{canonical_split, Side};
 use super::refine::{DiffuseLink, TripleLink};
-use super::SolverParams;
+use super::{SolveError, SolverParams};
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
 use crate::scene::Scene;
@@ -147,7 +147,7 @@ impl Hierarchy {
         aeps_abs: f32,
         diffuse: &[DiffuseLink],
         triples: &[TripleLink],
-    ) -> Hierarchy {
+    ) -> Result<Hierarchy, SolveError> {
         let mut h = Hierarchy {
             patches: Vec::new(),
             roots: Vec::new(),
@@ -206,8 +206,33 @@ impl Hierarchy {
         h.tlink_start = row_starts(tl.iter().map(|l| l.dst), h.nodes.len());
         h.dlinks = dl;
         h.tlinks = tl;
+        // The expansion to elements multiplies the links by the depth of the trees under their
+        // receivers: count it before allocating it, and stop at the same limit as refinement.
+        if h.expanded_link_count() > params.max_triples {
+            return Err(SolveError::Limit { what: "element links", limit: params.max_triples });
+        }
+        if h.element_count() > params.max_elements {
+            return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
+        }
         h.expand_to_leaves(tracer, params);
-        h
+        Ok(h)
+    }
+
+    /// How many links [`Hierarchy::expand_to_leaves`] would make: for every element, the
+    /// links into it and its ancestors.
+    fn expanded_link_count(&self) -> usize {
+        let mut chain = vec![0usize; self.patches.len()];
+        let mut total = 0usize;
+        // Parents precede their children in the arena, so one pass down accumulates chains.
+        for p in 0..self.patches.len() {
+            let own = (self.dlink_start[p + 1] - self.dlink_start[p]) as usize;
+            let parent = self.patches[p].parent;
+            chain[p] = own + if parent == NONE { 0 } else { chain[parent as usize] };
+            if self.patches[p].is_leaf() {
+                total = total.saturating_add(chain[p]);
+            }
+        }
+        total
     }
 
     /// Expand every diffuse link to the elements under its receiver, recomputing `F` from each

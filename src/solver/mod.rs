@@ -100,12 +100,7 @@ pub fn refine(
     params.validate()?;
     let ctx = RefineContext::new(scene, tracer, params);
     let (diffuse, triples) = ctx.refine_all(progress)?;
-    let h = Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples);
-    let elements = h.element_count();
-    if elements > params.max_elements {
-        return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
-    }
-    Ok(h)
+    Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples)
 }
 
 /// Refine and gather to convergence: the whole view-independent solution.
