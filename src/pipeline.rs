@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::geometry::Tracer;
-use crate::render::{render_image, render_mesh, Image, View};
+use crate::render::{render_mesh, render_transport, Image, View, ViewTransport};
 use crate::rgb::Rgb;
 use crate::scene::{Camera, Scene};
 use crate::solver::{solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
@@ -172,14 +172,72 @@ pub fn view_scene(
     settings: &RenderSettings,
     progress: &dyn Progress,
 ) -> Result<RenderOutput, RenderError> {
+    view_scene_keeping(scene, tracer, solved, settings, progress).map(|(out, _)| out)
+}
+
+/// A computed view kept for re-lighting: the pixels as terms over the solution, the mesh
+/// picture, and the view's statistics.
+#[derive(Clone, Debug)]
+pub struct KeptView {
+    /// The pixels as terms.
+    pub transport: ViewTransport,
+    /// The mesh picture, when it was asked for.
+    pub mesh: Option<Image>,
+    /// The statistics of the render that made it.
+    pub stats: Stats,
+}
+
+impl KeptView {
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.transport.bytes()
+            + self.mesh.as_ref().map_or(0, |m| m.pixels.capacity() * std::mem::size_of::<Rgb>())
+    }
+
+    /// The image of this view under `solved` (the same scene, camera and refinement, any
+    /// emission): a re-weighing of the kept terms, no rays.
+    pub fn relit(&self, solved: &Solved) -> RenderOutput {
+        let t0 = Instant::now();
+        let image = self.transport.image(&solved.hierarchy);
+        let mut stats = self.stats.clone();
+        stats.iterations = solved.report.iterations;
+        stats.residual = solved.report.residual;
+        stats.timings_s = Timings {
+            load: 0.0,
+            refine: 0.0,
+            gather: solved.report.gather_s,
+            image: t0.elapsed().as_secs_f64(),
+            total: solved.report.gather_s + t0.elapsed().as_secs_f64(),
+        };
+        RenderOutput { image, mesh: self.mesh.clone(), stats }
+    }
+}
+
+/// [`view_scene`], also returning the view as a [`KeptView`] for re-lighting.
+pub fn view_scene_keeping(
+    scene: &Scene,
+    tracer: &Tracer,
+    solved: &Solved,
+    settings: &RenderSettings,
+    progress: &dyn Progress,
+) -> Result<(RenderOutput, KeptView), RenderError> {
     let t0 = Instant::now();
     progress.report(Phase::Image, 0.0);
     let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
     let h = &solved.hierarchy;
     let view = View::build(scene, tracer, h, &camera, &settings.params, progress)?;
     let eye_refine_s = t0.elapsed().as_secs_f64();
-    let image =
-        render_image(scene, tracer, h, &view, settings.width, settings.height, &settings.params, progress)?;
+    let transport = render_transport(
+        scene,
+        tracer,
+        h,
+        &view,
+        settings.width,
+        settings.height,
+        &settings.params,
+        progress,
+    )?;
+    let image = transport.image(h);
     let mesh = settings.mesh.then(|| render_mesh(scene, tracer, h, &view, &image));
     let image_s = t0.elapsed().as_secs_f64() - eye_refine_s;
     let (patches, elements) = view.patch_counts(h);
@@ -210,7 +268,8 @@ pub fn view_scene(
         peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
         warnings,
     };
-    Ok(RenderOutput { image, mesh, stats })
+    let kept = KeptView { transport, mesh: mesh.clone(), stats: stats.clone() };
+    Ok((RenderOutput { image, mesh, stats }, kept))
 }
 
 /// The whole render: apply light overrides, solve, view.

@@ -649,7 +649,10 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
     // sides with the seed, so compare 4x4 blocks (clamped to 1 like `relative_rmse`) and means.
     let block = blocks4;
     let d = rel_rmse_raw(&block(&c.image), &block(&a.image));
-    let ratio = c.image.mean_luminance() / a.image.mean_luminance();
+    // Means of the clamped images (the project's measure): unclamped, the few pixels on the
+    // lamp's edge, at radiance 51, swing the mean with the seed's coverage of them.
+    let clamped_mean = |img: &Image| img.pixels.iter().map(|p| p.min_scalar(1.0).mean()).sum::<f32>();
+    let ratio = clamped_mean(&c.image) / clamped_mean(&a.image);
     eprintln!(
         "seed 1 vs 12345: 4x4-block rel RMSE {d:.2e}, mean ratio {ratio:.4}, pixel rel RMSE {:.2e}",
         relative_rmse(&c.image, &a.image)

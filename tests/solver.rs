@@ -265,3 +265,27 @@ fn expansion_to_elements_stops_at_the_link_limit_before_allocating() {
         Ok(_) => panic!("expected the element-link limit with {} allowed", params.max_triples),
     }
 }
+
+#[test]
+fn a_kept_view_relit_equals_a_fresh_render_with_the_new_light() {
+    use trirad::pipeline::{relight, solve_scene, view_scene_keeping};
+    let scene = sample("cornell");
+    let tracer = Tracer::new(&scene);
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let solved = solve_scene(&scene, &tracer, &settings.params, &Silent).expect("solve");
+    let (first, kept) = view_scene_keeping(&scene, &tracer, &solved, &settings, &Silent).expect("view");
+    // Re-weighing the kept view under the same solution is the image itself.
+    assert!(trirad::render::relative_rmse(&kept.relit(&solved).image, &first.image) < 1e-5);
+    let mut relit_scene = scene.clone();
+    let lights = [("light".to_string(), Rgb::new(10.0, 20.0, 30.0))].into_iter().collect();
+    assert!(relit_scene.override_lights(&lights).is_empty(), "the Cornell lamp is named light");
+    let relit = relight(&relit_scene, &solved, &settings.params, &Silent).expect("relight");
+    let fast = kept.relit(&relit);
+    let fresh =
+        render_scene(&relit_scene, &RenderSettings { lights, ..settings.clone() }, &Silent).expect("fresh");
+    let d = trirad::render::relative_rmse(&fast.image, &fresh.image);
+    // The same links and samples; only the choice of links re-evaluated per pixel (made by the
+    // first solution's radiance) can differ: 1%.
+    assert!(d < 0.01, "relit kept view vs fresh render: {d}");
+    assert!(trirad::render::relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
+}

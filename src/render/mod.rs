@@ -4,4 +4,4 @@ pub mod image;
 pub mod view;
 
 pub use image::{relative_rmse, Image};
-pub use view::{render_image, render_mesh, View};
+pub use view::{render_image, render_mesh, render_transport, Term, View, ViewTransport};

@@ -23,7 +23,10 @@ use crate::solver::{Hierarchy, Phase, Progress, RefineContext, SolveError, Solve
 #[derive(Clone, Debug)]
 struct EyeLink {
     src: PatchGeom,
-    radiance: Rgb,
+    /// The hierarchy's patch holding the source's radiance, and its glossy interaction toward
+    /// the reflector (or NONE).
+    src_idx: u32,
+    src_node: u32,
     vis: f32,
 }
 
@@ -59,10 +62,14 @@ impl View {
             let src_idx = h.find_patch(t.src);
             let j_idx = h.find_patch(t.j);
             let node = h.find_node(src_idx, Target::Patch(j_idx));
-            let radiance = h.source_radiance(src_idx, node.unwrap_or(u32::MAX));
             let poly = &scene.polygons[t.src.input as usize];
             let start = links.len() as u32;
-            links.push(EyeLink { src: PatchGeom::of_key(t.src, poly), radiance, vis: t.vis });
+            links.push(EyeLink {
+                src: PatchGeom::of_key(t.src, poly),
+                src_idx,
+                src_node: node.unwrap_or(u32::MAX),
+                vis: t.vis,
+            });
             let e = by_patch.entry(t.j).or_insert((start, start));
             e.1 = start + 1;
             let mut k = t.j;
@@ -167,12 +174,167 @@ fn glossy_transport(
     PI * f * glossy_lobe(n, d / dist, wr, alpha, theta_bound)
 }
 
+/// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
+/// terms, linear in the solution, so a view computed once can be re-lit by re-weighing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Term {
+    /// A patch index, or an input polygon index when `emission` is set.
+    pub src: u32,
+    /// The patch's glossy interaction toward the point's reflector, or `u32::MAX`.
+    pub node: u32,
+    /// True for the emission of input polygon `src`.
+    pub emission: bool,
+    /// The weight, per channel.
+    pub w: Rgb,
+}
+
+impl Term {
+    /// The term's radiance under the hierarchy's current solution.
+    pub fn value(&self, h: &Hierarchy) -> Rgb {
+        let radiance = if self.emission {
+            h.emission[self.src as usize]
+        } else {
+            h.source_radiance(self.src, self.node)
+        };
+        radiance * self.w
+    }
+}
+
+/// A computed view as terms: what [`render_image`] sums, kept so that a new emission only
+/// re-weighs (see [`ViewTransport::image`]).
+#[derive(Clone, Debug)]
+pub struct ViewTransport {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `terms[start[p]..start[p + 1]]` make pixel `p` (row-major).
+    pub start: Vec<u32>,
+    /// The terms, merged within each pixel.
+    pub terms: Vec<Term>,
+}
+
+impl ViewTransport {
+    /// The image under the hierarchy's current solution.
+    pub fn image(&self, h: &Hierarchy) -> Image {
+        let pixels = (0..self.start.len() - 1)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|p| {
+                let (s, e) = (self.start[p] as usize, self.start[p + 1] as usize);
+                non_negative(self.terms[s..e].iter().map(|t| t.value(h)).sum())
+            })
+            .collect();
+        Image { width: self.width, height: self.height, pixels }
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.start.capacity() * 4 + self.terms.capacity() * std::mem::size_of::<Term>()
+    }
+}
+
+/// Radiance is never negative: the per-point correction of an element's radiance can undershoot
+/// in a deep shadow by a rounding's worth.
+fn non_negative(c: Rgb) -> Rgb {
+    Rgb::new(c.r.max(0.0), c.g.max(0.0), c.b.max(0.0))
+}
+
 /// Eye samples per side in pixels whose first samples meet different surfaces.
 const EDGE_SPP_SIDE: u32 = 6;
 
 /// Share of an element's gathered radiance under which a link is taken at the element's value
 /// rather than re-evaluated at the pixel.
 const DETAIL_SHARE: f32 = 0.002;
+
+/// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
+/// jittered samples, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge
+/// between surfaces.
+#[allow(clippy::too_many_arguments)]
+fn pixel_terms(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    view: &View,
+    (width, height): (u32, u32),
+    (x, y): (u32, u32),
+    params: &SolverParams,
+    terms: &mut Vec<Term>,
+) {
+    let aspect = width as f32 / height as f32;
+    let cam = &view.camera;
+    let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
+    let pass = |side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
+        terms.clear();
+        let mut first: Option<Option<u32>> = None;
+        let mut mixed = false;
+        for s in 0..side * side {
+            let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
+            let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
+            let dir = cam.ray_direction(sx, sy, aspect);
+            let mut shadow = ShadowSampler {
+                rng,
+                sample: (s % side, s / side),
+                spp_side: side,
+                ray_side: params.shadow_side.max(1),
+            };
+            let hit = shade(scene, tracer, h, view, cam.position, dir, &mut shadow, terms);
+            match first {
+                None => first = Some(hit),
+                Some(f) => mixed |= f != hit,
+            }
+        }
+        let n = (side * side) as f32;
+        for t in terms.iter_mut() {
+            t.w = t.w / n;
+        }
+        mixed
+    };
+    let side = params.spp_side.max(1);
+    if pass(side, &mut rng, terms) && side < EDGE_SPP_SIDE {
+        // The pixel straddles an edge between surfaces (or a silhouette): its value is a
+        // coverage fraction, which a few samples estimate poorly.
+        pass(EDGE_SPP_SIDE, &mut rng, terms);
+    }
+}
+
+/// Run `f` on the terms of every pixel, rows in parallel; `None` when cancelled.
+#[allow(clippy::too_many_arguments)]
+fn for_pixels<T: Send>(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    view: &View,
+    (width, height): (u32, u32),
+    params: &SolverParams,
+    progress: &dyn Progress,
+    f: impl Fn(&[Term]) -> T + Sync,
+) -> Result<Vec<T>, SolveError> {
+    let rows: Vec<Option<Vec<T>>> = (0..height)
+        .into_par_iter()
+        .map(|y| {
+            if progress.cancelled() {
+                return None;
+            }
+            let mut terms = Vec::new();
+            let row = (0..width)
+                .map(|x| {
+                    pixel_terms(scene, tracer, h, view, (width, height), (x, y), params, &mut terms);
+                    f(&terms)
+                })
+                .collect();
+            if y % 16 == 0 {
+                progress.report(Phase::Image, y as f32 / height as f32);
+            }
+            Some(row)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(width as usize * height as usize);
+    for row in rows {
+        out.extend(row.ok_or(SolveError::Cancelled)?);
+    }
+    Ok(out)
+}
 
 /// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
 /// pixel, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge between surfaces.
@@ -187,66 +349,47 @@ pub fn render_image(
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<Image, SolveError> {
-    let aspect = width as f32 / height as f32;
-    let side = params.spp_side.max(1);
-    let cam = &view.camera;
-    let rows: Vec<Option<Vec<Rgb>>> = (0..height)
-        .into_par_iter()
-        .map(|y| {
-            if progress.cancelled() {
-                return None;
+    let pixels = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
+        non_negative(terms.iter().map(|t| t.value(h)).sum())
+    })?;
+    Ok(Image { width, height, pixels })
+}
+
+/// The view as terms (the same samples and decisions as [`render_image`]), so that a change of
+/// emission re-weighs them instead of shading again: `transport.image(&relit)` equals what
+/// `render_image` gives over the relit hierarchy, but for which links are re-evaluated per pixel
+/// (chosen by the radiance of the first solution).
+#[allow(clippy::too_many_arguments)]
+pub fn render_transport(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    view: &View,
+    width: u32,
+    height: u32,
+    params: &SolverParams,
+    progress: &dyn Progress,
+) -> Result<ViewTransport, SolveError> {
+    let per_pixel = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
+        let mut merged: Vec<Term> = terms.to_vec();
+        merged.sort_by_key(|t| (t.emission, t.src, t.node));
+        merged.dedup_by(|b, a| {
+            let same = (a.emission, a.src, a.node) == (b.emission, b.src, b.node);
+            if same {
+                a.w += b.w;
             }
-            let row = (0..width)
-                .map(|x| {
-                    let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
-                    let pixel = |side: u32, rng: &mut Rng| {
-                        let mut sum = Rgb::BLACK;
-                        let mut first: Option<Option<u32>> = None;
-                        let mut mixed = false;
-                        for s in 0..side * side {
-                            let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32)
-                                / width as f32;
-                            let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32)
-                                / height as f32;
-                            let dir = cam.ray_direction(sx, sy, aspect);
-                            let mut shadow = ShadowSampler {
-                                rng,
-                                sample: (s % side, s / side),
-                                spp_side: side,
-                                ray_side: params.shadow_side.max(1),
-                            };
-                            let (radiance, hit) =
-                                shade(scene, tracer, h, view, cam.position, dir, &mut shadow);
-                            sum += radiance;
-                            match first {
-                                None => first = Some(hit),
-                                Some(f) => mixed |= f != hit,
-                            }
-                        }
-                        (sum / (side * side) as f32, mixed)
-                    };
-                    let (value, mixed) = pixel(side, &mut rng);
-                    if mixed && side < EDGE_SPP_SIDE {
-                        // The pixel straddles an edge between surfaces (or a silhouette): its
-                        // value is a coverage fraction, which a few samples estimate poorly.
-                        pixel(EDGE_SPP_SIDE, &mut rng).0
-                    } else {
-                        value
-                    }
-                })
-                .collect();
-            if y % 16 == 0 {
-                progress.report(Phase::Image, y as f32 / height as f32);
-            }
-            Some(row)
-        })
-        .collect();
-    let mut img = Image::new(width, height);
-    for (y, row) in rows.into_iter().enumerate() {
-        let row = row.ok_or(SolveError::Cancelled)?;
-        img.pixels[y * width as usize..(y + 1) * width as usize].copy_from_slice(&row);
+            same
+        });
+        merged
+    })?;
+    let mut start = Vec::with_capacity(per_pixel.len() + 1);
+    let mut terms = Vec::new();
+    start.push(0u32);
+    for p in per_pixel {
+        terms.extend(p);
+        start.push(terms.len() as u32);
     }
-    Ok(img)
+    Ok(ViewTransport { width, height, start, terms })
 }
 
 fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
@@ -294,6 +437,7 @@ impl ShadowSampler<'_> {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn shade(
     scene: &Scene,
     tracer: &Tracer,
@@ -302,13 +446,12 @@ fn shade(
     eye: Vec3,
     dir: Vec3,
     shadow: &mut ShadowSampler<'_>,
-) -> (Rgb, Option<u32>) {
-    let Some(sp) = surface_point(scene, tracer, eye, dir) else {
-        return (Rgb::BLACK, None);
-    };
+    terms: &mut Vec<Term>,
+) -> Option<u32> {
+    let sp = surface_point(scene, tracer, eye, dir)?;
     let eps = tracer.epsilon();
     let x = sp.point + sp.normal * eps;
-    let mut out = h.emission[sp.input as usize];
+    let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
     // Lambertian part: the element's gathered radiance, corrected at this point for the links
     // whose form factor or visibility varies across the element.
     let rho_d = h.rho_d[sp.input as usize];
@@ -321,14 +464,17 @@ fn shade(
             p = h.patches[p as usize].children[c as usize];
             uv = local;
         }
-        let mut correction = Rgb::BLACK;
+        // The element's radiance includes its emission.
+        terms.push(source(p, u32::MAX, Rgb::splat(1.0)));
         let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
-        // A link that brings under DETAIL_SHARE of the element's radiance cannot change the
-        // pixel by more than that however its form factor varies: the element's value stands.
-        let floor = DETAIL_SHARE * (h.patches[p as usize].b.max_channel() - out.max_channel()).max(0.0);
+        // A link that brings under DETAIL_SHARE of the element's light cannot change the pixel
+        // by more than that however its form factor varies: the element's value stands. Judged
+        // by refinement's radiance weights, not the solution, so a re-lit view makes the same
+        // choices as a fresh one.
+        let floor = DETAIL_SHARE * h.gather_weight[p as usize];
         for l in &h.detail_links[s..e] {
-            let radiance = h.source_radiance(l.src, l.src_node);
-            if (radiance * rho_d).max_channel() * l.ff < floor {
+            let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
+            if l.ff * weight < floor {
                 continue;
             }
             let src = &h.patches[l.src as usize].geom;
@@ -336,9 +482,10 @@ fn shade(
             if l.vis < 1.0 && f > 0.0 {
                 f *= shadow.visible_fraction(tracer, x, src);
             }
-            correction += radiance * (f - l.ff);
+            terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
         }
-        out += h.patches[p as usize].b - out + correction * rho_d;
+    } else {
+        terms.push(Term { src: sp.input, node: u32::MAX, emission: true, w: Rgb::splat(1.0) });
     }
     // Glossy part: the eye triples into the reflector's patches along the path to the point.
     // Each is evaluated with this pixel's own eye direction and the material's exponent: band
@@ -350,7 +497,6 @@ fn shade(
         let tri = scene.polygons[sp.input as usize].is_triangle();
         let mut key = PatchKey::root(sp.input);
         let mut uv = sp.uv;
-        let mut gathered = Rgb::BLACK;
         loop {
             if let Some(&(s, e)) = view.by_patch.get(&key) {
                 for l in &view.links[s as usize..e as usize] {
@@ -359,7 +505,9 @@ fn shade(
                         continue;
                     }
                     let v = if l.vis < 1.0 { shadow.visible_fraction(tracer, x, &l.src) } else { 1.0 };
-                    gathered += l.radiance * (t * v);
+                    if v > 0.0 {
+                        terms.push(source(l.src_idx, l.src_node, mat.specular * (t * v)));
+                    }
                 }
             }
             if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {
@@ -369,12 +517,8 @@ fn shade(
             key = key.child(c);
             uv = local;
         }
-        out += gathered * mat.specular;
     }
-    // The per-point correction of an element's radiance can undershoot in a deep shadow by a
-    // rounding's worth; radiance is never negative.
-    let out = Rgb::new(out.r.max(0.0), out.g.max(0.0), out.b.max(0.0));
-    (out, Some(sp.input))
+    Some(sp.input)
 }
 
 /// The element mesh drawn over an image: leaf edges of the patch quadtrees (and of the eye

@@ -9,8 +9,9 @@ use moka::notification::RemovalCause;
 use moka::sync::Cache;
 
 use super::metrics::Metrics;
-use crate::pipeline::{RenderError, Solved};
+use crate::pipeline::{KeptView, RenderError, Solved};
 use crate::rgb::Rgb;
+use crate::scene::Camera;
 use crate::solver::SolverParams;
 
 /// What a hierarchy depends on: the scene's identity and content, and every solver parameter
@@ -19,7 +20,7 @@ use crate::solver::SolverParams;
 pub struct CacheKey {
     scene: String,
     content_hash: u64,
-    params: [u64; 9],
+    params: [u64; 10],
 }
 
 impl CacheKey {
@@ -35,8 +36,35 @@ impl CacheKey {
             p.seed,
             p.max_elements as u64,
             p.max_triples as u64,
+            p.ceps.to_bits() as u64,
         ];
         CacheKey { scene: scene.to_string(), content_hash, params }
+    }
+}
+
+/// What a kept view depends on beyond its hierarchy: the camera, the image size and the view's
+/// sampling. Emission is not part of it: a kept view is re-lit by re-weighing its terms.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct ViewKey {
+    solve: CacheKey,
+    view: Vec<u32>,
+}
+
+impl ViewKey {
+    /// The key of the view of `camera` at `width` x `height` under the solve `solve`.
+    pub fn new(
+        solve: &CacheKey,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        p: &SolverParams,
+        mesh: bool,
+    ) -> ViewKey {
+        let mut view = vec![width, height, p.spp_side, p.shadow_side, u32::from(mesh), camera.yfov.to_bits()];
+        for v in [camera.position, camera.forward, camera.up] {
+            view.extend(v.to_array().map(f32::to_bits));
+        }
+        ViewKey { solve: solve.clone(), view }
     }
 }
 
@@ -51,13 +79,25 @@ pub struct CachedSolve {
 /// Byte-bounded LRU of solved hierarchies; concurrent misses on one key solve once.
 pub struct HierarchyCache {
     cache: Cache<CacheKey, Arc<CachedSolve>>,
+    views: Cache<ViewKey, Arc<KeptView>>,
 }
 
 impl HierarchyCache {
-    /// A cache of at most `bytes` bytes of hierarchy.
+    /// A cache of at most `bytes` bytes: three quarters for hierarchies, a quarter for kept
+    /// views (the pixels of a view as terms over its hierarchy, re-lit without shading).
     pub fn new(bytes: u64, metrics: Arc<Metrics>) -> HierarchyCache {
+        let view_metrics = metrics.clone();
+        let views = Cache::builder()
+            .max_capacity(bytes / 4)
+            .weigher(|_k: &ViewKey, v: &Arc<KeptView>| u32::try_from(v.bytes()).unwrap_or(u32::MAX))
+            .eviction_listener(move |_k, _v, cause| {
+                if cause == RemovalCause::Size {
+                    view_metrics.cache_evictions.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .build();
         let cache = Cache::builder()
-            .max_capacity(bytes)
+            .max_capacity(bytes - bytes / 4)
             .weigher(|_k: &CacheKey, v: &Arc<CachedSolve>| {
                 u32::try_from(v.solved.hierarchy.bytes()).unwrap_or(u32::MAX)
             })
@@ -67,7 +107,17 @@ impl HierarchyCache {
                 }
             })
             .build();
-        HierarchyCache { cache }
+        HierarchyCache { cache, views }
+    }
+
+    /// The kept view for `key`, if any.
+    pub fn view(&self, key: &ViewKey) -> Option<Arc<KeptView>> {
+        self.views.get(key)
+    }
+
+    /// Keep a view.
+    pub fn keep_view(&self, key: ViewKey, view: KeptView) {
+        self.views.insert(key, Arc::new(view));
     }
 
     /// The cached solve for `key`, or the result of `solve` (run once for concurrent callers).
@@ -79,10 +129,11 @@ impl HierarchyCache {
         self.cache.try_get_with(key, || solve().map(Arc::new))
     }
 
-    /// Bytes held (approximate: eviction is applied lazily).
+    /// Bytes held, hierarchies and kept views (approximate: eviction is applied lazily).
     pub fn bytes(&self) -> u64 {
         self.cache.run_pending_tasks();
-        self.cache.weighted_size()
+        self.views.run_pending_tasks();
+        self.cache.weighted_size() + self.views.weighted_size()
     }
 
     /// Entries held.

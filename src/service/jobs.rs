@@ -14,10 +14,10 @@ use parking_lot::{Condvar, Mutex};
 use serde::Serialize;
 use tokio::sync::watch;
 
-use super::cache::{CacheKey, CachedSolve, HierarchyCache};
+use super::cache::{CacheKey, CachedSolve, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
 use super::scenes::SceneEntry;
-use crate::pipeline::{relight, solve_scene, view_scene, RenderError, RenderSettings, Stats};
+use crate::pipeline::{relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats};
 use crate::solver::{Phase, Progress, SolveError};
 
 /// Where a job is in its life.
@@ -416,7 +416,19 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     };
     let mut settings = settings.clone();
     settings.mesh = true;
-    let mut out = view_scene(&scene, tracer, solved, &settings, progress)?;
+    // A view already computed for this hierarchy, camera and size is re-weighed under the
+    // (possibly re-lit) solution: no rays, no shading.
+    let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let view_key =
+        ViewKey::new(&key, &camera, settings.width, settings.height, &settings.params, settings.mesh);
+    let mut out = match (miss, ctx.cache.view(&view_key)) {
+        (false, Some(kept)) => kept.relit(solved),
+        _ => {
+            let (out, kept) = view_scene_keeping(&scene, tracer, solved, &settings, progress)?;
+            ctx.cache.keep_view(view_key, kept);
+            out
+        }
+    };
     let counter = if miss { &ctx.metrics.cache_misses } else { &ctx.metrics.cache_hits };
     counter.fetch_add(1, Ordering::Relaxed);
     if !miss {

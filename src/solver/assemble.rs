@@ -136,6 +136,13 @@ pub struct Hierarchy {
     pub rho_d: Vec<Rgb>,
     /// Aeps in scene units, as refined.
     pub aeps_abs: f32,
+    /// The radiance weight of each input polygon that refinement used (estimated outgoing
+    /// radiance; see `solver::refine::radiance_weights`), kept so that the view chooses its
+    /// per-pixel work by the same, emission-independent measure.
+    pub input_weights: Vec<f32>,
+    /// Per patch, `Σ ff · weight(source)` over its expanded links: the scale against which the
+    /// view judges whether one link is worth re-evaluating at a pixel.
+    pub gather_weight: Vec<f32>,
 }
 
 impl Hierarchy {
@@ -164,6 +171,8 @@ impl Hierarchy {
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
             rho_d: scene.polygons.iter().map(|p| scene.material_of(p).diffuse).collect(),
             aeps_abs,
+            input_weights: super::refine::radiance_weights(scene).radiance,
+            gather_weight: Vec::new(),
         };
         for (i, p) in scene.polygons.iter().enumerate() {
             h.roots.push(h.patches.len() as u32);
@@ -288,6 +297,12 @@ impl Hierarchy {
         let (links, detail): (Vec<Vec<DLink>>, Vec<Vec<DLink>>) = per_leaf.into_iter().unzip();
         // Leaves were visited in index order, so the rows come out sorted by element.
         self.leaf_links = links.into_iter().flatten().collect();
+        let mut gw = vec![0.0f32; self.patches.len()];
+        for l in &self.leaf_links {
+            gw[l.dst as usize] +=
+                l.ff * self.input_weights[self.patches[l.src as usize].geom.key.input as usize];
+        }
+        self.gather_weight = gw;
         self.detail_links = detail.into_iter().flatten().collect();
         self.leaf_start = row_starts(self.leaf_links.iter().map(|l| l.dst), self.patches.len());
         self.detail_start = row_starts(self.detail_links.iter().map(|l| l.dst), self.patches.len());
@@ -475,6 +490,7 @@ impl Hierarchy {
             + (self.dlinks.capacity() + self.leaf_links.capacity() + self.detail_links.capacity())
                 * size_of::<DLink>()
             + (self.leaf_start.capacity() + self.detail_start.capacity()) * 4
+            + (self.input_weights.capacity() + self.gather_weight.capacity()) * 4
             + self.tlinks.capacity() * size_of::<TLink>()
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)
