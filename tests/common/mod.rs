@@ -10,7 +10,7 @@ pub fn quad(c: [Vec3; 4], material: u32, emission: Rgb) -> Polygon {
     Polygon::new(&c, MaterialId(material), emission, String::new()).expect("test quad is not degenerate")
 }
 
-/// The six inward-facing faces of the box `[lo, hi]`, each split `n x n`.
+/// The six inward-facing faces of the box `[lo, hi]`, one quad each.
 pub fn box_faces(lo: Vec3, hi: Vec3, material: u32, emission: Rgb) -> Vec<Polygon> {
     let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
     let (a, b) = (lo, hi);
