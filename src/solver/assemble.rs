@@ -248,7 +248,7 @@ impl Hierarchy {
     /// element. Pushing a coarse link's gathered radiance down unchanged (section 3.4) gives
     /// every element the receiver's *average* form factor; near a corner or a contact the
     /// elements' true form factors differ from that average, and the sum over an element's
-    /// links then misses what it really sees (up to 30% in a closed box at normal quality).
+    /// links then misses what it really sees (a closed box came out wrong in its corners).
     /// Evaluated per element, the sources of the links along an element's ancestor chain
     /// partition what it sees, so the sum is right however coarse the links: refinement still
     /// chooses the sources, the elements receive.
