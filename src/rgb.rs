@@ -40,6 +40,11 @@ impl Rgb {
         [self.r, self.g, self.b]
     }
 
+    /// The smallest channel.
+    pub fn min_channel(self) -> f32 {
+        self.r.min(self.g).min(self.b)
+    }
+
     /// The largest channel.
     pub fn max_channel(self) -> f32 {
         self.r.max(self.g).max(self.b)

@@ -2,12 +2,13 @@
 //! exercises it and an assertion on the result: near-mirror exponents, grazing views and lights,
 //! patches touching along an edge or at a corner, scene scale, reflectance near 1 in a closed
 //! room, emission over twelve decades, the smallest Aeps and the element/triple limits, a single
-//! triangle, no emitter, an emitter that sees nothing, determinism, and a seeded randomized test
-//! over small scenes (no NaN or infinity, invariance under rigid motion).
+//! triangle, no emitter, an emitter that sees nothing, determinism, and seeded random small
+//! scenes under rotations by right angles (exact invariance). The proptest properties over
+//! random scenes and parameters are in tests/properties.rs; the memory bound in tests/memory.rs.
 
 mod common;
 
-use glam::{Quat, Vec3};
+use glam::Vec3;
 use trirad::brdf::max_glossy_albedo;
 use trirad::pipeline::{render_scene, RenderError, RenderOutput, RenderSettings};
 use trirad::render::{relative_rmse, Image};
@@ -123,26 +124,6 @@ fn pixel_all(w: u32, h: u32, x: u32, y: u32, inside: &dyn Fn(f32, f32) -> bool) 
     [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
         .iter()
         .all(|&(dx, dy)| inside((x as f32 + dx) / w as f32, (y as f32 + dy) / h as f32))
-}
-
-/// The scene with every vertex and the camera moved by `f` (an affine map) and camera
-/// directions by `r` (its linear part, rotation only).
-fn transform(s: &Scene, f: &dyn Fn(Vec3) -> Vec3, r: &dyn Fn(Vec3) -> Vec3) -> Scene {
-    let polygons = s
-        .polygons
-        .iter()
-        .map(|p| {
-            let c: Vec<Vec3> = p.corners().iter().map(|&c| f(c)).collect();
-            Polygon::new(&c, p.material, p.emission, p.node_name.clone()).expect("moved polygon")
-        })
-        .collect();
-    let camera = Camera {
-        position: f(s.camera.position),
-        forward: r(s.camera.forward).normalize(),
-        up: r(s.camera.up).normalize(),
-        yfov: s.camera.yfov,
-    };
-    Scene { polygons, camera, ..s.clone() }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -343,25 +324,6 @@ fn patches_sharing_an_edge_or_a_corner_receive_at_most_emission_times_reflectanc
 // ---------------------------------------------------------------------------------------------
 // 4. Scale invariance.
 
-/// Means of 4x4 pixel blocks, each pixel clamped to 1 like `relative_rmse`: what remains of an
-/// image when the coverage of single edge pixels (a sampling decision) is averaged out.
-fn blocks4(img: &Image) -> Image {
-    let (w, h) = (img.width / 4, img.height / 4);
-    let mut o = Image::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = Rgb::BLACK;
-            for dy in 0..4 {
-                for dx in 0..4 {
-                    acc += img.get(4 * x + dx, 4 * y + dy).min_scalar(1.0);
-                }
-            }
-            o.pixels[(y * w + x) as usize] = acc * (1.0 / 16.0);
-        }
-    }
-    o
-}
-
 #[test]
 fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() {
     let base = cornell();
@@ -369,11 +331,11 @@ fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() 
     let one = render(&base, &st);
     let mut bad = Vec::new();
     for k in [1e-3f32, 1e4] {
-        let s = transform(&base, &|p| p * k, &|d| d);
+        let s = common::transform(&base, &|p| p * k, &|d| d);
         let out = render(&s, &st);
         assert!(all_finite(&out.image), "scale {k}: NaN or infinite pixel");
         let pixels = relative_rmse(&out.image, &one.image);
-        let blocks = rel_rmse_raw(&blocks4(&out.image), &blocks4(&one.image));
+        let blocks = rel_rmse_raw(&common::blocks4(&out.image), &common::blocks4(&one.image));
         eprintln!(
             "scale {k}: rel RMSE of 4x4 blocks {blocks:.2e} (of pixels {pixels:.2e}), elements {} vs {}",
             out.stats.elements, one.stats.elements
@@ -647,7 +609,7 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
     assert!(c.image != a.image, "the seed drives the jittered samples");
     // At 48x48 with 2x2 jittered eye samples a pixel straddling an edge swings between the two
     // sides with the seed, so compare 4x4 blocks (clamped to 1 like `relative_rmse`) and means.
-    let block = blocks4;
+    let block = common::blocks4;
     let d = rel_rmse_raw(&block(&c.image), &block(&a.image));
     // Means of the clamped images (the project's measure): unclamped, the few pixels on the
     // lamp's edge, at radiance 51, swing the mean with the seed's coverage of them.
@@ -757,7 +719,7 @@ fn random_small_scenes_are_finite_and_invariant_under_rigid_motion() {
         assert!(all_finite(&out.image), "case {case}: NaN or infinite pixel");
         let r = random_right_angle_rotation(&mut rng);
         let t = v(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0 - 5.0;
-        let moved = transform(&s, &|p| r(p) + t, &r);
+        let moved = common::transform(&s, &|p| r(p) + t, &r);
         let out2 = render(&moved, &st);
         assert!(all_finite(&out2.image), "case {case} moved: NaN or infinite pixel");
         let d = rel_rmse_raw(&out2.image, &out.image);
@@ -777,36 +739,4 @@ fn random_small_scenes_are_finite_and_invariant_under_rigid_motion() {
     assert!(worst.0 < 1e-3, "worst rel RMSE under rigid motion {} (case {})", worst.0, worst.1);
 }
 
-#[test]
-fn random_small_scenes_under_arbitrary_rotation_stay_finite_and_close() {
-    let mut rng = Rng::new(77);
-    let st = settings(32, Quality::Draft);
-    let mut failures = Vec::new();
-    for case in 0..10 {
-        let s = random_scene(&mut rng);
-        let out = render(&s, &st);
-        let axis = v(rng.next_f32() - 0.5, rng.next_f32() - 0.5, rng.next_f32() - 0.5).normalize_or(Vec3::Z);
-        let q = Quat::from_axis_angle(axis, std::f32::consts::TAU * rng.next_f32());
-        let t = v(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0 - 5.0;
-        let moved = transform(&s, &|p| q * p + t, &|d| q * d);
-        let out2 = render(&moved, &st);
-        let d = rel_rmse_raw(&out2.image, &out.image);
-        let (m1, m2) = (mean_value(&out.image), mean_value(&out2.image));
-        eprintln!(
-            "arbitrary rotation, case {case}: rel RMSE {d:.2e}, elements {} vs {}, mean {m1:.4} vs {m2:.4}, \
-             iterations {} residual {:.2e}",
-            out.stats.elements, out2.stats.elements, out2.stats.iterations, out2.stats.residual
-        );
-        // Aeps is relative to the total surface area, which a rotation keeps, but the refinement
-        // still sees rounding-level differences in every coordinate; the mean (2%) and
-        // finiteness are the invariants checked.
-        if !all_finite(&out.image)
-            || !all_finite(&out2.image)
-            || (m2 / m1 - 1.0).abs().is_nan()
-            || (m2 / m1 - 1.0).abs() > 0.02
-        {
-            failures.push(case);
-        }
-    }
-    assert!(failures.is_empty(), "cases {failures:?} not finite or mean off");
-}
+// Arbitrary rotations combined with uniform scaling: tests/properties.rs (proptest).

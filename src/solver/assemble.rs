@@ -217,8 +217,14 @@ impl Hierarchy {
         h.tlinks = tl;
         // The expansion to elements multiplies the links by the depth of the trees under their
         // receivers: count it before allocating it, and stop at the same limit as refinement.
-        if h.expanded_link_count() > params.max_triples {
+        let expanded = h.expanded_link_count();
+        if expanded > params.max_triples {
             return Err(SolveError::Limit { what: "element links", limit: params.max_triples });
+        }
+        // The expanded links, and at most as many detail links, come on top of what is there.
+        let expanded_bytes = 2 * expanded.saturating_mul(std::mem::size_of::<DLink>());
+        if h.bytes().saturating_add(expanded_bytes) > params.max_memory_mb.saturating_mul(1_000_000) {
+            return Err(SolveError::Limit { what: "MB of link memory", limit: params.max_memory_mb });
         }
         if h.element_count() > params.max_elements {
             return Err(SolveError::Limit { what: "elements", limit: params.max_elements });

@@ -60,7 +60,7 @@ pub enum SolveError {
     /// Refinement would pass a configured limit.
     #[error("refinement passed the limit of {limit} {what}: loosen feps/seps or raise aeps")]
     Limit {
-        /// "elements" or "triples".
+        /// What ran out: "elements", "triples", "element links" or "MB of link memory".
         what: &'static str,
         /// The limit.
         limit: usize,

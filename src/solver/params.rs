@@ -35,6 +35,11 @@ pub struct SolverParams {
     pub max_elements: usize,
     /// Most linked triples a solve may create.
     pub max_triples: usize,
+    /// Most megabytes (10^6 bytes) the links of a solve may take, counted as refinement makes
+    /// them and again before the expansion to elements allocates: a job past it stops with
+    /// [`SolveError::Limit`] instead of exhausting the machine.
+    #[serde(default = "default_max_memory_mb")]
+    pub max_memory_mb: usize,
 }
 
 /// The presets of the CLI and the service.
@@ -79,6 +84,7 @@ impl Quality {
             seed: 1,
             max_elements: 2_000_000,
             max_triples: 20_000_000,
+            max_memory_mb: default_max_memory_mb(),
         };
         match self {
             Quality::Draft => SolverParams {
@@ -106,6 +112,10 @@ impl Quality {
             },
         }
     }
+}
+
+fn default_max_memory_mb() -> usize {
+    4096
 }
 
 fn default_ceps() -> f32 {
@@ -157,6 +167,9 @@ impl SolverParams {
                 "shadow_side must be in 1..=16, got {}",
                 self.shadow_side
             )));
+        }
+        if self.max_memory_mb == 0 {
+            return Err(SolveError::Invalid("max_memory_mb must be at least 1".into()));
         }
         if self.spp_side == 0 || self.spp_side > 16 {
             return Err(SolveError::Invalid(format!("spp_side must be in 1..=16, got {}", self.spp_side)));

@@ -135,7 +135,7 @@ impl<'a> RefineContext<'a> {
 
     fn count_link(&self) -> bool {
         let n = self.links.fetch_add(1, Ordering::Relaxed) + 1;
-        if n > self.params.max_triples {
+        if n > self.params.max_triples || n > self.memory_links() {
             self.over_limit.store(true, Ordering::Relaxed);
             return false;
         }
@@ -144,6 +144,22 @@ impl<'a> RefineContext<'a> {
 
     fn stopped(&self) -> bool {
         self.over_limit.load(Ordering::Relaxed)
+    }
+
+    /// Most links that fit in `max_memory_mb`: each is held once as it is made and once more
+    /// when the per-pair lists are joined, so count it twice at the larger link size.
+    fn memory_links(&self) -> usize {
+        let per_link = 2 * std::mem::size_of::<TripleLink>().max(std::mem::size_of::<DiffuseLink>());
+        self.params.max_memory_mb.saturating_mul(1_000_000) / per_link
+    }
+
+    /// The limit that stopped refinement: the triple count or the memory bound.
+    fn limit_error(&self) -> SolveError {
+        if self.params.max_triples <= self.memory_links() {
+            SolveError::Limit { what: "triples", limit: self.params.max_triples }
+        } else {
+            SolveError::Limit { what: "MB of link memory", limit: self.params.max_memory_mb }
+        }
     }
 
     /// Refine every input pair with a Lambertian receiver and every triple family with a glossy
@@ -195,7 +211,7 @@ impl<'a> RefineContext<'a> {
             return Err(SolveError::Cancelled);
         }
         if self.stopped() {
-            return Err(SolveError::Limit { what: "triples", limit: self.params.max_triples });
+            return Err(self.limit_error());
         }
         Ok((diffuse.into_iter().flatten().collect(), triples.into_iter().flatten().collect()))
     }
@@ -222,7 +238,7 @@ impl<'a> RefineContext<'a> {
             return Err(SolveError::Cancelled);
         }
         if self.stopped() {
-            return Err(SolveError::Limit { what: "triples", limit: self.params.max_triples });
+            return Err(self.limit_error());
         }
         Ok(out.into_iter().flatten().collect())
     }

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use glam::Vec3;
+use trirad::render::Image;
 use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
 use trirad::Rgb;
 
@@ -41,4 +42,43 @@ pub fn furnace(e: f32, rho: f32) -> Scene {
         degenerate_dropped: 0,
         warnings: Vec::new(),
     }
+}
+
+/// The scene with every vertex and the camera moved by `f` (an affine map) and camera
+/// directions by `r` (its linear part, rotation only).
+pub fn transform(s: &Scene, f: &dyn Fn(Vec3) -> Vec3, r: &dyn Fn(Vec3) -> Vec3) -> Scene {
+    let polygons = s
+        .polygons
+        .iter()
+        .map(|p| {
+            let c: Vec<Vec3> = p.corners().iter().map(|&c| f(c)).collect();
+            Polygon::new(&c, p.material, p.emission, p.node_name.clone()).expect("moved polygon")
+        })
+        .collect();
+    let camera = Camera {
+        position: f(s.camera.position),
+        forward: r(s.camera.forward).normalize(),
+        up: r(s.camera.up).normalize(),
+        yfov: s.camera.yfov,
+    };
+    Scene { polygons, camera, ..s.clone() }
+}
+
+/// Means of 4x4 pixel blocks, each pixel clamped to 1 like `relative_rmse`: what remains of an
+/// image when the coverage of single edge pixels (a sampling decision) is averaged out.
+pub fn blocks4(img: &Image) -> Image {
+    let (w, h) = (img.width / 4, img.height / 4);
+    let mut o = Image::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = Rgb::BLACK;
+            for dy in 0..4 {
+                for dx in 0..4 {
+                    acc += img.get(4 * x + dx, 4 * y + dy).min_scalar(1.0);
+                }
+            }
+            o.pixels[(y * w + x) as usize] = acc * (1.0 / 16.0);
+        }
+    }
+    o
 }
