@@ -475,8 +475,10 @@ fn non_json_bytes_are_a_format_error() {
 
 #[test]
 fn glb_with_short_or_wrong_header_is_an_error() {
-    let cases: [&[u8]; 5] = [
+    let cases: [&[u8]; 6] = [
         b"glTF",
+        // Declares 4 bytes, less than the header itself (found by fuzz/: an overflow).
+        b"glTF\x02\x00\x00\x00\x04\x00\x00\x00\x00\x00\x00\x00JSON{}\x00\x00",
         b"glTF\x02\x00\x00\x00",
         b"glTF\x02\x00\x00\x00\x00\x10\x00\x00", // claims 4096 bytes
         b"glTF\x01\x00\x00\x00\x14\x00\x00\x00\x00\x00\x00\x00JSON", // version 1

@@ -108,8 +108,8 @@ pub(super) fn convert_material(
     let name = m.name().unwrap_or("");
     let explicit = match m.extras().as_ref() {
         Some(raw) => {
-            let extras: serde_json::Value =
-                serde_json::from_str(raw.get()).map_err(|e| invalid(format!("{what}: extras: {e}")))?;
+            let extras: serde_json::Value = serde_json::from_str(raw.get())
+                .map_err(|e| invalid(format!("{what}: extras: {}", super::shorten(&e.to_string(), 200))))?;
             match extras.get("glossy") {
                 Some(g) => Some(GlossyExtras::parse(g, what)?),
                 None => None,

@@ -123,22 +123,103 @@ enum Origin<'a> {
 }
 
 fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
-    let gltf = match catch_unwind(|| gltf::Gltf::from_slice(bytes)) {
+    check_glb_header(bytes)?;
+    let gltf = match catch_unwind(|| gltf::Gltf::from_slice_without_validation(bytes)) {
         Ok(Ok(gltf)) => gltf,
-        Ok(Err(e)) => return Err(SceneError::Format(e.to_string())),
+        Ok(Err(e)) => return Err(SceneError::Format(parse_error(e))),
         Err(_) => return Err(SceneError::Format("malformed file (the glTF parser gave up on it)".into())),
     };
     let gltf::Gltf { document, blob } = gltf;
+    let root = document.into_json();
+    check_position_accessors(&root)?;
+    let document = match catch_unwind(AssertUnwindSafe(|| gltf::Document::from_json(root))) {
+        Ok(Ok(document)) => document,
+        Ok(Err(e)) => return Err(SceneError::Format(parse_error(e))),
+        Err(_) => return Err(SceneError::Format("malformed file (the glTF validator gave up on it)".into())),
+    };
     // The gltf crate's accessors unwrap internally; the document is validated, but a panic must
     // still never escape to the caller.
     catch_unwind(AssertUnwindSafe(|| Importer::new(&document, blob, origin).and_then(Importer::run)))
         .unwrap_or_else(|_| Err(SceneError::Invalid("malformed file (the importer gave up on it)".into())))
 }
 
+/// A GLB's header and first chunk header, checked before the gltf crate reads them: it subtracts
+/// the header's size from the declared length unchecked (an overflow panic in builds with
+/// overflow checks, found by `fuzz/`).
+fn check_glb_header(bytes: &[u8]) -> Result<(), SceneError> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    let word = |at: usize| bytes.get(at..at + 4).map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]));
+    let bad = |why: String| Err(SceneError::Format(format!("GLB: {why}")));
+    let (Some(version), Some(length), Some(json_length)) = (word(4), word(8), word(12)) else {
+        return bad(format!("{} bytes is shorter than the 20-byte header", bytes.len()));
+    };
+    if version != 2 {
+        return bad(format!("version {version}, only 2 is supported"));
+    }
+    let length = length as usize;
+    if length < 20 || length > bytes.len() {
+        return bad(format!("the header says {length} bytes, the file has {}", bytes.len()));
+    }
+    if json_length as usize > length - 20 {
+        return bad(format!("the JSON chunk says {json_length} bytes, past the file's {length}"));
+    }
+    Ok(())
+}
+
+/// The validator of gltf-json 1.4 indexes the accessor a primitive's POSITION names before it
+/// checks that the index is in range, and panics: check it first (found by `fuzz/`).
+fn check_position_accessors(root: &gltf::json::Root) -> Result<(), SceneError> {
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            for index in primitive.attributes.values() {
+                if index.value() >= root.accessors.len() {
+                    return Err(SceneError::Format(format!(
+                        "invalid glTF: meshes[{m}].primitives[{p}] names accessor {} of {}",
+                        index.value(),
+                        root.accessors.len()
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The parser's error on one line: a validation report names its first few problems and counts
+/// the rest (a document with a thousand broken references would otherwise give a page).
+fn parse_error(e: gltf::Error) -> String {
+    const SHOWN: usize = 3;
+    match e {
+        gltf::Error::Validation(problems) => {
+            let first: Vec<String> =
+                problems.iter().take(SHOWN).map(|(path, err)| format!("{path}: {err}")).collect();
+            let more = problems.len().saturating_sub(SHOWN);
+            let tail = if more > 0 { format!(" (and {more} more)") } else { String::new() };
+            format!("invalid glTF: {}{tail}", first.join("; "))
+        }
+        other => shorten(&other.to_string().replace('\n', " "), 300),
+    }
+}
+
+/// `text` cut to at most about `max` characters, keeping its start and end (where a parser's
+/// message says the line and column): a document's own strings, quoted in an error, can be
+/// megabytes long.
+fn shorten(text: &str, max: usize) -> String {
+    let n = text.chars().count();
+    if n <= max {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(max * 2 / 3).collect();
+    let tail: String = text.chars().skip(n - max / 4).collect();
+    format!("{head} … {tail}")
+}
+
 /// `kind "name"` or `kind index` for messages.
 fn label(kind: &str, index: usize, name: Option<&str>) -> String {
     match name {
-        Some(n) if !n.is_empty() => format!("{kind} \"{n}\""),
+        Some(n) if !n.is_empty() => format!("{kind} \"{}\"", shorten(n, 60)),
         _ => format!("{kind} {index}"),
     }
 }
