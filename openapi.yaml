@@ -10,7 +10,12 @@ info:
     the image size redoes only the view. Every error is an RFC 9457 problem
     (`application/problem+json`). The sample scenes are registered at start under their names
     (for example `cornell`); they may be deleted like uploaded scenes. Finished renders expire
-    after one hour, and at most 256 are kept (oldest dropped first).
+    after one hour, and at most 256 holding at most 1 GB of images are kept (oldest dropped
+    first). Every limit (body size, input patches per scene, elements and triples per render,
+    time per render, queue length, image side, finished renders) is the service's default here
+    and may be lowered by its operator (`trirad serve --help`); a request over a limit gets a
+    problem naming it. On SIGTERM queued renders are cancelled, running ones get a grace period
+    to finish and are then cancelled, and new renders are refused with `503`.
 paths:
   /healthz:
     get:
@@ -30,8 +35,9 @@ paths:
       summary: Prometheus metrics (text exposition format 0.0.4).
       description: |
         trirad_jobs{state}, trirad_queue_length, trirad_scenes, trirad_cache_bytes,
-        trirad_cache_entries, trirad_cache_hits_total, trirad_cache_misses_total,
-        trirad_cache_evictions_total, trirad_rejected_total and the trirad_solve_seconds histogram.
+        trirad_cache_entries, trirad_finished_bytes, trirad_cache_hits_total, trirad_cache_misses_total,
+        trirad_cache_evictions_total, trirad_rejected_total, trirad_mesh_pictures_total and the
+        trirad_solve_seconds histogram.
       responses:
         '200':
           description: Metrics.
@@ -150,6 +156,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
         '422':
           description: The request names an unknown scene.
           content:
@@ -219,12 +226,17 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
       - {name: If-None-Match, in: header, required: false, schema: {type: string}}
     get:
-      summary: The element mesh drawn over the image (PNG); every render makes one.
+      summary: The element mesh drawn over the image (PNG), drawn on the first request and kept.
+      description: |
+        While the render's hierarchy is still cached this costs one ray per pixel; once it was
+        evicted, the hierarchy is solved again (as long as the render took), bounded by the time
+        limit per render.
       responses:
         '200': {$ref: '#/components/responses/Png'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/NotDone'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/renders/{id}/events:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -258,12 +270,21 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     PayloadTooLarge:
-      description: The body is larger than the limit (64 MB by default).
+      description: The body is larger than the limit (64 MB by default), or the uploaded scene has more input patches than the limit (200000 by default).
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     UnsupportedMediaType:
       description: The content type is not accepted by this route.
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    Unavailable:
+      description: The service is shutting down, or the work passed the time limit; retry later (elsewhere).
+      headers:
+        Retry-After:
+          description: Seconds to wait.
+          schema: {type: integer}
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

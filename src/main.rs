@@ -22,20 +22,89 @@ struct Cli {
     command: Option<Command>,
 }
 
+/// `trirad serve`: every flag has a `TRIRAD_*` environment fallback (a flag wins).
 #[derive(clap::Args, Clone)]
 struct ServeArgs {
     /// Address to listen on.
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, env = "TRIRAD_ADDR", default_value = "127.0.0.1:8080")]
     addr: String,
-    /// Render jobs run at once.
-    #[arg(long)]
-    workers: Option<usize>,
-    /// Hierarchy cache size in MB.
-    #[arg(long, default_value_t = 512)]
+    /// Render jobs run at once [default: 1 on two cores or fewer, else half the cores].
+    #[arg(long, env = "TRIRAD_WORKERS", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    workers: Option<u32>,
+    /// Hierarchy cache size in MB (three quarters for hierarchies, a quarter for kept views).
+    #[arg(long, env = "TRIRAD_CACHE_MB", default_value_t = 512)]
     cache_mb: u64,
     /// Worker threads for the solver (default: RAYON_NUM_THREADS, else all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Largest request body (a scene upload), in MB.
+    #[arg(long, env = "TRIRAD_MAX_BODY_MB", default_value_t = 64,
+          value_parser = clap::value_parser!(u64).range(1..=4096))]
+    max_body_mb: u64,
+    /// Most input patches (polygons after import) of an uploaded scene.
+    #[arg(long, env = "TRIRAD_MAX_SCENE_PATCHES", default_value_t = 200_000,
+          value_parser = clap::value_parser!(u64).range(1..=2_000_000))]
+    max_scene_patches: u64,
+    /// Most elements (leaf patches) one render's refinement may create.
+    #[arg(long, env = "TRIRAD_MAX_ELEMENTS", default_value_t = 2_000_000,
+          value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+    max_elements: u64,
+    /// Most linked triples one render's refinement may create.
+    #[arg(long, env = "TRIRAD_MAX_TRIPLES", default_value_t = 20_000_000,
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
+    max_triples: u64,
+    /// Most seconds one render may run; then it fails naming this limit.
+    #[arg(long, env = "TRIRAD_JOB_TIMEOUT_S", default_value_t = 600.0, value_parser = positive_seconds)]
+    job_timeout_s: f64,
+    /// Most renders waiting for a worker; more are refused with 429 and Retry-After.
+    #[arg(long, env = "TRIRAD_MAX_QUEUE", default_value_t = 64,
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    max_queue: u64,
+    /// Largest image width and height.
+    #[arg(long, env = "TRIRAD_MAX_IMAGE_SIDE", default_value_t = 4096,
+          value_parser = clap::value_parser!(u32).range(1..=4096))]
+    max_image_side: u32,
+    /// Seconds a finished render and its images are kept.
+    #[arg(long, env = "TRIRAD_FINISHED_TTL_S", default_value_t = 3600.0, value_parser = positive_seconds)]
+    finished_ttl_s: f64,
+    /// Most finished renders kept (the oldest are forgotten first).
+    #[arg(long, env = "TRIRAD_MAX_FINISHED", default_value_t = 256,
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    max_finished: u64,
+    /// Most MB of images the finished renders may hold (the oldest are forgotten first).
+    #[arg(long, env = "TRIRAD_FINISHED_MB", default_value_t = 1024)]
+    finished_mb: u64,
+    /// Seconds running renders may go on after SIGTERM before they are cancelled (queued
+    /// renders are cancelled at once).
+    #[arg(long, env = "TRIRAD_SHUTDOWN_GRACE_S", default_value_t = 10.0, value_parser = non_negative_seconds)]
+    shutdown_grace_s: f64,
+}
+
+/// `trirad` with no subcommand: `serve` with its defaults and environment.
+#[derive(Parser)]
+struct ServeOnly {
+    #[command(flatten)]
+    args: ServeArgs,
+}
+
+fn seconds(s: &str, min_exclusive: bool) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("{s:?} is not a number of seconds"))?;
+    let ok = v.is_finite() && v <= 1e9 && if min_exclusive { v > 0.0 } else { v >= 0.0 };
+    if ok {
+        Ok(v)
+    } else if min_exclusive {
+        Err(format!("{s} must be a positive number of seconds"))
+    } else {
+        Err(format!("{s} must be a non-negative number of seconds"))
+    }
+}
+
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    seconds(s, true)
+}
+
+fn non_negative_seconds(s: &str) -> Result<f64, String> {
+    seconds(s, false)
 }
 
 #[derive(Subcommand)]
@@ -171,9 +240,10 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        None => {
-            serve(ServeArgs { addr: "127.0.0.1:8080".into(), workers: None, cache_mb: 512, threads: None })
-        }
+        None => match ServeOnly::try_parse_from(["trirad"]) {
+            Ok(s) => serve(s.args),
+            Err(e) => Err(e.to_string().trim_end().to_string()),
+        },
         Some(Command::Serve(a)) => serve(a),
         Some(Command::Render(a)) => render(a),
         Some(Command::Bench(a)) => set_threads(a.threads).and_then(|_| bench(&a)),
@@ -441,10 +511,27 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
 }
 
 fn serve(a: ServeArgs) -> Result<(), String> {
+    use std::time::Duration;
     set_threads(a.threads)?;
-    let mut config = trirad::service::Config { addr: a.addr, cache_mb: a.cache_mb, ..Default::default() };
-    if let Some(w) = a.workers {
-        config.workers = w;
-    }
+    let size = |v: u64| usize::try_from(v).unwrap_or(usize::MAX);
+    let limits = trirad::service::Limits {
+        body_bytes: size(a.max_body_mb.saturating_mul(1 << 20)),
+        scene_patches: size(a.max_scene_patches),
+        max_elements: size(a.max_elements),
+        max_triples: size(a.max_triples),
+        max_queue: size(a.max_queue),
+        max_dimension: a.max_image_side,
+        job_timeout: Duration::from_secs_f64(a.job_timeout_s),
+        finished_ttl: Duration::from_secs_f64(a.finished_ttl_s),
+        max_finished: size(a.max_finished),
+        finished_bytes: a.finished_mb.saturating_mul(1 << 20),
+    };
+    let config = trirad::service::Config {
+        addr: a.addr,
+        workers: a.workers.map_or_else(trirad::service::default_workers, |w| w as usize),
+        cache_mb: a.cache_mb,
+        shutdown_grace: Duration::from_secs_f64(a.shutdown_grace_s),
+        limits,
+    };
     trirad::service::serve(config)
 }

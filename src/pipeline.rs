@@ -175,14 +175,15 @@ pub fn view_scene(
     view_scene_keeping(scene, tracer, solved, settings, progress).map(|(out, _)| out)
 }
 
-/// A computed view kept for re-lighting: the pixels as terms over the solution, the mesh
-/// picture, and the view's statistics.
+/// A computed view kept for re-lighting: the pixels as terms over the solution, the eye
+/// refinement (enough to draw the mesh picture later, [`mesh_picture`]), and the view's
+/// statistics.
 #[derive(Clone, Debug)]
 pub struct KeptView {
     /// The pixels as terms.
     pub transport: ViewTransport,
-    /// The mesh picture, when it was asked for.
-    pub mesh: Option<Image>,
+    /// The eye triples and the eye refinement of the glossy reflectors.
+    pub view: View,
     /// The statistics of the render that made it.
     pub stats: Stats,
 }
@@ -190,12 +191,11 @@ pub struct KeptView {
 impl KeptView {
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.transport.bytes()
-            + self.mesh.as_ref().map_or(0, |m| m.pixels.capacity() * std::mem::size_of::<Rgb>())
+        self.transport.bytes() + self.view.bytes()
     }
 
     /// The image of this view under `solved` (the same scene, camera and refinement, any
-    /// emission): a re-weighing of the kept terms, no rays.
+    /// emission): a re-weighing of the kept terms, no rays. No mesh picture is drawn.
     pub fn relit(&self, solved: &Solved) -> RenderOutput {
         let t0 = Instant::now();
         let image = self.transport.image(&solved.hierarchy);
@@ -209,8 +209,34 @@ impl KeptView {
             image: t0.elapsed().as_secs_f64(),
             total: solved.report.gather_s + t0.elapsed().as_secs_f64(),
         };
-        RenderOutput { image, mesh: self.mesh.clone(), stats }
+        RenderOutput { image, mesh: None, stats }
     }
+}
+
+/// The element mesh of `solved` drawn over `image` as seen from `camera`: through `kept`'s eye
+/// refinement when there is one computed over this hierarchy, else by refining the eye triples
+/// again (no image is shaded either way).
+#[allow(clippy::too_many_arguments)]
+pub fn mesh_picture(
+    scene: &Scene,
+    tracer: &Tracer,
+    solved: &Solved,
+    kept: Option<&KeptView>,
+    camera: &Camera,
+    params: &SolverParams,
+    image: &Image,
+    progress: &dyn Progress,
+) -> Result<Image, RenderError> {
+    let h = &solved.hierarchy;
+    let built;
+    let view = match kept {
+        Some(k) => &k.view,
+        None => {
+            built = View::build(scene, tracer, h, camera, params, progress)?;
+            &built
+        }
+    };
+    Ok(render_mesh(scene, tracer, h, view, image))
 }
 
 /// [`view_scene`], also returning the view as a [`KeptView`] for re-lighting.
@@ -268,7 +294,7 @@ pub fn view_scene_keeping(
         peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
         warnings,
     };
-    let kept = KeptView { transport, mesh: mesh.clone(), stats: stats.clone() };
+    let kept = KeptView { transport, view, stats: stats.clone() };
     Ok((RenderOutput { image, mesh, stats }, kept))
 }
 

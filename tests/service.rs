@@ -1,5 +1,8 @@
 //! The HTTP service over real HTTP on a real port: renders, the hierarchy cache, cancellation,
-//! the queue bound, problem+json errors and the OpenAPI description.
+//! the queue bound, the configured limits, problem+json errors and the OpenAPI description
+//! (every answer checked against its schema).
+
+mod openapi;
 
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
@@ -11,23 +14,51 @@ use serde_json::{json, Value};
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::render::{relative_rmse, Image};
 use trirad::scene::{load_slice, samples};
-use trirad::service::{run, AppState, Config, Limits};
+use trirad::service::{drain, run, AppState, Config, Limits};
 use trirad::solver::{Quality, Silent};
 use trirad::Rgb;
 
 /// Start a service on an ephemeral port on its own runtime thread; returns the base URL.
 fn start(config: Config) -> String {
+    start_with_state(config).0
+}
+
+/// [`start`], also returning the service's state (to drive its shutdown).
+fn start_with_state(config: Config) -> (String, AppState) {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
         rt.block_on(async move {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let state = AppState::new(config).unwrap();
-            tx.send(listener.local_addr().unwrap()).unwrap();
+            tx.send((listener.local_addr().unwrap(), state.clone())).unwrap();
             run(listener, state, std::future::pending()).await.unwrap();
         });
     });
-    format!("http://{}", rx.recv().unwrap())
+    let (addr, state) = rx.recv().unwrap();
+    (format!("http://{addr}"), state)
+}
+
+fn spec() -> &'static openapi::Spec {
+    static SPEC: OnceLock<openapi::Spec> = OnceLock::new();
+    SPEC.get_or_init(openapi::Spec::load)
+}
+
+/// Check an answer of `method template` against openapi.yaml (status, content type, headers,
+/// JSON schema); returns the status and the JSON body, if any.
+fn checked(template: &str, method: &str, r: reqwest::blocking::Response) -> (StatusCode, Option<Value>) {
+    let status = r.status();
+    let content_type = r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string());
+    let headers = r.headers().keys().map(|k| k.as_str().to_string()).collect();
+    let body = r.bytes().unwrap();
+    let answer = openapi::Answer {
+        status: status.as_u16(),
+        content_type: content_type.as_deref(),
+        headers,
+        body: &body,
+    };
+    let json = spec().check(template, method, &answer).unwrap_or_else(|e| panic!("{e}"));
+    (status, json)
 }
 
 /// The service most tests share (default limits).
@@ -319,9 +350,9 @@ fn a_full_queue_answers_429_and_oversized_bodies_413() {
 }
 
 #[test]
-fn sixteen_concurrent_clients_all_get_their_image() {
+fn thirty_two_concurrent_clients_all_get_their_image() {
     let base = shared();
-    let handles: Vec<_> = (0..16)
+    let handles: Vec<_> = (0..32)
         .map(|_| {
             std::thread::spawn(move || {
                 let c = client();
@@ -336,6 +367,7 @@ fn sixteen_concurrent_clients_all_get_their_image() {
         })
         .collect();
     let caches: Vec<String> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    assert_eq!(caches.len(), 32);
     assert_eq!(caches.iter().filter(|c| *c == "miss").count(), 1, "one refinement for one key: {caches:?}");
     let metrics = client().get(format!("{base}/metrics")).send().unwrap().text().unwrap();
     for name in [
@@ -374,48 +406,17 @@ fn scenes_can_be_uploaded_listed_and_deleted() {
     assert_eq!(c.get(format!("{base}{loc}")).send().unwrap().status(), StatusCode::NOT_FOUND);
 }
 
-/// Every (path, method) of openapi.yaml with its documented statuses, by a line scan.
-fn documented() -> Vec<(String, String, Vec<u16>)> {
-    let mut out: Vec<(String, String, Vec<u16>)> = Vec::new();
-    let mut path = None;
-    let mut in_paths = false;
-    for line in trirad::service::OPENAPI_YAML.lines() {
-        let indent = line.len() - line.trim_start().len();
-        let t = line.trim();
-        if indent == 0 {
-            in_paths = t == "paths:";
-            continue;
-        }
-        if !in_paths || t.is_empty() || t.starts_with('#') {
-            continue;
-        }
-        if indent == 2 && t.starts_with('/') {
-            path = Some(t.trim_end_matches(':').to_string());
-        } else if indent == 4 && ["get:", "post:", "delete:", "put:"].contains(&t) {
-            out.push((path.clone().unwrap(), t.trim_end_matches(':').to_uppercase(), Vec::new()));
-        } else if indent == 8 {
-            let key = t.split(':').next().unwrap_or("").trim_matches('"').trim_matches('\'');
-            if let Ok(code) = key.parse::<u16>() {
-                if let Some(last) = out.last_mut() {
-                    last.2.push(code);
-                }
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn every_documented_route_answers_a_documented_status() {
     let (c, base) = (client(), shared());
     let served = c.get(format!("{base}/openapi.yaml")).send().unwrap().text().unwrap();
     assert_eq!(served, trirad::service::OPENAPI_YAML);
-    let routes = documented();
+    let routes = spec().operations();
     assert!(routes.len() >= 13, "{routes:?}");
     let render =
         submit_ok(&c, base, &json!({"scene": "cornell", "width": 16, "height": 16, "quality": "draft"}));
     wait(&c, base, &render, Duration::from_secs(30));
-    for (path, method, codes) in routes {
+    for (path, method) in routes {
         let url = format!(
             "{base}{}",
             path.replace("{id}", if path.starts_with("/v1/scenes") { "nope" } else { &render })
@@ -425,10 +426,10 @@ fn every_documented_route_answers_a_documented_status() {
             "POST" => c.post(&url).header("content-type", "application/json").body("{}").send().unwrap(),
             // Deleting the shared render or a sample scene would disturb other tests.
             "DELETE" => c.delete(url.replace(&render, "nope")).send().unwrap(),
-            _ => continue,
+            m => panic!("{m} {path}: a method this test does not drive"),
         };
-        let s = r.status().as_u16();
-        assert!(codes.contains(&s), "{method} {path}: status {s} not among {codes:?}");
+        // Status, content type, headers and body, against the description.
+        checked(&path, &method, r);
     }
 }
 
@@ -445,4 +446,257 @@ fn finished_jobs_beyond_the_count_bound_expire_oldest_first() {
     let _ = submit_ok(&c, base, &body);
     assert_eq!(c.get(format!("{base}/v1/renders/{a}")).send().unwrap().status(), StatusCode::NOT_FOUND);
     assert_eq!(c.get(format!("{base}/v1/renders/{b}")).send().unwrap().status(), StatusCode::OK);
+}
+
+/// One GET, checked against the description.
+fn get_checked(c: &Client, base: &str, template: &str, path: &str) -> (StatusCode, Option<Value>) {
+    checked(template, "GET", c.get(format!("{base}{path}")).send().unwrap())
+}
+
+#[test]
+fn every_answer_validates_against_its_schema_in_openapi_yaml() {
+    let limits = Limits { max_queue: 1, body_bytes: 64 << 10, ..Limits::default() };
+    let config = Config { workers: 1, limits, shutdown_grace: Duration::ZERO, ..Config::default() };
+    let (base, state) = start_with_state(config);
+    let (c, base) = (client(), base.as_str());
+    let ok = StatusCode::OK;
+    assert_eq!(get_checked(&c, base, "/healthz", "/healthz").0, ok);
+    assert_eq!(get_checked(&c, base, "/metrics", "/metrics").0, ok);
+    assert_eq!(get_checked(&c, base, "/openapi.yaml", "/openapi.yaml").0, ok);
+    let (s, list) = get_checked(&c, base, "/v1/scenes", "/v1/scenes");
+    assert_eq!(s, ok);
+    assert!(list.unwrap()["scenes"].as_array().unwrap().len() >= 8);
+    let (s, cornell) = get_checked(&c, base, "/v1/scenes/{id}", "/v1/scenes/cornell");
+    assert_eq!((s, cornell.unwrap()["input_patches"].as_u64()), (ok, Some(16)));
+    assert_eq!(get_checked(&c, base, "/v1/scenes/{id}", "/v1/scenes/nope").0, StatusCode::NOT_FOUND);
+
+    let upload = |ctype: &str, body: Vec<u8>| {
+        let r = c.post(format!("{base}/v1/scenes")).header("content-type", ctype).body(body).send().unwrap();
+        checked("/v1/scenes", "POST", r)
+    };
+    let gltf = samples::get("fig9-alpha25").unwrap().to_vec();
+    let (s, scene) = upload("model/gltf+json", gltf.clone());
+    assert_eq!(s, StatusCode::CREATED);
+    let uploaded = scene.unwrap()["id"].as_str().unwrap().to_string();
+    assert_eq!(upload("model/gltf+json", b"{\"asset\": ".to_vec()).0, StatusCode::BAD_REQUEST);
+    assert_eq!(upload("text/plain", gltf).0, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    assert_eq!(upload("model/gltf+json", vec![b' '; 128 << 10]).0, StatusCode::PAYLOAD_TOO_LARGE);
+    let delete = |path: &str, template: &str| {
+        checked(template, "DELETE", c.delete(format!("{base}{path}")).send().unwrap())
+    };
+    assert_eq!(delete(&format!("/v1/scenes/{uploaded}"), "/v1/scenes/{id}").0, StatusCode::NO_CONTENT);
+    assert_eq!(delete(&format!("/v1/scenes/{uploaded}"), "/v1/scenes/{id}").0, StatusCode::NOT_FOUND);
+
+    let post = |body: &Value| checked("/v1/renders", "POST", submit(&c, base, body));
+    let (s, queued) = post(&json!({"scene": "cornell", "width": 16, "height": 16, "quality": "draft"}));
+    assert_eq!(s, StatusCode::ACCEPTED);
+    let id = queued.unwrap()["id"].as_str().unwrap().to_string();
+    assert_eq!(post(&json!({"scene": "cornell", "width": 0})).0, StatusCode::BAD_REQUEST);
+    assert_eq!(post(&json!({"scene": "nope"})).0, StatusCode::UNPROCESSABLE_ENTITY);
+    let r =
+        c.post(format!("{base}/v1/renders")).header("content-type", "text/plain").body("{}").send().unwrap();
+    assert_eq!(checked("/v1/renders", "POST", r).0, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let mut seen = Vec::new();
+    loop {
+        let (s, v) = get_checked(&c, base, "/v1/renders/{id}", &format!("/v1/renders/{id}"));
+        assert_eq!(s, ok);
+        let v = v.unwrap();
+        let status = v["status"].as_str().unwrap().to_string();
+        if !seen.contains(&status) {
+            seen.push(status.clone());
+        }
+        if status == "done" {
+            assert!(v["stats"]["elements"].as_u64().unwrap() > 0);
+            break;
+        }
+        assert!(["queued", "running"].contains(&status.as_str()), "{v}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let images = ["/v1/renders/{id}/image.png", "/v1/renders/{id}/image.exr", "/v1/renders/{id}/mesh.png"];
+    for template in images {
+        let path = template.replace("{id}", &id);
+        let r = c.get(format!("{base}{path}")).send().unwrap();
+        let etag = r.headers()["etag"].to_str().unwrap().to_string();
+        assert_eq!(checked(template, "GET", r).0, ok);
+        let r = c.get(format!("{base}{path}")).header("if-none-match", etag).send().unwrap();
+        assert_eq!(checked(template, "GET", r).0, StatusCode::NOT_MODIFIED);
+        assert_eq!(
+            get_checked(&c, base, template, &template.replace("{id}", "nope")).0,
+            StatusCode::NOT_FOUND
+        );
+    }
+    let events = c.get(format!("{base}/v1/renders/{id}/events")).send().unwrap();
+    let text = events.text().unwrap();
+    let data: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("data:")).collect();
+    assert!(!data.is_empty(), "{text}");
+    for d in data {
+        spec().validate_component("RenderStatus", &serde_json::from_str(d.trim()).unwrap()).unwrap();
+    }
+    let r = c.get(format!("{base}/v1/renders/{id}/events")).send().unwrap();
+    assert_eq!(checked("/v1/renders/{id}/events", "GET", r).0, ok);
+    assert_eq!(
+        get_checked(&c, base, "/v1/renders/{id}/events", "/v1/renders/nope/events").0,
+        StatusCode::NOT_FOUND
+    );
+
+    // A slow job, a second one waiting, a third refused: 409 for images, 429, then cancel both.
+    let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
+    let (s, v) = post(&slow);
+    assert_eq!(s, StatusCode::ACCEPTED);
+    let running = v.unwrap()["id"].as_str().unwrap().to_string();
+    let mut waiting = None;
+    let mut refused = false;
+    for _ in 0..4 {
+        let (s, v) = post(&slow);
+        match s {
+            StatusCode::ACCEPTED => waiting = Some(v.unwrap()["id"].as_str().unwrap().to_string()),
+            StatusCode::TOO_MANY_REQUESTS => refused = true,
+            s => panic!("unexpected {s}"),
+        }
+    }
+    assert!(refused, "a queue of one must refuse");
+    let r = c.get(format!("{base}/v1/renders/{running}/image.png")).send().unwrap();
+    assert_eq!(checked("/v1/renders/{id}/image.png", "GET", r).0, StatusCode::CONFLICT);
+    let (s, list) = get_checked(&c, base, "/v1/renders", "/v1/renders");
+    assert_eq!(s, ok);
+    assert!(list.unwrap()["renders"].as_array().unwrap().len() >= 2);
+    for job in std::iter::once(&running).chain(&waiting) {
+        assert_eq!(delete(&format!("/v1/renders/{job}"), "/v1/renders/{id}").0, ok);
+        let v = wait(&c, base, job, Duration::from_secs(5));
+        assert_eq!(v["status"], "cancelled");
+        spec().validate_component("RenderStatus", &v).unwrap();
+    }
+    assert_eq!(delete("/v1/renders/nope", "/v1/renders/{id}").0, StatusCode::NOT_FOUND);
+    assert_eq!(get_checked(&c, base, "/v1/renders/{id}", "/v1/renders/nope").0, StatusCode::NOT_FOUND);
+
+    // After the drain of a shutdown, new renders are refused with 503 and Retry-After.
+    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(drain(&state));
+    let r = submit(&c, base, &json!({"scene": "cornell"}));
+    assert!(r.headers().contains_key("retry-after"));
+    assert_eq!(checked("/v1/renders", "POST", r).0, StatusCode::SERVICE_UNAVAILABLE);
+    healthy(&c, base);
+}
+
+#[test]
+fn a_job_over_its_time_limit_fails_naming_the_limit() {
+    let limits = Limits { job_timeout: Duration::from_millis(300), ..Limits::default() };
+    let base = &start(Config { workers: 1, limits, ..Config::default() });
+    let c = client();
+    let t0 = Instant::now();
+    let id =
+        submit_ok(&c, base, &json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"}));
+    let v = wait(&c, base, &id, Duration::from_secs(10));
+    assert!(t0.elapsed() < Duration::from_secs(3), "a 0.3 s limit took {:?}", t0.elapsed());
+    spec().validate_component("RenderStatus", &v).unwrap();
+    assert_eq!(v["status"], "failed", "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("time limit of 0.3 s") && error.contains("--job-timeout-s"), "{error}");
+    // The worker is free again: a quick job still finishes.
+    let quick =
+        submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(10))["status"], "done");
+}
+
+#[test]
+fn element_triple_and_scene_size_limits_are_enforced_and_named() {
+    // The Cornell box has 16 input quads: 16 elements allow no split at all.
+    let limits = Limits { max_elements: 16, scene_patches: 8, ..Limits::default() };
+    let base = &start(Config { workers: 1, limits, ..Config::default() });
+    let c = client();
+    let id = submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    let v = wait(&c, base, &id, Duration::from_secs(30));
+    spec().validate_component("RenderStatus", &v).unwrap();
+    assert_eq!(v["status"], "failed", "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("limit of 16 elements") && error.contains("--max-elements"), "{error}");
+
+    let r = c
+        .post(format!("{base}/v1/scenes"))
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("cornell").unwrap())
+        .send()
+        .unwrap();
+    assert_problem(r, StatusCode::PAYLOAD_TOO_LARGE, "16 input patches, over the limit of 8");
+    let small = c
+        .post(format!("{base}/v1/scenes"))
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("fig9-alpha25").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(small.status(), StatusCode::CREATED, "a scene under the limit is taken");
+
+    let limits = Limits { max_triples: 10, ..Limits::default() };
+    let base = &start(Config { workers: 1, limits, ..Config::default() });
+    let id = submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    let v = wait(&c, base, &id, Duration::from_secs(30));
+    assert_eq!(v["status"], "failed", "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("limit of 10") && error.contains("--max-triples"), "{error}");
+    healthy(&c, base);
+}
+
+#[test]
+fn the_mesh_picture_is_drawn_on_first_request_only() {
+    // No cache at all: the mesh must be drawn after the hierarchy is gone, by solving again.
+    for cache_mb in [512, 0] {
+        let base = &start(Config { workers: 1, cache_mb, ..Config::default() });
+        let c = client();
+        let drawn = || {
+            let m = c.get(format!("{base}/metrics")).send().unwrap().text().unwrap();
+            let line = m.lines().find(|l| l.starts_with("trirad_mesh_pictures_total ")).unwrap().to_string();
+            line.split(' ').nth(1).unwrap().parse::<u64>().unwrap()
+        };
+        let id = submit_ok(
+            &c,
+            base,
+            &json!({"scene": "fig9-alpha25", "width": 48, "height": 48, "quality": "draft"}),
+        );
+        assert_eq!(wait(&c, base, &id, Duration::from_secs(30))["status"], "done");
+        assert_eq!(drawn(), 0, "a finished job has not drawn its mesh");
+        let png = c.get(format!("{base}/v1/renders/{id}/image.png")).send().unwrap().bytes().unwrap();
+        let mesh = |c: &Client| c.get(format!("{base}/v1/renders/{id}/mesh.png")).send().unwrap();
+        let first = mesh(&c);
+        assert_eq!(first.status(), StatusCode::OK, "cache {cache_mb} MB");
+        let first = first.bytes().unwrap();
+        assert_eq!(drawn(), 1);
+        let second = mesh(&c).bytes().unwrap();
+        assert_eq!(first, second, "the drawn picture is kept");
+        assert_eq!(drawn(), 1, "and not drawn again");
+        let image = image::load_from_memory(&png).unwrap().to_rgb8();
+        let lines = image::load_from_memory(&first).unwrap().to_rgb8();
+        assert_eq!(image.dimensions(), lines.dimensions());
+        let white =
+            lines.pixels().zip(image.pixels()).filter(|(m, i)| m.0 == [255, 255, 255] && m != i).count();
+        assert!(white > 20, "the mesh draws white edges over the image: {white} pixels");
+    }
+}
+
+#[test]
+fn the_schema_check_rejects_answers_the_description_does_not_allow() {
+    let spec = spec();
+    let done = json!({"id": "r1", "scene": "cornell", "status": "done",
+                      "progress": {"phase": "image", "fraction": 1.0}, "stats": null, "error": null});
+    spec.validate_component("RenderStatus", &done).unwrap();
+    let mut bad = done.clone();
+    bad["status"] = json!("finished");
+    assert!(spec.validate_component("RenderStatus", &bad).is_err(), "an unknown state");
+    let mut bad = done.clone();
+    bad["stats"] = json!({"elements": 3});
+    assert!(spec.validate_component("RenderStatus", &bad).is_err(), "stats missing their keys");
+    let answer = |status, ctype, body: &'static [u8]| openapi::Answer {
+        status,
+        content_type: ctype,
+        headers: vec!["content-type".into()],
+        body,
+    };
+    let teapot = answer(418, Some("application/problem+json"), b"{}");
+    assert!(spec.check("/healthz", "GET", &teapot).is_err(), "an undocumented status");
+    let html = answer(200, Some("text/html"), b"<p>ok</p>");
+    assert!(spec.check("/healthz", "GET", &html).is_err(), "an undocumented content type");
+    let wrong = answer(200, Some("application/json"), b"{\"status\": \"fine\"}");
+    assert!(spec.check("/healthz", "GET", &wrong).is_err(), "a body off its schema");
+    let no_location = answer(202, Some("application/json"), b"{}");
+    assert!(spec.check("/v1/renders", "POST", &no_location).is_err(), "a documented header missing");
+    let right = answer(200, Some("application/json"), b"{\"status\": \"ok\"}");
+    assert_eq!(spec.check("/healthz", "GET", &right).unwrap(), Some(json!({"status": "ok"})));
 }

@@ -2,7 +2,7 @@
 //! bytes with LRU eviction. Emission is not part of the key: a render that changes only lights
 //! re-gathers over the cached links ([`crate::pipeline::relight`]).
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use moka::notification::RemovalCause;
@@ -42,29 +42,30 @@ impl CacheKey {
     }
 }
 
-/// What a kept view depends on beyond its hierarchy: the camera, the image size and the view's
-/// sampling. Emission is not part of it: a kept view is re-lit by re-weighing its terms.
+/// What a kept view depends on: the very hierarchy it was computed over (its generation: a
+/// kept view indexes that hierarchy's patches, so a re-solve of an evicted key, which may refine
+/// differently under other emission, never matches an older view), the camera, the image size
+/// and the view's sampling. Emission is not part of it: a kept view is re-lit by re-weighing
+/// its terms.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct ViewKey {
-    solve: CacheKey,
+    generation: u64,
     view: Vec<u32>,
 }
 
 impl ViewKey {
-    /// The key of the view of `camera` at `width` x `height` under the solve `solve`.
-    pub fn new(
-        solve: &CacheKey,
-        camera: &Camera,
-        width: u32,
-        height: u32,
-        p: &SolverParams,
-        mesh: bool,
-    ) -> ViewKey {
-        let mut view = vec![width, height, p.spp_side, p.shadow_side, u32::from(mesh), camera.yfov.to_bits()];
+    /// The key of the view of `camera` at `width` x `height` over the hierarchy `generation`.
+    pub fn new(generation: u64, camera: &Camera, width: u32, height: u32, p: &SolverParams) -> ViewKey {
+        let mut view = vec![width, height, p.spp_side, p.shadow_side, camera.yfov.to_bits()];
         for v in [camera.position, camera.forward, camera.up] {
             view.extend(v.to_array().map(f32::to_bits));
         }
-        ViewKey { solve: solve.clone(), view }
+        ViewKey { generation, view }
+    }
+
+    /// The hierarchy generation this view was computed over.
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
 }
 
@@ -74,12 +75,15 @@ pub struct CachedSolve {
     pub solved: Solved,
     /// Emission per input polygon at solve time.
     pub emission: Vec<Rgb>,
+    /// Unique per solve: tells a hierarchy from a later re-solve of the same key.
+    pub generation: u64,
 }
 
 /// Byte-bounded LRU of solved hierarchies; concurrent misses on one key solve once.
 pub struct HierarchyCache {
     cache: Cache<CacheKey, Arc<CachedSolve>>,
     views: Cache<ViewKey, Arc<KeptView>>,
+    generations: AtomicU64,
 }
 
 impl HierarchyCache {
@@ -107,7 +111,7 @@ impl HierarchyCache {
                 }
             })
             .build();
-        HierarchyCache { cache, views }
+        HierarchyCache { cache, views, generations: AtomicU64::new(0) }
     }
 
     /// The kept view for `key`, if any.
@@ -116,17 +120,22 @@ impl HierarchyCache {
     }
 
     /// Keep a view.
-    pub fn keep_view(&self, key: ViewKey, view: KeptView) {
-        self.views.insert(key, Arc::new(view));
+    pub fn keep_view(&self, key: ViewKey, view: Arc<KeptView>) {
+        self.views.insert(key, view);
     }
 
-    /// The cached solve for `key`, or the result of `solve` (run once for concurrent callers).
+    /// The cached solve for `key`, or the result of `solve` (the solution and the emission it
+    /// was gathered under; run once for concurrent callers).
     pub fn get_or_solve(
         &self,
         key: CacheKey,
-        solve: impl FnOnce() -> Result<CachedSolve, RenderError>,
+        solve: impl FnOnce() -> Result<(Solved, Vec<Rgb>), RenderError>,
     ) -> Result<Arc<CachedSolve>, Arc<RenderError>> {
-        self.cache.try_get_with(key, || solve().map(Arc::new))
+        self.cache.try_get_with(key, || {
+            let (solved, emission) = solve()?;
+            let generation = self.generations.fetch_add(1, Ordering::Relaxed);
+            Ok(Arc::new(CachedSolve { solved, emission, generation }))
+        })
     }
 
     /// Bytes held, hierarchies and kept views (approximate: eviction is applied lazily).

@@ -30,14 +30,17 @@ pub enum ApiError {
     #[error("{0}")]
     Unprocessable(String),
     /// The render queue is full.
-    #[error("the render queue is full ({0} jobs waiting): retry later")]
+    #[error("the render queue is full ({0} jobs waiting, the limit set by --max-queue): retry later")]
     QueueFull(usize),
+    /// The service cannot do it now (shutting down, or out of time): retry later.
+    #[error("{0}")]
+    Unavailable(String),
     /// A bug or an unexpected failure; the cause is logged, never shown.
     #[error("internal error")]
     Internal(String),
 }
 
-/// Seconds a client should wait before retrying after a `429`.
+/// Seconds a client should wait before retrying after a `429` or a `503`.
 pub const RETRY_AFTER_S: u32 = 5;
 
 #[derive(Serialize)]
@@ -70,6 +73,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::QueueFull(_) => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -81,7 +85,7 @@ impl IntoResponse for ApiError {
             tracing::error!(%cause, "internal error");
         }
         let mut resp = problem(self.status(), &self.to_string());
-        if let ApiError::QueueFull(_) = self {
+        if let ApiError::QueueFull(_) | ApiError::Unavailable(_) = self {
             resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_S));
         }
         resp

@@ -14,10 +14,11 @@ use parking_lot::{Condvar, Mutex};
 use serde::Serialize;
 use tokio::sync::watch;
 
-use super::cache::{CacheKey, CachedSolve, HierarchyCache, ViewKey};
+use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
 use super::scenes::SceneEntry;
 use crate::pipeline::{relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats};
+use crate::scene::Camera;
 use crate::solver::{Phase, Progress, SolveError};
 
 /// Where a job is in its life.
@@ -90,8 +91,22 @@ pub struct JobOutput {
     pub png: Bytes,
     /// Linear OpenEXR.
     pub exr: Bytes,
-    /// PNG of the element mesh over the image.
-    pub mesh_png: Bytes,
+    /// PNG of the element mesh over the image, drawn on its first request
+    /// ([`super::mesh`]): most clients never ask for it, so jobs do not pay for it.
+    pub mesh_png: tokio::sync::OnceCell<Bytes>,
+    /// The hierarchy the image was made from (to find it again in the cache).
+    pub key: CacheKey,
+    /// The kept view the image was made from.
+    pub view_key: ViewKey,
+    /// The camera of the view.
+    pub camera: Camera,
+}
+
+impl JobOutput {
+    /// Bytes of encoded images held.
+    pub fn bytes(&self) -> u64 {
+        (self.png.len() + self.exr.len() + self.mesh_png.get().map_or(0, Bytes::len)) as u64
+    }
 }
 
 /// One render job.
@@ -103,6 +118,7 @@ pub struct Job {
     /// What to render.
     pub settings: RenderSettings,
     cancel: AtomicBool,
+    cancel_reason: OnceLock<String>,
     state: watch::Sender<JobView>,
     /// Images, once done.
     pub output: OnceLock<JobOutput>,
@@ -125,6 +141,7 @@ impl Job {
             scene,
             settings,
             cancel: AtomicBool::new(false),
+            cancel_reason: OnceLock::new(),
             state: watch::channel(view).0,
             output: OnceLock::new(),
             finished_at: Mutex::new(None),
@@ -141,9 +158,16 @@ impl Job {
         self.state.subscribe()
     }
 
-    /// Ask the job to stop; a queued job is cancelled at once by the caller's queue removal.
-    pub fn request_cancel(&self) {
+    /// Ask the job to stop, saying why (the first reason given stays); a queued job is
+    /// cancelled at once by the caller's queue removal.
+    pub fn request_cancel(&self, reason: &str) {
+        let _ = self.cancel_reason.set(reason.to_string());
         self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Why the job was asked to stop.
+    pub fn cancel_reason(&self) -> String {
+        self.cancel_reason.get().cloned().unwrap_or_else(|| "cancelled".into())
     }
 
     fn cancel_requested(&self) -> bool {
@@ -206,47 +230,72 @@ impl Progress for JobProgress<'_> {
     }
 }
 
+/// Why a job was not queued.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Refused {
+    /// The queue holds this many jobs already.
+    Full(usize),
+    /// The service is shutting down.
+    Closed,
+}
+
 /// The bounded FIFO of queued jobs.
 pub struct Queue {
-    jobs: Mutex<VecDeque<Arc<Job>>>,
+    jobs: Mutex<QueueState>,
     ready: Condvar,
     capacity: usize,
+}
+
+struct QueueState {
+    waiting: VecDeque<Arc<Job>>,
+    closed: bool,
 }
 
 impl Queue {
     /// A queue of at most `capacity` waiting jobs.
     pub fn new(capacity: usize) -> Queue {
-        Queue { jobs: Mutex::new(VecDeque::new()), ready: Condvar::new(), capacity }
+        let state = QueueState { waiting: VecDeque::new(), closed: false };
+        Queue { jobs: Mutex::new(state), ready: Condvar::new(), capacity }
     }
 
-    /// Enqueue, or `Err(len)` when full.
-    pub fn push(&self, job: Arc<Job>) -> Result<(), usize> {
+    /// Enqueue, unless full or closed.
+    pub fn push(&self, job: Arc<Job>) -> Result<(), Refused> {
         let mut q = self.jobs.lock();
-        if q.len() >= self.capacity {
-            return Err(q.len());
+        if q.closed {
+            return Err(Refused::Closed);
         }
-        q.push_back(job);
+        if q.waiting.len() >= self.capacity {
+            return Err(Refused::Full(q.waiting.len()));
+        }
+        q.waiting.push_back(job);
         self.ready.notify_one();
         Ok(())
+    }
+
+    /// Refuse every later push and hand back the jobs still waiting.
+    pub fn close(&self) -> Vec<Arc<Job>> {
+        let mut q = self.jobs.lock();
+        q.closed = true;
+        q.waiting.drain(..).collect()
     }
 
     /// Remove a waiting job; true when it was waiting.
     pub fn remove(&self, id: &str) -> bool {
         let mut q = self.jobs.lock();
-        let before = q.len();
-        q.retain(|j| j.id != id);
-        q.len() != before
+        let before = q.waiting.len();
+        q.waiting.retain(|j| j.id != id);
+        q.waiting.len() != before
     }
 
     /// Jobs waiting.
     pub fn waiting(&self) -> usize {
-        self.jobs.lock().len()
+        self.jobs.lock().waiting.len()
     }
 
     fn pop(&self) -> Arc<Job> {
         let mut q = self.jobs.lock();
         loop {
-            if let Some(job) = q.pop_front() {
+            if let Some(job) = q.waiting.pop_front() {
                 return job;
             }
             self.ready.wait(&mut q);
@@ -260,12 +309,14 @@ pub struct Jobs {
     next: AtomicU64,
     ttl: Duration,
     max_finished: usize,
+    max_bytes: u64,
 }
 
 impl Jobs {
-    /// A registry that forgets finished jobs after `ttl` and keeps at most `max_finished`.
-    pub fn new(ttl: Duration, max_finished: usize) -> Jobs {
-        Jobs { map: Mutex::new(HashMap::new()), next: AtomicU64::new(0), ttl, max_finished }
+    /// A registry that forgets finished jobs after `ttl` and keeps at most `max_finished`
+    /// holding at most `max_bytes` of images.
+    pub fn new(ttl: Duration, max_finished: usize, max_bytes: u64) -> Jobs {
+        Jobs { map: Mutex::new(HashMap::new()), next: AtomicU64::new(0), ttl, max_finished, max_bytes }
     }
 
     /// A new, unique render id.
@@ -297,25 +348,45 @@ impl Jobs {
         self.map.lock().values().cloned().collect()
     }
 
+    /// Jobs not yet in a terminal state (once the queue is closed: the jobs on a worker).
+    pub fn unfinished(&self) -> Vec<Arc<Job>> {
+        self.map.lock().values().filter(|j| !j.state.borrow().status.is_terminal()).cloned().collect()
+    }
+
     /// Jobs per state.
     pub fn counts(&self) -> Vec<(&'static str, usize)> {
         let views: Vec<Status> = self.map.lock().values().map(|j| j.state.borrow().status).collect();
         Status::ALL.iter().map(|s| (s.name(), views.iter().filter(|v| *v == s).count())).collect()
     }
 
-    /// Drop finished jobs past their time, then the oldest beyond the count bound.
+    /// Drop finished jobs past their time, then the oldest beyond the count and byte bounds.
     pub fn prune(&self) {
         let now = Instant::now();
         let mut map = self.map.lock();
         map.retain(|_, j| j.finished_at().is_none_or(|t| now.duration_since(t) < self.ttl));
-        let mut finished: Vec<(Instant, String)> =
-            map.values().filter_map(|j| j.finished_at().map(|t| (t, j.id.clone()))).collect();
-        if finished.len() > self.max_finished {
-            finished.sort();
-            for (_, id) in &finished[..finished.len() - self.max_finished] {
-                map.remove(id);
+        let mut finished: Vec<(Instant, String, u64)> = map
+            .values()
+            .filter_map(|j| {
+                let bytes = j.output.get().map_or(0, JobOutput::bytes);
+                j.finished_at().map(|t| (t, j.id.clone(), bytes))
+            })
+            .collect();
+        finished.sort();
+        let mut count = finished.len();
+        let mut bytes: u64 = finished.iter().map(|f| f.2).sum();
+        for (_, id, b) in &finished {
+            if count <= self.max_finished && bytes <= self.max_bytes {
+                break;
             }
+            map.remove(id);
+            count -= 1;
+            bytes -= b;
         }
+    }
+
+    /// Bytes of images the finished jobs hold.
+    pub fn finished_bytes(&self) -> u64 {
+        self.map.lock().values().filter_map(|j| j.output.get()).map(JobOutput::bytes).sum()
     }
 }
 
@@ -346,10 +417,33 @@ pub fn spawn_workers(n: usize, ctx: Arc<WorkerContext>) -> Result<(), String> {
     Ok(())
 }
 
+/// A solver error as a job's failure reason; a service limit is named with its flag.
+fn failure(e: &RenderError) -> String {
+    match e {
+        RenderError::Solve(SolveError::Limit { what, .. }) => {
+            let flag = if *what == "elements" {
+                "--max-elements, TRIRAD_MAX_ELEMENTS"
+            } else {
+                "--max-triples, TRIRAD_MAX_TRIPLES"
+            };
+            format!("{e} (the service's limit per job: {flag})")
+        }
+        e => e.to_string(),
+    }
+}
+
+/// The message of a job stopped by its deadline.
+pub fn time_limit_message(limit: Duration) -> String {
+    format!(
+        "the job passed its time limit of {} s (--job-timeout-s, TRIRAD_JOB_TIMEOUT_S)",
+        limit.as_secs_f64()
+    )
+}
+
 /// Run one job to a terminal state; a panic fails the job, not the worker.
 fn run(job: &Job, ctx: &WorkerContext) {
     if job.cancel_requested() {
-        job.finish(Status::Cancelled, None, Some("cancelled".into()));
+        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
         return;
     }
     job.state.send_modify(|v| v.status = Status::Running);
@@ -361,14 +455,13 @@ fn run(job: &Job, ctx: &WorkerContext) {
             job.finish(Status::Done, Some(stats), None);
         }
         Ok(Err(RenderError::Solve(SolveError::Cancelled))) if job.cancel_requested() => {
-            job.finish(Status::Cancelled, None, Some("cancelled".into()));
+            job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
         }
         Ok(Err(RenderError::Solve(SolveError::Cancelled))) => {
-            let msg = format!("the job passed its time limit of {} s", ctx.job_timeout.as_secs());
-            job.finish(Status::Failed, None, Some(msg));
+            job.finish(Status::Failed, None, Some(time_limit_message(ctx.job_timeout)));
         }
         Ok(Err(e)) => {
-            job.finish(Status::Failed, None, Some(e.to_string()));
+            job.finish(Status::Failed, None, Some(failure(&e)));
         }
         Err(panic) => {
             let what = panic
@@ -398,7 +491,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
             miss = true;
             let solved = solve_scene(&scene, tracer, &settings.params, progress)?;
             ctx.metrics.observe_solve(solved.report.refine_s + solved.report.gather_s);
-            Ok(CachedSolve { solved, emission: emission.clone() })
+            Ok((solved, emission.clone()))
         });
         match res {
             Ok(c) => break c,
@@ -415,17 +508,17 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
         &relit
     };
     let mut settings = settings.clone();
-    settings.mesh = true;
-    // A view already computed for this hierarchy, camera and size is re-weighed under the
-    // (possibly re-lit) solution: no rays, no shading.
+    settings.mesh = false;
+    // A view already computed over this very hierarchy (its generation), camera and size is
+    // re-weighed under the (possibly re-lit) solution: no rays, no shading.
     let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
     let view_key =
-        ViewKey::new(&key, &camera, settings.width, settings.height, &settings.params, settings.mesh);
-    let mut out = match (miss, ctx.cache.view(&view_key)) {
-        (false, Some(kept)) => kept.relit(solved),
-        _ => {
+        ViewKey::new(cached.generation, &camera, settings.width, settings.height, &settings.params);
+    let mut out = match ctx.cache.view(&view_key) {
+        Some(kept) => kept.relit(solved),
+        None => {
             let (out, kept) = view_scene_keeping(&scene, tracer, solved, &settings, progress)?;
-            ctx.cache.keep_view(view_key, kept);
+            ctx.cache.keep_view(view_key.clone(), Arc::new(kept));
             out
         }
     };
@@ -444,11 +537,13 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     let enc =
         |e: crate::render::image::ImageError| RenderError::Invalid(format!("image encoding failed: {e}"));
-    let mesh = out.mesh.as_ref().unwrap_or(&out.image);
     let output = JobOutput {
         png: Bytes::from(out.image.png_bytes().map_err(enc)?),
         exr: Bytes::from(out.image.exr_bytes().map_err(enc)?),
-        mesh_png: Bytes::from(mesh.png_bytes().map_err(enc)?),
+        mesh_png: tokio::sync::OnceCell::new(),
+        key,
+        view_key,
+        camera,
     };
     Ok((out.stats, output))
 }

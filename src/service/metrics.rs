@@ -15,8 +15,10 @@ pub struct Metrics {
     pub cache_misses: AtomicU64,
     /// Hierarchies dropped to stay under the cache's byte bound.
     pub cache_evictions: AtomicU64,
-    /// Render requests refused because the queue was full.
+    /// Render requests refused because the queue was full (or the service shutting down).
     pub rejected: AtomicU64,
+    /// Mesh pictures drawn (each on the first request for it).
+    pub mesh_pictures: AtomicU64,
     solve_buckets: [AtomicU64; BUCKETS.len()],
     solve_count: AtomicU64,
     solve_sum_us: AtomicU64,
@@ -34,6 +36,8 @@ pub struct Gauges {
     pub cache_entries: u64,
     /// Registered scenes.
     pub scenes: usize,
+    /// Bytes of images the finished jobs hold.
+    pub finished_bytes: u64,
 }
 
 impl Metrics {
@@ -63,6 +67,7 @@ impl Metrics {
         };
         gauge(&mut s, "trirad_queue_length", "Jobs waiting for a worker.", g.queue_length as u64);
         gauge(&mut s, "trirad_scenes", "Registered scenes.", g.scenes as u64);
+        gauge(&mut s, "trirad_finished_bytes", "Bytes of images finished jobs hold.", g.finished_bytes);
         gauge(&mut s, "trirad_cache_bytes", "Bytes of cached hierarchies.", g.cache_bytes);
         gauge(&mut s, "trirad_cache_entries", "Cached hierarchies.", g.cache_entries);
         counter(
@@ -83,7 +88,18 @@ impl Metrics {
             "Hierarchies evicted by size.",
             self.cache_evictions.load(Relaxed),
         );
-        counter(&mut s, "trirad_rejected_total", "Renders refused with 429.", self.rejected.load(Relaxed));
+        counter(
+            &mut s,
+            "trirad_rejected_total",
+            "Renders refused with 429 or 503.",
+            self.rejected.load(Relaxed),
+        );
+        counter(
+            &mut s,
+            "trirad_mesh_pictures_total",
+            "Mesh pictures drawn (on first request).",
+            self.mesh_pictures.load(Relaxed),
+        );
         let _ = writeln!(
             s,
             "# HELP trirad_solve_seconds Refinement plus gathering time per solve.\n# TYPE trirad_solve_seconds histogram"

@@ -5,16 +5,19 @@
 //! listener; [`serve`] is the CLI's entry point.
 
 mod cache;
+mod config;
 mod error;
 mod jobs;
+mod mesh;
 mod metrics;
 mod renders;
 mod scenes;
 
 use std::future::Future;
 use std::ops::Deref;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, State};
@@ -25,6 +28,7 @@ use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
+pub use config::{default_workers, Config, Limits, MAX_IMAGE_SIDE};
 pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
 
@@ -36,70 +40,6 @@ use scenes::Scenes;
 /// The OpenAPI description served at `GET /openapi.yaml`.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
 
-/// Bounds on what one client can ask for.
-#[derive(Clone, Debug)]
-pub struct Limits {
-    /// Largest request body (a scene upload), in bytes.
-    pub body_bytes: usize,
-    /// Most jobs waiting for a worker; more get `429`.
-    pub max_queue: usize,
-    /// Largest image width and height.
-    pub max_dimension: u32,
-    /// Most time one job may run before it fails.
-    pub job_timeout: Duration,
-    /// How long a finished job (and its images) is kept.
-    pub finished_ttl: Duration,
-    /// Most finished jobs kept; the oldest go first.
-    pub max_finished: usize,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits {
-            body_bytes: 64 << 20,
-            max_queue: 64,
-            max_dimension: 4096,
-            job_timeout: Duration::from_secs(600),
-            finished_ttl: Duration::from_secs(3600),
-            max_finished: 256,
-        }
-    }
-}
-
-/// Service configuration.
-#[derive(Clone, Debug)]
-pub struct Config {
-    /// Address to listen on.
-    pub addr: String,
-    /// Render jobs run at once.
-    pub workers: usize,
-    /// Hierarchy cache bound in MB.
-    pub cache_mb: u64,
-    /// Request and job limits.
-    pub limits: Limits,
-}
-
-/// One worker on two cores or fewer (the solver is parallel itself), else half the cores.
-pub fn default_workers() -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if cores <= 2 {
-        1
-    } else {
-        cores / 2
-    }
-}
-
-impl Default for Config {
-    fn default() -> Self {
-        Config {
-            addr: "127.0.0.1:8080".into(),
-            workers: default_workers(),
-            cache_mb: 512,
-            limits: Limits::default(),
-        }
-    }
-}
-
 /// Everything the handlers share.
 pub struct Shared {
     /// The configuration.
@@ -109,6 +49,11 @@ pub struct Shared {
     queue: Arc<Queue>,
     cache: Arc<HierarchyCache>,
     metrics: Arc<Metrics>,
+    workers: Arc<WorkerContext>,
+    /// Mesh pictures drawn at once (as many as workers).
+    mesh_permits: Arc<tokio::sync::Semaphore>,
+    /// Set on SIGTERM: new renders are refused with `503`.
+    draining: AtomicBool,
 }
 
 /// The handlers' state: cheap to clone.
@@ -128,21 +73,31 @@ impl AppState {
         if config.workers == 0 || config.workers > 1024 {
             return Err(format!("workers must be in 1..=1024, got {}", config.workers));
         }
-        if config.limits.max_queue == 0 {
-            return Err("the queue length limit must be at least 1".into());
-        }
+        config.limits.validate()?;
         let metrics = Arc::new(Metrics::default());
         let cache = Arc::new(HierarchyCache::new(config.cache_mb.saturating_mul(1 << 20), metrics.clone()));
         let queue = Arc::new(Queue::new(config.limits.max_queue));
-        let ctx = WorkerContext {
+        let workers = Arc::new(WorkerContext {
             queue: queue.clone(),
             cache: cache.clone(),
             metrics: metrics.clone(),
             job_timeout: config.limits.job_timeout,
-        };
-        jobs::spawn_workers(config.workers, Arc::new(ctx))?;
-        let jobs = Jobs::new(config.limits.finished_ttl, config.limits.max_finished);
-        Ok(AppState(Arc::new(Shared { scenes: Scenes::with_samples(), jobs, queue, cache, metrics, config })))
+        });
+        jobs::spawn_workers(config.workers, workers.clone())?;
+        let l = &config.limits;
+        let jobs = Jobs::new(l.finished_ttl, l.max_finished, l.finished_bytes);
+        let mesh_permits = Arc::new(tokio::sync::Semaphore::new(config.workers));
+        Ok(AppState(Arc::new(Shared {
+            scenes: Scenes::with_samples(),
+            jobs,
+            queue,
+            cache,
+            metrics,
+            workers,
+            mesh_permits,
+            draining: AtomicBool::new(false),
+            config,
+        })))
     }
 }
 
@@ -169,7 +124,8 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// Serve on `listener` until `shutdown` completes; also expires finished jobs periodically.
+/// Serve on `listener` until `shutdown` completes, then shut down gracefully ([`drain`]);
+/// also expires finished jobs periodically.
 pub async fn run(
     listener: tokio::net::TcpListener,
     state: AppState,
@@ -183,10 +139,69 @@ pub async fn run(
             pruner.jobs.prune();
         }
     });
-    axum::serve(listener, app(state))
-        .with_graceful_shutdown(shutdown)
-        .await
-        .map_err(|e| format!("server: {e}"))
+    let (drained_tx, drained_rx) = tokio::sync::oneshot::channel::<()>();
+    let draining = state.clone();
+    // The server keeps answering while jobs drain (clients can poll them to their end), then
+    // stops accepting and lets open requests (event streams) finish.
+    let stop = async move {
+        shutdown.await;
+        drain(&draining).await;
+        let _ = drained_tx.send(());
+    };
+    let server = axum::serve(listener, app(state)).with_graceful_shutdown(stop);
+    // A connection that will not close must not hold the process past the drain.
+    let deadline = async {
+        if drained_rx.await.is_ok() {
+            tokio::time::sleep(Duration::from_secs(2)).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
+    tokio::select! {
+        r = server => r.map_err(|e| format!("server: {e}")),
+        _ = deadline => {
+            tracing::warn!("connections still open 2 s after the drain: closing them");
+            Ok(())
+        }
+    }
+}
+
+/// The graceful shutdown: refuse new renders (`503`), cancel the queued jobs, give the running
+/// ones `shutdown_grace` to finish, then cancel them too and wait (up to 5 s) until they stop.
+pub async fn drain(state: &AppState) {
+    state.draining.store(true, Ordering::SeqCst);
+    let queued = state.queue.close();
+    for job in &queued {
+        job.request_cancel("cancelled: the service is shutting down");
+        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+    }
+    let running = state.jobs.unfinished().len();
+    tracing::info!(queued = queued.len(), running, "shutting down: queued jobs cancelled");
+    let grace_end = Instant::now() + state.config.shutdown_grace;
+    let mut cancelled = 0;
+    loop {
+        let running = state.jobs.unfinished();
+        if running.is_empty() {
+            break;
+        }
+        if Instant::now() >= grace_end {
+            if cancelled == 0 {
+                for job in &running {
+                    job.request_cancel(&format!(
+                        "cancelled: the service is shutting down and the job did not finish within the {} s grace (--shutdown-grace-s)",
+                        state.config.shutdown_grace.as_secs_f64()
+                    ));
+                }
+                cancelled = running.len();
+                tracing::info!(cancelled, "shutting down: running jobs past the grace cancelled");
+            } else if Instant::now() >= grace_end + Duration::from_secs(5) {
+                tracing::warn!(still_running = running.len(), "shutting down with jobs still running");
+                break;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tracing::info!("shut down: no job left running");
 }
 
 /// Start the service on `config.addr` and serve until Ctrl-C or SIGTERM.
@@ -228,14 +243,14 @@ async fn shutdown_signal() {
     #[cfg(not(unix))]
     let term = std::future::pending::<()>();
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
-    tracing::info!("shutting down");
+    tracing::info!("signal received: shutting down");
 }
 
 /// A body extraction failure as a problem: too large, or unreadable.
 fn body_error(state: &AppState, e: BytesRejection) -> ApiError {
     if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
         ApiError::PayloadTooLarge(format!(
-            "request body larger than the limit of {} bytes",
+            "request body larger than the limit of {} bytes (--max-body-mb, TRIRAD_MAX_BODY_MB)",
             state.config.limits.body_bytes
         ))
     } else {
@@ -254,7 +269,10 @@ async fn problemize(State(state): State<AppState>, resp: Response) -> Response {
     }
     let detail = match status {
         StatusCode::PAYLOAD_TOO_LARGE => {
-            format!("request body larger than the limit of {} bytes", state.config.limits.body_bytes)
+            format!(
+                "request body larger than the limit of {} bytes (--max-body-mb, TRIRAD_MAX_BODY_MB)",
+                state.config.limits.body_bytes
+            )
         }
         StatusCode::METHOD_NOT_ALLOWED => "method not allowed on this resource".to_string(),
         StatusCode::NOT_FOUND => "no such resource".to_string(),
@@ -283,6 +301,7 @@ async fn metrics(State(state): State<AppState>) -> Response {
         cache_bytes: state.cache.bytes(),
         cache_entries: state.cache.entries(),
         scenes: state.scenes.count(),
+        finished_bytes: state.jobs.finished_bytes(),
     };
     let text = state.metrics.render(&gauges);
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response()

@@ -15,7 +15,8 @@ use axum::Json;
 use glam::Vec3;
 use serde::Deserialize;
 
-use super::jobs::{Job, JobView, Status};
+use super::jobs::{Job, JobView, Refused, Status};
+use super::Limits;
 use super::{ApiError, AppState};
 use crate::pipeline::{validate, RenderSettings};
 use crate::rgb::Rgb;
@@ -66,7 +67,8 @@ struct CameraSpec {
 
 impl RenderRequest {
     /// The pipeline settings, checked against the service limits and the pipeline's rules.
-    fn settings(&self, max_dim: u32, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
+    fn settings(&self, limits: &Limits, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
+        let max_dim = limits.max_dimension;
         if !(1..=max_dim).contains(&self.width) || !(1..=max_dim).contains(&self.height) {
             return Err(ApiError::BadRequest(format!(
                 "image size {}x{} out of range: width and height must be in 1..={max_dim}",
@@ -74,6 +76,8 @@ impl RenderRequest {
             )));
         }
         let mut params = self.quality.unwrap_or(Quality::Normal).params();
+        params.max_elements = limits.max_elements;
+        params.max_triples = limits.max_triples;
         if let Some(s) = &self.solver {
             params.feps = s.feps.unwrap_or(params.feps);
             params.seps = s.seps.unwrap_or(params.seps);
@@ -136,23 +140,33 @@ pub async fn create(
             )));
         }
     }
+    if state.draining.load(std::sync::atomic::Ordering::SeqCst) {
+        return Err(shutting_down());
+    }
     let body = body.map_err(|e| super::body_error(&state, e))?;
     let req: RenderRequest = serde_json::from_slice(&body)
         .map_err(|e| ApiError::BadRequest(format!("invalid render request: {e}")))?;
     let entry = state.scenes.get(&req.scene).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
     })?;
-    let settings = req.settings(state.config.limits.max_dimension, &entry.scene.camera)?;
+    let settings = req.settings(&state.config.limits, &entry.scene.camera)?;
     state.jobs.prune();
     let job = Arc::new(Job::new(state.jobs.fresh_id(), entry, settings));
     state.jobs.insert(job.clone());
-    if let Err(len) = state.queue.push(job.clone()) {
+    if let Err(refused) = state.queue.push(job.clone()) {
         state.jobs.remove(&job.id);
         state.metrics.rejected.fetch_add(1, Ordering::Relaxed);
-        return Err(ApiError::QueueFull(len));
+        return Err(match refused {
+            Refused::Full(len) => ApiError::QueueFull(len),
+            Refused::Closed => shutting_down(),
+        });
     }
     let location = format!("/v1/renders/{}", job.id);
     Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], Json(job.view())).into_response())
+}
+
+fn shutting_down() -> ApiError {
+    ApiError::Unavailable("the service is shutting down: no new renders are accepted".into())
 }
 
 fn find(state: &AppState, id: &str) -> Result<Arc<Job>, ApiError> {
@@ -180,9 +194,9 @@ pub async fn cancel(
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
     let job = find(&state, &id)?;
-    job.request_cancel();
+    job.request_cancel("cancelled by the client");
     if state.queue.remove(&id) {
-        job.finish(Status::Cancelled, None, Some("cancelled".into()));
+        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
     }
     Ok(Json(job.view()))
 }
@@ -201,10 +215,10 @@ async fn image(state: AppState, id: String, headers: HeaderMap, kind: Kind) -> R
         let v = job.view();
         return Err(ApiError::Conflict(format!("render {id:?} is {}: no image yet", v.status.name())));
     };
-    let (bytes, ctype, tag) = match kind {
-        Kind::Png => (&out.png, "image/png", "png"),
-        Kind::Exr => (&out.exr, "image/x-exr", "exr"),
-        Kind::Mesh => (&out.mesh_png, "image/png", "mesh"),
+    let (ctype, tag) = match kind {
+        Kind::Png => ("image/png", "png"),
+        Kind::Exr => ("image/x-exr", "exr"),
+        Kind::Mesh => ("image/png", "mesh"),
     };
     let etag = format!("\"{id}-{tag}\"");
     let cache = HeaderValue::from_static("private, max-age=3600, immutable");
@@ -217,13 +231,20 @@ async fn image(state: AppState, id: String, headers: HeaderMap, kind: Kind) -> R
         return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, etag_value), (header::CACHE_CONTROL, cache)])
             .into_response());
     }
+    let bytes = match kind {
+        Kind::Png => out.png.clone(),
+        Kind::Exr => out.exr.clone(),
+        Kind::Mesh => {
+            super::mesh::picture(job.clone(), state.workers.clone(), state.mesh_permits.clone()).await?
+        }
+    };
     Ok((
         [
             (header::CONTENT_TYPE, HeaderValue::from_static(ctype)),
             (header::ETAG, etag_value),
             (header::CACHE_CONTROL, cache),
         ],
-        bytes.clone(),
+        bytes,
     )
         .into_response())
 }

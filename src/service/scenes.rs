@@ -207,6 +207,13 @@ pub async fn upload(
         Ok(Err(e)) => return Err(ApiError::BadRequest(format!("glTF import failed: {e}"))),
         Err(_) => return Err(ApiError::BadRequest("glTF import failed: the file is malformed".into())),
     };
+    let limit = state.config.limits.scene_patches;
+    if scene.polygons.len() > limit {
+        return Err(ApiError::PayloadTooLarge(format!(
+            "the scene has {} input patches, over the limit of {limit} (--max-scene-patches, TRIRAD_MAX_SCENE_PATCHES)",
+            scene.polygons.len()
+        )));
+    }
     let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false));
     state.scenes.insert(entry.clone());
     let location = format!("/v1/scenes/{}", entry.id);
