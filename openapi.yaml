@@ -19,6 +19,7 @@ info:
 paths:
   /healthz:
     get:
+      operationId: health
       summary: Liveness check.
       responses:
         '200':
@@ -32,6 +33,7 @@ paths:
                   status: {type: string, const: ok}
   /metrics:
     get:
+      operationId: metrics
       summary: Prometheus metrics (text exposition format 0.0.4).
       description: |
         trirad_jobs{state}, trirad_queue_length, trirad_scenes, trirad_cache_bytes,
@@ -46,15 +48,17 @@ paths:
               schema: {type: string}
   /openapi.yaml:
     get:
+      operationId: openapi
       summary: This description.
       responses:
         '200':
-          description: The OpenAPI document.
+          description: The OpenAPI document, YAML text (a mapping once parsed).
           content:
             application/yaml:
-              schema: {type: string}
+              schema: {type: object}
   /v1/scenes:
     get:
+      operationId: listScenes
       summary: List registered scenes.
       responses:
         '200':
@@ -75,6 +79,7 @@ paths:
                         sample: {type: boolean}
                         input_patches: {type: integer, minimum: 0}
     post:
+      operationId: uploadScene
       summary: Upload a glTF 2.0 scene (JSON with embedded data URIs, or GLB).
       description: |
         The file never reaches the filesystem: external `uri`s are refused. An absent content
@@ -100,6 +105,9 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Scene'}
+          links:
+            get: {operationId: getScene, parameters: {id: '$response.body#/id'}}
+            delete: {operationId: deleteScene, parameters: {id: '$response.body#/id'}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -107,6 +115,7 @@ paths:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
+      operationId: getScene
       summary: Describe a scene, with the light names renders may override.
       responses:
         '200':
@@ -116,6 +125,7 @@ paths:
               schema: {$ref: '#/components/schemas/Scene'}
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
+      operationId: deleteScene
       summary: Forget a scene (sample scenes too); submitted renders keep their copy.
       responses:
         '204':
@@ -123,6 +133,7 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
   /v1/renders:
     get:
+      operationId: listRenders
       summary: List known render jobs.
       responses:
         '200':
@@ -137,12 +148,14 @@ paths:
                     type: array
                     items: {$ref: '#/components/schemas/RenderStatus'}
     post:
+      operationId: createRender
       summary: Submit a render job.
       requestBody:
         required: true
         content:
           application/json:
             schema: {$ref: '#/components/schemas/RenderRequest'}
+            example: {scene: cornell, width: 32, height: 32, quality: draft}
       responses:
         '202':
           description: Queued.
@@ -153,6 +166,13 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/RenderStatus'}
+          links:
+            status: {operationId: getRender, parameters: {id: '$response.body#/id'}}
+            cancel: {operationId: cancelRender, parameters: {id: '$response.body#/id'}}
+            png: {operationId: getImagePng, parameters: {id: '$response.body#/id'}}
+            exr: {operationId: getImageExr, parameters: {id: '$response.body#/id'}}
+            mesh: {operationId: getMeshPng, parameters: {id: '$response.body#/id'}}
+            events: {operationId: getRenderEvents, parameters: {id: '$response.body#/id'}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -175,6 +195,7 @@ paths:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
+      operationId: getRender
       summary: Status, progress and (once done) statistics of a job.
       responses:
         '200':
@@ -184,6 +205,7 @@ paths:
               schema: {$ref: '#/components/schemas/RenderStatus'}
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
+      operationId: cancelRender
       summary: Cancel a job (it stops within a second); a finished job is left as it is.
       responses:
         '200':
@@ -197,6 +219,7 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
       - {name: If-None-Match, in: header, required: false, schema: {type: string}}
     get:
+      operationId: getImagePng
       summary: The image, sRGB 8-bit PNG.
       responses:
         '200': {$ref: '#/components/responses/Png'}
@@ -208,6 +231,7 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
       - {name: If-None-Match, in: header, required: false, schema: {type: string}}
     get:
+      operationId: getImageExr
       summary: The image, linear radiance, 32-bit float OpenEXR.
       responses:
         '200':
@@ -226,6 +250,7 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
       - {name: If-None-Match, in: header, required: false, schema: {type: string}}
     get:
+      operationId: getMeshPng
       summary: The element mesh drawn over the image (PNG), drawn on the first request and kept.
       description: |
         While the render's hierarchy is still cached this costs one ray per pixel; once it was
@@ -241,6 +266,7 @@ paths:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
+      operationId: getRenderEvents
       summary: Status updates as server-sent events.
       description: |
         One `status` event (data: a RenderStatus as JSON) at once and one per change (phase,
@@ -250,7 +276,16 @@ paths:
           description: The event stream.
           content:
             text/event-stream:
-              schema: {type: string}
+              schema:
+                description: One server-sent event; its data is a RenderStatus as JSON.
+                type: object
+                required: [event, data]
+                properties:
+                  event: {type: string, const: status}
+                  data:
+                    type: string
+                    contentMediaType: application/json
+                    contentSchema: {$ref: '#/components/schemas/RenderStatus'}
         '404': {$ref: '#/components/responses/NotFound'}
 components:
   responses:
@@ -311,13 +346,15 @@ components:
         status: {type: integer}
         detail: {type: string}
     Rgb:
+      description: Linear RGB radiance (single precision, so at most 1e38).
       type: array
-      items: {type: number, minimum: 0}
+      items: {type: number, minimum: 0, maximum: 1.0e38}
       minItems: 3
       maxItems: 3
     Vec3:
+      description: A point or direction, each coordinate within ±1e12.
       type: array
-      items: {type: number}
+      items: {type: number, minimum: -1.0e12, maximum: 1.0e12}
       minItems: 3
       maxItems: 3
     Scene:
@@ -360,12 +397,12 @@ components:
           type: object
           additionalProperties: false
           properties:
-            feps: {type: number, exclusiveMinimum: 0}
-            seps: {type: number, exclusiveMinimum: 0}
+            feps: {type: number, minimum: 1.0e-30, maximum: 1.0e30}
+            seps: {type: number, minimum: 1.0e-30, maximum: 1.0e30}
             aeps: {type: number, minimum: 1.0e-12, maximum: 1}
             max_iterations: {type: integer, minimum: 1, maximum: 100000}
             visibility_rays: {type: integer, minimum: 1, maximum: 1024}
-            seed: {type: integer, minimum: 0}
+            seed: {type: integer, minimum: 0, maximum: 9007199254740991}
         lights:
           description: Emitted radiance by emitting material or node name.
           type: object
@@ -378,7 +415,7 @@ components:
             position: {$ref: '#/components/schemas/Vec3'}
             target: {$ref: '#/components/schemas/Vec3'}
             up: {$ref: '#/components/schemas/Vec3'}
-            yfov_deg: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 180}
+            yfov_deg: {type: number, minimum: 0.01, maximum: 179.9}
     RenderStatus:
       type: object
       required: [id, scene, status, progress, stats, error]

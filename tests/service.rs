@@ -700,3 +700,65 @@ fn the_schema_check_rejects_answers_the_description_does_not_allow() {
     let right = answer(200, Some("application/json"), b"{\"status\": \"ok\"}");
     assert_eq!(spec.check("/healthz", "GET", &right).unwrap(), Some(json!({"status": "ok"})));
 }
+
+/// What schemathesis found against openapi.yaml (README, "The service"), pinned.
+#[test]
+fn requests_are_read_as_json_schema_reads_them() {
+    let (c, base) = (client(), shared());
+    // JSON Schema counts 16.0 as an integer: it was a 400 "invalid type: floating point".
+    let id = submit_ok(
+        &c,
+        base,
+        &json!({"scene": "cornell", "width": 16.0, "height": 8, "quality": "draft",
+                                         "solver": {"seed": 3.0, "max_iterations": 50.0}}),
+    );
+    assert_eq!(wait(&c, base, &id, Duration::from_secs(30))["status"], "done");
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "width": 16.5})),
+        StatusCode::BAD_REQUEST,
+        "not an integer",
+    );
+    // A bound is checked before rounding to f32: 1e12 (1+1e-15) was rounded into range.
+    assert_problem(
+        submit(
+            &c,
+            base,
+            &json!({"scene": "cornell",
+                                 "camera": {"position": [0, 0, 5], "target": [1.000000000000001e12, 0, 0]}}),
+        ),
+        StatusCode::BAD_REQUEST,
+        "camera.target",
+    );
+    // 5e-324 is above the old exclusiveMinimum 0 but is 0 as f32: the bound now says so.
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "solver": {"seps": 5e-324}})),
+        StatusCode::BAD_REQUEST,
+        "solver.seps",
+    );
+    // Radiance past f32 was a serde "number out of range"; now a problem naming the light.
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "lights": {"light": [1.7e308, 0, 0]}})),
+        StatusCode::BAD_REQUEST,
+        "light \"light\"",
+    );
+    // At 4e29 the camera's distance overflowed f32 and it was taken for a degenerate one
+    // ("target must differ"); such coordinates are now past the documented bound, and a camera
+    // far away within it renders.
+    assert_problem(
+        submit(
+            &c,
+            base,
+            &json!({"scene": "cornell",
+                                 "camera": {"position": [-3.76e29, 0, 3.9e29], "target": [0, 0, -6.2e29]}}),
+        ),
+        StatusCode::BAD_REQUEST,
+        "camera.position coordinates must be in",
+    );
+    let far = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft",
+                     "camera": {"position": [-9e11, 5e11, 9e11], "target": [0.5, 0.5, 0.5]}});
+    let id = submit_ok(&c, base, &far);
+    let v = wait(&c, base, &id, Duration::from_secs(30));
+    assert_eq!(v["status"], "done", "{v}");
+    spec().validate_component("RenderStatus", &v).unwrap();
+    healthy(&c, base);
+}

@@ -11,6 +11,7 @@ mod jobs;
 mod mesh;
 mod metrics;
 mod renders;
+mod request;
 mod scenes;
 
 use std::future::Future;

@@ -1,6 +1,5 @@
 //! The `/v1/renders` routes: submit, poll, fetch images, cancel, follow events.
 
-use std::collections::BTreeMap;
 use std::convert::Infallible;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -12,119 +11,10 @@ use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use glam::Vec3;
-use serde::Deserialize;
 
 use super::jobs::{Job, JobView, Refused, Status};
-use super::Limits;
+use super::request::RenderRequest;
 use super::{ApiError, AppState};
-use crate::pipeline::{validate, RenderSettings};
-use crate::rgb::Rgb;
-use crate::scene::Camera;
-use crate::solver::Quality;
-
-/// The body of `POST /v1/renders`.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RenderRequest {
-    scene: String,
-    #[serde(default = "default_size")]
-    width: u32,
-    #[serde(default = "default_size")]
-    height: u32,
-    quality: Option<Quality>,
-    solver: Option<SolverOverrides>,
-    #[serde(default)]
-    lights: BTreeMap<String, [f32; 3]>,
-    camera: Option<CameraSpec>,
-}
-
-fn default_size() -> u32 {
-    256
-}
-
-/// Solver knobs overriding the quality preset.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SolverOverrides {
-    feps: Option<f32>,
-    seps: Option<f32>,
-    aeps: Option<f32>,
-    max_iterations: Option<u32>,
-    visibility_rays: Option<u32>,
-    seed: Option<u64>,
-}
-
-/// A look-at camera.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraSpec {
-    position: [f32; 3],
-    target: [f32; 3],
-    up: Option<[f32; 3]>,
-    yfov_deg: Option<f32>,
-}
-
-impl RenderRequest {
-    /// The pipeline settings, checked against the service limits and the pipeline's rules.
-    fn settings(&self, limits: &Limits, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
-        let max_dim = limits.max_dimension;
-        if !(1..=max_dim).contains(&self.width) || !(1..=max_dim).contains(&self.height) {
-            return Err(ApiError::BadRequest(format!(
-                "image size {}x{} out of range: width and height must be in 1..={max_dim}",
-                self.width, self.height
-            )));
-        }
-        let mut params = self.quality.unwrap_or(Quality::Normal).params();
-        params.max_elements = limits.max_elements;
-        params.max_triples = limits.max_triples;
-        if let Some(s) = &self.solver {
-            params.feps = s.feps.unwrap_or(params.feps);
-            params.seps = s.seps.unwrap_or(params.seps);
-            // The secant (grazing) bound follows seps unless the service grows a knob for it.
-            params.ceps = s.seps.unwrap_or(params.ceps);
-            params.aeps = s.aeps.unwrap_or(params.aeps);
-            params.max_iterations = s.max_iterations.unwrap_or(params.max_iterations);
-            params.visibility_rays = s.visibility_rays.unwrap_or(params.visibility_rays);
-            params.seed = s.seed.unwrap_or(params.seed);
-        }
-        let lights = self.lights.iter().map(|(k, c)| (k.clone(), Rgb::new(c[0], c[1], c[2]))).collect();
-        let camera = match &self.camera {
-            None => None,
-            Some(c) => Some(camera(c, default_camera)?),
-        };
-        let settings =
-            RenderSettings { width: self.width, height: self.height, params, lights, camera, mesh: true };
-        validate(&settings).map_err(|e| ApiError::BadRequest(e.to_string()))?;
-        Ok(settings)
-    }
-}
-
-fn camera(c: &CameraSpec, default: &Camera) -> Result<Camera, ApiError> {
-    let position = Vec3::from_array(c.position);
-    let target = Vec3::from_array(c.target);
-    let up = Vec3::from_array(c.up.unwrap_or([0.0, 1.0, 0.0]));
-    if !(position.is_finite() && target.is_finite() && up.is_finite()) {
-        return Err(ApiError::BadRequest("camera: position, target and up must be finite".into()));
-    }
-    let forward = target - position;
-    if forward.length() <= 1e-6 * position.length().max(1.0) {
-        return Err(ApiError::BadRequest("camera: target must differ from position".into()));
-    }
-    if forward.cross(up).length() <= 1e-6 * forward.length() * up.length() {
-        return Err(ApiError::BadRequest(
-            "camera: up must be non-zero and not parallel to the view direction".into(),
-        ));
-    }
-    let yfov = match c.yfov_deg {
-        None => default.yfov,
-        Some(d) if d.is_finite() && d > 0.0 && d < 180.0 => d.to_radians(),
-        Some(d) => {
-            return Err(ApiError::BadRequest(format!("camera: yfov_deg must be in (0, 180), got {d}")))
-        }
-    };
-    Ok(Camera::look_at(position, target, up, yfov))
-}
 
 /// `POST /v1/renders`: validate, queue, answer `202` with the status.
 pub async fn create(

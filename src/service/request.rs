@@ -1,0 +1,191 @@
+//! The body of `POST /v1/renders`, parsed and checked against `openapi.yaml`'s bounds and the
+//! service's limits into the pipeline's [`RenderSettings`].
+//!
+//! Numbers are read as `f64` and checked against the bounds the description states before they
+//! become the solver's `f32`: a value just past a bound is refused, not rounded into range.
+
+use std::collections::BTreeMap;
+
+use glam::{DVec3, Vec3};
+use serde::Deserialize;
+
+use super::{ApiError, Limits};
+use crate::pipeline::{validate, RenderSettings};
+use crate::rgb::Rgb;
+use crate::scene::Camera;
+use crate::solver::Quality;
+
+/// Largest emitted radiance component (`Rgb` in `openapi.yaml`).
+const MAX_RADIANCE: f64 = 1e38;
+/// Largest camera coordinate magnitude (`Vec3`).
+const MAX_COORDINATE: f64 = 1e12;
+/// Bounds of `feps` and `seps`.
+const EPS_RANGE: (f64, f64) = (1e-30, 1e30);
+/// Largest seed (2^53 - 1: every client's JSON numbers hold it exactly).
+const MAX_SEED: u64 = (1 << 53) - 1;
+
+/// The body of `POST /v1/renders`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderRequest {
+    /// The scene id.
+    pub scene: String,
+    #[serde(default = "default_size", deserialize_with = "integer")]
+    width: u32,
+    #[serde(default = "default_size", deserialize_with = "integer")]
+    height: u32,
+    quality: Option<Quality>,
+    solver: Option<SolverOverrides>,
+    #[serde(default)]
+    lights: BTreeMap<String, [f64; 3]>,
+    camera: Option<CameraSpec>,
+}
+
+fn default_size() -> u32 {
+    256
+}
+
+/// Solver knobs overriding the quality preset.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SolverOverrides {
+    feps: Option<f64>,
+    seps: Option<f64>,
+    aeps: Option<f64>,
+    #[serde(default, deserialize_with = "some_integer")]
+    max_iterations: Option<u32>,
+    #[serde(default, deserialize_with = "some_integer")]
+    visibility_rays: Option<u32>,
+    #[serde(default, deserialize_with = "some_integer")]
+    seed: Option<u64>,
+}
+
+/// A look-at camera.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSpec {
+    position: [f64; 3],
+    target: [f64; 3],
+    up: Option<[f64; 3]>,
+    yfov_deg: Option<f64>,
+}
+
+/// An integer field that also takes an integral number written as a float (`256.0`): JSON
+/// Schema, and so `openapi.yaml`, counts it as an integer.
+fn integer<'de, D, T>(d: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: TryFrom<u64>,
+{
+    let n = serde_json::Number::deserialize(d)?;
+    let v = match (n.as_u64(), n.as_f64()) {
+        (Some(v), _) => Some(v),
+        (None, Some(f)) if f.fract() == 0.0 && (0.0..=u64::MAX as f64).contains(&f) => Some(f as u64),
+        _ => None,
+    };
+    v.and_then(|v| T::try_from(v).ok())
+        .ok_or_else(|| serde::de::Error::custom(format!("{n} is not an integer in range")))
+}
+
+fn some_integer<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: TryFrom<u64>,
+{
+    integer(d).map(Some)
+}
+
+/// `v` as `f32` when it is finite and in `lo..=hi`, else a problem naming `what`.
+fn bounded(what: &str, v: f64, lo: f64, hi: f64) -> Result<f32, ApiError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(v as f32)
+    } else {
+        Err(ApiError::BadRequest(format!("{what} must be in [{lo:e}, {hi:e}], got {v}")))
+    }
+}
+
+impl RenderRequest {
+    /// The pipeline settings, checked against the service limits and the pipeline's rules.
+    pub fn settings(&self, limits: &Limits, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
+        let max_dim = limits.max_dimension;
+        if !(1..=max_dim).contains(&self.width) || !(1..=max_dim).contains(&self.height) {
+            return Err(ApiError::BadRequest(format!(
+                "image size {}x{} out of range: width and height must be in 1..={max_dim}",
+                self.width, self.height
+            )));
+        }
+        let mut params = self.quality.unwrap_or(Quality::Normal).params();
+        params.max_elements = limits.max_elements;
+        params.max_triples = limits.max_triples;
+        if let Some(s) = &self.solver {
+            let (lo, hi) = EPS_RANGE;
+            if let Some(v) = s.feps {
+                params.feps = bounded("solver.feps", v, lo, hi)?;
+            }
+            if let Some(v) = s.seps {
+                params.seps = bounded("solver.seps", v, lo, hi)?;
+                // The secant (grazing) bound follows seps unless the service grows a knob for it.
+                params.ceps = params.seps;
+            }
+            if let Some(v) = s.aeps {
+                params.aeps = bounded("solver.aeps", v, 1e-12, 1.0)?;
+            }
+            params.max_iterations = s.max_iterations.unwrap_or(params.max_iterations);
+            params.visibility_rays = s.visibility_rays.unwrap_or(params.visibility_rays);
+            if let Some(seed) = s.seed {
+                if seed > MAX_SEED {
+                    return Err(ApiError::BadRequest(format!("solver.seed must be at most {MAX_SEED}")));
+                }
+                params.seed = seed;
+            }
+        }
+        let mut lights = BTreeMap::new();
+        for (name, c) in &self.lights {
+            let mut rgb = [0.0f32; 3];
+            for (out, v) in rgb.iter_mut().zip(c) {
+                *out = bounded(&format!("light {name:?}: emission"), *v, 0.0, MAX_RADIANCE)?;
+            }
+            lights.insert(name.clone(), Rgb::new(rgb[0], rgb[1], rgb[2]));
+        }
+        let camera = match &self.camera {
+            None => None,
+            Some(c) => Some(camera(c, default_camera)?),
+        };
+        let settings =
+            RenderSettings { width: self.width, height: self.height, params, lights, camera, mesh: false };
+        validate(&settings).map_err(|e| ApiError::BadRequest(e.to_string()))?;
+        Ok(settings)
+    }
+}
+
+/// The camera, with its degenerate cases found in `f64` (where coordinates up to the bound
+/// cannot overflow) before it becomes the renderer's `f32` camera.
+fn camera(c: &CameraSpec, default: &Camera) -> Result<Camera, ApiError> {
+    let vec = |what: &str, v: [f64; 3]| -> Result<DVec3, ApiError> {
+        for x in v {
+            bounded(&format!("camera.{what} coordinates"), x, -MAX_COORDINATE, MAX_COORDINATE)?;
+        }
+        Ok(DVec3::from_array(v))
+    };
+    let position = vec("position", c.position)?;
+    let target = vec("target", c.target)?;
+    let up = vec("up", c.up.unwrap_or([0.0, 1.0, 0.0]))?;
+    let forward = target - position;
+    // Both in f32 too: the renderer's direction must not vanish in rounding.
+    if forward.length() <= 1e-6 * position.length().max(1.0)
+        || (target.as_vec3() - position.as_vec3()).length() == 0.0
+    {
+        return Err(ApiError::BadRequest("camera: target must differ from position".into()));
+    }
+    if forward.cross(up).length() <= 1e-6 * forward.length() * up.length() || up.length() == 0.0 {
+        return Err(ApiError::BadRequest(
+            "camera: up must be non-zero and not parallel to the view direction".into(),
+        ));
+    }
+    let yfov = match c.yfov_deg {
+        None => default.yfov,
+        Some(d) => bounded("camera.yfov_deg", d, 0.01, 179.9)?.to_radians(),
+    };
+    let to32 = |v: DVec3| -> Vec3 { v.as_vec3() };
+    Ok(Camera::look_at(to32(position), to32(target), to32(up.normalize()), yfov))
+}
