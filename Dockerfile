@@ -19,6 +19,9 @@ COPY --from=builder /build/target/release/trirad /usr/local/bin/trirad
 USER trirad
 EXPOSE 8080
 ENV RUST_LOG=info
+# `docker stop` sends SIGTERM and kills after 10 s: running renders get 5 s to finish, then are
+# cancelled (they stop within a second), so the drain ends before the kill.
+ENV TRIRAD_SHUTDOWN_GRACE_S=5
 # No curl in the image: bash's /dev/tcp sends the request and checks the status line.
 HEALTHCHECK --interval=30s --timeout=5s --start-period=10s --retries=3 \
     CMD ["bash", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /healthz HTTP/1.1\\r\\nHost: localhost\\r\\nConnection: close\\r\\n\\r\\n' >&3 && head -n 1 <&3 | grep -q ' 200 '"]
