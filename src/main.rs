@@ -72,7 +72,8 @@ struct ServeArgs {
           value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     max_finished: u64,
     /// Most MB of images the finished renders may hold (the oldest are forgotten first).
-    #[arg(long, env = "TRIRAD_FINISHED_MB", default_value_t = 1024)]
+    #[arg(long, env = "TRIRAD_FINISHED_MB", default_value_t = 1024,
+          value_parser = clap::value_parser!(u64).range(1..=1 << 30))]
     finished_mb: u64,
     /// Seconds running renders may go on after SIGTERM before they are cancelled (queued
     /// renders are cancelled at once).

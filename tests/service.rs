@@ -345,6 +345,8 @@ fn a_full_queue_answers_429_and_oversized_bodies_413() {
         .body(big)
         .send()
         .unwrap();
+    // The unread body leaves the connection unusable: the client must not pool it.
+    assert_eq!(r.headers()["connection"], "close");
     assert_problem(r, StatusCode::PAYLOAD_TOO_LARGE, "4096 bytes");
     healthy(&c, base);
 }

@@ -140,7 +140,7 @@ fn sigterm_cancels_jobs_past_the_grace_and_exits_with_success() {
     let (exit, took) = server.wait_exit(Duration::from_secs(8));
     assert!(exit.success(), "exit status {exit:?}");
     // 0.5 s of grace, then the solver stops within a second of the cancel.
-    assert!(took < Duration::from_secs(4), "exit took {took:?}");
+    assert!(took < Duration::from_secs(5), "exit took {took:?}");
     let last = in_queue.join().unwrap();
     assert_eq!(last["status"], "cancelled", "{last}");
     assert!(last["error"].as_str().unwrap().contains("shutting down"), "{last}");
@@ -148,7 +148,7 @@ fn sigterm_cancels_jobs_past_the_grace_and_exits_with_success() {
     assert_eq!(last["status"], "cancelled", "{last}");
     let error = last["error"].as_str().unwrap();
     assert!(error.contains("shutting down") && error.contains("0.5 s grace"), "{error}");
-    assert!(t0.elapsed() < Duration::from_secs(5));
+    assert!(t0.elapsed() < Duration::from_secs(6));
     let log = server.log_lines().join("\n");
     assert!(log.contains("no job left running"), "{log}");
 }

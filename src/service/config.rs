@@ -59,6 +59,7 @@ impl Limits {
             ("the triple limit", self.max_triples as u64),
             ("the queue length limit", self.max_queue as u64),
             ("the finished-job count bound", self.max_finished as u64),
+            ("the finished-job byte bound", self.finished_bytes),
         ];
         for (what, v) in at_least_one {
             if v == 0 {

@@ -261,8 +261,14 @@ fn body_error(state: &AppState, e: BytesRejection) -> ApiError {
 
 /// Turn any error response not already a problem (the body-limit layer's 413, axum's 405) into
 /// one, keeping its status and headers such as `Allow`.
-async fn problemize(State(state): State<AppState>, resp: Response) -> Response {
+///
+/// A `413` also says `Connection: close`: its body was not read, so the connection cannot carry
+/// another request, and a client that pooled it would see its next request fail.
+async fn problemize(State(state): State<AppState>, mut resp: Response) -> Response {
     let status = resp.status();
+    if status == StatusCode::PAYLOAD_TOO_LARGE {
+        resp.headers_mut().insert(header::CONNECTION, HeaderValue::from_static("close"));
+    }
     let is_problem =
         resp.headers().get(header::CONTENT_TYPE).is_some_and(|v| v.as_bytes() == PROBLEM_JSON.as_bytes());
     if !(status.is_client_error() || status.is_server_error()) || is_problem {
