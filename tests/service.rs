@@ -720,6 +720,17 @@ fn requests_are_read_as_json_schema_reads_them() {
         StatusCode::BAD_REQUEST,
         "not an integer",
     );
+    // The description allows no null: `"camera": null` was taken as no camera.
+    for field in ["camera", "quality", "solver"] {
+        let mut body = json!({"scene": "cornell"});
+        body[field] = Value::Null;
+        assert_problem(submit(&c, base, &body), StatusCode::BAD_REQUEST, "invalid render request");
+    }
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "solver": {"feps": null}})),
+        StatusCode::BAD_REQUEST,
+        "invalid render request",
+    );
     // A bound is checked before rounding to f32: 1e12 (1+1e-15) was rounded into range.
     assert_problem(
         submit(

@@ -34,10 +34,13 @@ pub struct RenderRequest {
     width: u32,
     #[serde(default = "default_size", deserialize_with = "integer")]
     height: u32,
+    #[serde(default, deserialize_with = "present")]
     quality: Option<Quality>,
+    #[serde(default, deserialize_with = "present")]
     solver: Option<SolverOverrides>,
     #[serde(default)]
     lights: BTreeMap<String, [f64; 3]>,
+    #[serde(default, deserialize_with = "present")]
     camera: Option<CameraSpec>,
 }
 
@@ -49,8 +52,11 @@ fn default_size() -> u32 {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SolverOverrides {
+    #[serde(default, deserialize_with = "present")]
     feps: Option<f64>,
+    #[serde(default, deserialize_with = "present")]
     seps: Option<f64>,
+    #[serde(default, deserialize_with = "present")]
     aeps: Option<f64>,
     #[serde(default, deserialize_with = "some_integer")]
     max_iterations: Option<u32>,
@@ -66,8 +72,20 @@ struct SolverOverrides {
 struct CameraSpec {
     position: [f64; 3],
     target: [f64; 3],
+    #[serde(default, deserialize_with = "present")]
     up: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "present")]
     yfov_deg: Option<f64>,
+}
+
+/// An optional field that, when present, must hold a value: `openapi.yaml` allows no `null`
+/// (serde's `Option` would take `null` as absent).
+fn present<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    T::deserialize(d).map(Some)
 }
 
 /// An integer field that also takes an integral number written as a float (`256.0`): JSON
