@@ -53,6 +53,10 @@ struct ServeArgs {
     #[arg(long, env = "TRIRAD_MAX_TRIPLES", default_value_t = 20_000_000,
           value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
     max_triples: u64,
+    /// Most megabytes the links of one render's refinement may take; past it the job fails.
+    #[arg(long, env = "TRIRAD_MAX_JOB_MEMORY_MB", default_value_t = 4096,
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    max_job_memory_mb: u64,
     /// Most seconds one render may run; then it fails naming this limit.
     #[arg(long, env = "TRIRAD_JOB_TIMEOUT_S", default_value_t = 600.0, value_parser = positive_seconds)]
     job_timeout_s: f64,
@@ -520,6 +524,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         scene_patches: size(a.max_scene_patches),
         max_elements: size(a.max_elements),
         max_triples: size(a.max_triples),
+        max_job_memory_mb: size(a.max_job_memory_mb),
         max_queue: size(a.max_queue),
         max_dimension: a.max_image_side,
         job_timeout: Duration::from_secs_f64(a.job_timeout_s),

@@ -635,6 +635,15 @@ fn element_triple_and_scene_size_limits_are_enforced_and_named() {
     let error = v["error"].as_str().unwrap();
     assert!(error.contains("limit of 10") && error.contains("--max-triples"), "{error}");
     healthy(&c, base);
+
+    let limits = Limits { max_job_memory_mb: 1, ..Limits::default() };
+    let base = &start(Config { workers: 1, limits, ..Config::default() });
+    let id = submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "normal"}));
+    let v = wait(&c, base, &id, Duration::from_secs(30));
+    assert_eq!(v["status"], "failed", "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("limit of 1 MB") && error.contains("--max-job-memory-mb"), "{error}");
+    healthy(&c, base);
 }
 
 #[test]

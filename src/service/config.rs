@@ -15,6 +15,8 @@ pub struct Limits {
     pub max_elements: usize,
     /// Most linked triples one job's refinement may create.
     pub max_triples: usize,
+    /// Most megabytes the links of one job's refinement may take.
+    pub max_job_memory_mb: usize,
     /// Most jobs waiting for a worker; more get `429`.
     pub max_queue: usize,
     /// Largest image width and height (at most 4096, the bound `openapi.yaml` states).
@@ -39,6 +41,7 @@ impl Default for Limits {
             scene_patches: 200_000,
             max_elements: 2_000_000,
             max_triples: 20_000_000,
+            max_job_memory_mb: 4096,
             max_queue: 64,
             max_dimension: MAX_IMAGE_SIDE,
             job_timeout: Duration::from_secs(600),
@@ -57,6 +60,7 @@ impl Limits {
             ("the scene patch limit", self.scene_patches as u64),
             ("the element limit", self.max_elements as u64),
             ("the triple limit", self.max_triples as u64),
+            ("the memory limit per job", self.max_job_memory_mb as u64),
             ("the queue length limit", self.max_queue as u64),
             ("the finished-job count bound", self.max_finished as u64),
             ("the finished-job byte bound", self.finished_bytes),

@@ -423,6 +423,8 @@ fn failure(e: &RenderError) -> String {
         RenderError::Solve(SolveError::Limit { what, .. }) => {
             let flag = if *what == "elements" {
                 "--max-elements, TRIRAD_MAX_ELEMENTS"
+            } else if what.contains("memory") {
+                "--max-job-memory-mb, TRIRAD_MAX_JOB_MEMORY_MB"
             } else {
                 "--max-triples, TRIRAD_MAX_TRIPLES"
             };

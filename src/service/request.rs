@@ -135,6 +135,7 @@ impl RenderRequest {
         let mut params = self.quality.unwrap_or(Quality::Normal).params();
         params.max_elements = limits.max_elements;
         params.max_triples = limits.max_triples;
+        params.max_memory_mb = limits.max_job_memory_mb;
         if let Some(s) = &self.solver {
             let (lo, hi) = EPS_RANGE;
             if let Some(v) = s.feps {
