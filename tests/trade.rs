@@ -83,6 +83,10 @@ fn error_falls_as_the_bounds_tighten() {
     assert!(tightest.rel_rmse < loosest.rel_rmse, "{} !< {}", tightest.rel_rmse, loosest.rel_rmse);
     assert!(tightest.triples > loosest.triples);
     let front = trade::pareto_front(&result.rows);
-    assert!(front[0], "the fastest render is on the front");
+    // Whatever the machine's noise did to the timings, the fastest render is never dominated.
+    let fastest = (0..result.rows.len())
+        .min_by(|&a, &b| result.rows[a].seconds.total_cmp(&result.rows[b].seconds))
+        .expect("rows");
+    assert!(front[fastest], "the fastest render is on the front");
     let _ = std::fs::remove_dir_all(&dir);
 }
