@@ -56,6 +56,8 @@ pub struct Weights {
     pub radiance: Vec<f32>,
     /// The radiance scale errors are measured against (a typical reflected radiance).
     pub reference: f32,
+    /// The ambient radiance estimate the weights were made from.
+    pub ambient: f32,
 }
 
 /// Paper's geometric and reflection error estimates of one triple `(i, j, k)`.

@@ -98,9 +98,34 @@ pub fn refine(
     progress: &dyn Progress,
 ) -> Result<Hierarchy, SolveError> {
     params.validate()?;
-    let ctx = RefineContext::new(scene, tracer, params);
+    // Refinement sees every emitter at unit radiance: the mesh then depends on the geometry,
+    // the materials and which polygons emit, not on how brightly or in what colour, so a
+    // re-light over a cached hierarchy gathers over exactly the links a fresh solve with the
+    // new light would refine. (Emitters of very different brightness are weighed alike.)
+    let unit = unit_emission(scene);
+    let ctx = RefineContext::new(&unit, tracer, params);
+    let (diffuse, triples) = ctx.refine_all(progress)?;
+    if params.refine_passes < 2 {
+        return Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples);
+    }
+    // Second pass: solve the first hierarchy and refine again weighing each source by its
+    // solved radiance and the spread of it (see `RefineContext::with_prior`).
+    let mut first = Hierarchy::assemble(&unit, tracer, params, ctx.aeps_abs, &diffuse, &triples)?;
+    first.iterate(params.max_iterations, params.tolerance, progress)?;
+    let ctx = RefineContext::new(&unit, tracer, params).with_prior(&first);
     let (diffuse, triples) = ctx.refine_all(progress)?;
     Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples)
+}
+
+/// `scene` with every emitter's radiance set to 1 (what refinement weighs by).
+fn unit_emission(scene: &Scene) -> Scene {
+    let mut unit = scene.clone();
+    for p in &mut unit.polygons {
+        if !p.emission.is_black() {
+            p.emission = crate::rgb::Rgb::splat(1.0);
+        }
+    }
+    unit
 }
 
 /// Refine and gather to convergence: the whole view-independent solution.

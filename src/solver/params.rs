@@ -18,6 +18,12 @@ pub struct SolverParams {
     /// Smallest patch area that may still be split, as a fraction of the scene's total surface
     /// area, so that the mesh does not change when the scene is scaled or moved.
     pub aeps: f32,
+    /// Refinement passes: 1 weighs sources by an ambient estimate of their radiance; 2 solves
+    /// that hierarchy and refines again with the solved radiances (BF refinement), which finds
+    /// the links a bright part of a source needs (a floor under a lamp) at the cost of a second
+    /// refinement and gather.
+    #[serde(default = "default_refine_passes")]
+    pub refine_passes: u32,
     /// Most Jacobi gather iterations.
     pub max_iterations: u32,
     /// Stop when the relative change of radiance falls under this.
@@ -76,6 +82,7 @@ impl Quality {
             seps: 0.01,
             ceps: 0.01,
             aeps: 2e-3,
+            refine_passes: default_refine_passes(),
             max_iterations: 100,
             tolerance: 1e-4,
             visibility_rays: 16,
@@ -96,6 +103,8 @@ impl Quality {
                 spp_side: 1,
                 shadow_side: 2,
                 tolerance: 1e-3,
+                // One refinement pass: previews skip the second refinement and gather.
+                refine_passes: 1,
                 ..base
             },
             Quality::Normal => base,
@@ -112,6 +121,10 @@ impl Quality {
             },
         }
     }
+}
+
+fn default_refine_passes() -> u32 {
+    2
 }
 
 fn default_max_memory_mb() -> usize {
@@ -166,6 +179,12 @@ impl SolverParams {
             return Err(SolveError::Invalid(format!(
                 "shadow_side must be in 1..=16, got {}",
                 self.shadow_side
+            )));
+        }
+        if !(1..=2).contains(&self.refine_passes) {
+            return Err(SolveError::Invalid(format!(
+                "refine_passes must be 1 or 2, got {}",
+                self.refine_passes
             )));
         }
         if self.max_memory_mb == 0 {

@@ -16,7 +16,7 @@ use super::estimate::{
     canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, splittable,
     triple_estimate, visibility, visibility_to_point, Far, Side, Weights,
 };
-use super::{Phase, Progress, SolveError, SolverParams};
+use super::{Hierarchy, Phase, Progress, SolveError, SolverParams};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
@@ -78,6 +78,10 @@ pub struct RefineContext<'a> {
     pub aeps_abs: f32,
     /// Radiance weights.
     pub weights: Weights,
+    /// A first solution whose radiances weigh the sources instead of the ambient estimate.
+    prior: Option<&'a Hierarchy>,
+    /// Per patch of `prior`, the spread (max - min, max channel) of its elements' radiance.
+    prior_spread: Vec<f32>,
     inputs: Vec<InputInfo>,
     links: AtomicUsize,
     over_limit: AtomicBool,
@@ -113,9 +117,68 @@ impl<'a> RefineContext<'a> {
             aeps_abs: params.aeps_area(scene),
             params: params.clone(),
             weights,
+            prior: None,
+            prior_spread: Vec::new(),
             inputs,
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
+        }
+    }
+
+    /// Weigh each source by its radiance in `first`, a solution of the same scene (the
+    /// radiance of the finest patch of `first` containing it), instead of the ambient estimate:
+    /// Hanrahan, Salzman and Aupperle's BF refinement with the solved B. A source much brighter
+    /// than the ambient estimate (a floor under a lamp) then gets the links its light needs.
+    pub fn with_prior(mut self, first: &'a Hierarchy) -> RefineContext<'a> {
+        self.prior = Some(first);
+        // Children follow their parents in the arena: one pass up gathers each subtree's range.
+        let n = first.patches.len();
+        let (mut lo, mut hi) = (vec![f32::INFINITY; n], vec![f32::NEG_INFINITY; n]);
+        for p in (0..n).rev() {
+            let patch = &first.patches[p];
+            if patch.is_leaf() {
+                let b = patch.b.max_channel();
+                lo[p] = lo[p].min(b);
+                hi[p] = hi[p].max(b);
+            }
+            if patch.parent != super::assemble::NONE {
+                let q = patch.parent as usize;
+                lo[q] = lo[q].min(lo[p]);
+                hi[q] = hi[q].max(hi[p]);
+            }
+        }
+        self.prior_spread = lo.iter().zip(&hi).map(|(l, h)| if h >= l { h - l } else { 0.0 }).collect();
+        self
+    }
+
+    /// How much the radiance of the source `key` varies over it in the first solution: linking
+    /// it whole takes its average, which is wrong by up to half that times the form factor
+    /// (a ceiling whose middle a lamp hides is dark there and bright around it). Zero below the
+    /// first solution's elements, and without one.
+    fn source_spread(&self, key: PatchKey) -> f32 {
+        match self.prior {
+            Some(h) => {
+                let p = h.find_patch(key) as usize;
+                if h.patches[p].geom.key.depth < key.depth {
+                    0.0
+                } else {
+                    self.prior_spread[p]
+                }
+            }
+            None => 0.0,
+        }
+    }
+
+    /// The outgoing radiance (max channel) that weighs errors of light leaving `key`.
+    fn source_radiance(&self, key: PatchKey) -> f32 {
+        let input = key.input as usize;
+        match self.prior {
+            Some(h) => {
+                let b = h.patches[h.find_patch(key) as usize].b.max_channel();
+                // The glossy part of the radiance is not in `b`: take its ambient estimate.
+                b + self.inputs[input].rho_s.max_channel() * self.weights.ambient
+            }
+            None => self.weights.radiance[input],
         }
     }
 
@@ -266,22 +329,30 @@ impl<'a> RefineContext<'a> {
         );
         let mut out = Vec::new();
         if vis > 0.0 {
-            let w = self.inputs[j].rho_d.max_channel() * self.weights.radiance[i] / self.weights.reference;
-            self.refine_diffuse(pi, pj, vis, w, &mut out);
+            let scale = self.inputs[j].rho_d.max_channel() / self.weights.reference;
+            self.refine_diffuse(pi, pj, vis, scale, &mut out);
         }
         out
     }
 
     /// Hanrahan-Salzman-Aupperle refinement of one source/receiver pair, with the disk estimate
     /// and `ΔF ∝ Fd²` of section 4.2.
-    fn refine_diffuse(&self, i: &PatchGeom, j: &PatchGeom, vis: f32, w: f32, out: &mut Vec<DiffuseLink>) {
+    /// `scale` is the receiver's reflectance over the reference radiance: times the source's
+    /// radiance it weighs the form-factor error.
+    fn refine_diffuse(&self, i: &PatchGeom, j: &PatchGeom, vis: f32, scale: f32, out: &mut Vec<DiffuseLink>) {
         if self.stopped() {
             return;
         }
+        let w = scale * self.source_radiance(i.key);
         let fd = pair_disk_form_factor(i, j);
         let straddles = self.straddles(i, j) || self.straddles(j, i);
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
-        let err = w * df;
+        // The spread term stands for what the form-factor estimate cannot see: the source's
+        // radiance varying over it, and hidden parts of it being dark (a coarse link then counts
+        // the darkness twice, in the average and in the visible fraction). Its weight was set on
+        // the Cornell box against the path tracer (README, Accuracy): 0.5, the strict bound of
+        // the average's error, left walls 3% dark; 2 takes them within 1%.
+        let err = w * df + scale * fd * 2.0 * self.source_spread(i.key);
         let side =
             if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {
@@ -296,7 +367,7 @@ impl<'a> RefineContext<'a> {
                     if in_front_of(&ci, j, self.eps()) {
                         let v = self.child_visibility(vis, &ci, j);
                         if v > 0.0 {
-                            self.refine_diffuse(&ci, j, v, w, out);
+                            self.refine_diffuse(&ci, j, v, scale, out);
                         }
                     }
                 }
@@ -306,7 +377,7 @@ impl<'a> RefineContext<'a> {
                     if in_front_of(&cj, i, self.eps()) {
                         let v = self.child_visibility(vis, i, &cj);
                         if v > 0.0 {
-                            self.refine_diffuse(i, &cj, v, w, out);
+                            self.refine_diffuse(i, &cj, v, scale, out);
                         }
                     }
                 }
@@ -379,13 +450,14 @@ impl<'a> RefineContext<'a> {
             if vis_ij <= 0.0 {
                 continue;
             }
-            let w = importance * self.weights.radiance[i] / self.weights.reference;
-            self.refine_triple(&pi, &pj, far, vis_ij, vis_jk, w, &mut out);
+            let scale = importance / self.weights.reference;
+            self.refine_triple(&pi, &pj, far, vis_ij, vis_jk, scale, &mut out);
         }
         out
     }
 
-    /// `Refine(ij, jk, Feps, Seps, Aeps)` of section 3.2.
+    /// `Refine(ij, jk, Feps, Seps, Aeps)` of section 3.2; `scale` times the source's radiance
+    /// weighs the errors.
     #[allow(clippy::too_many_arguments)]
     fn refine_triple(
         &self,
@@ -394,12 +466,13 @@ impl<'a> RefineContext<'a> {
         k: FarGeom,
         vis_ij: f32,
         vis_jk: f32,
-        w: f32,
+        scale: f32,
         out: &mut Vec<TripleLink>,
     ) {
         if self.stopped() {
             return;
         }
+        let w = scale * self.source_radiance(i.key);
         let info = &self.inputs[j.key.input as usize];
         let far = k.as_far();
         let Some(est) =
@@ -483,7 +556,7 @@ impl<'a> RefineContext<'a> {
                     .filter(|ci| in_front_of(ci, j, self.eps()))
                     .map(|ci| (ci, *j, k, self.child_visibility(vis_ij, &ci, j), vis_jk))
                     .collect();
-                self.run_triples(tasks, w, out);
+                self.run_triples(tasks, scale, out);
             }
             Split::K => {
                 let FarGeom::Patch(pk) = k else { return };
@@ -501,7 +574,7 @@ impl<'a> RefineContext<'a> {
                         )
                     })
                     .collect();
-                self.run_triples(tasks, w, out);
+                self.run_triples(tasks, scale, out);
             }
             Split::J => {
                 let tasks: Vec<TripleTask> = j
@@ -514,7 +587,7 @@ impl<'a> RefineContext<'a> {
                         (*i, cj, k, vij, vjk)
                     })
                     .collect();
-                self.run_triples(tasks, w, out);
+                self.run_triples(tasks, scale, out);
             }
         }
     }
@@ -522,7 +595,7 @@ impl<'a> RefineContext<'a> {
     /// Refine the children of a split: in parallel near the top of the recursion (a single
     /// input triple, such as a lamp over a glossy square, would otherwise run on one core),
     /// appending their links in child order so the result does not depend on the thread count.
-    fn run_triples(&self, tasks: Vec<TripleTask>, w: f32, out: &mut Vec<TripleLink>) {
+    fn run_triples(&self, tasks: Vec<TripleTask>, scale: f32, out: &mut Vec<TripleLink>) {
         let tasks: Vec<TripleTask> = tasks.into_iter().filter(|t| t.3 > 0.0 && t.4 > 0.0).collect();
         let shallow = tasks.first().is_some_and(|t| {
             let kd = match t.2 {
@@ -536,14 +609,14 @@ impl<'a> RefineContext<'a> {
                 .par_iter()
                 .map(|(ci, cj, ck, vij, vjk)| {
                     let mut part = Vec::new();
-                    self.refine_triple(ci, cj, *ck, *vij, *vjk, w, &mut part);
+                    self.refine_triple(ci, cj, *ck, *vij, *vjk, scale, &mut part);
                     part
                 })
                 .collect();
             out.extend(parts.into_iter().flatten());
         } else {
             for (ci, cj, ck, vij, vjk) in tasks {
-                self.refine_triple(&ci, &cj, ck, vij, vjk, w, out);
+                self.refine_triple(&ci, &cj, ck, vij, vjk, scale, out);
             }
         }
     }
@@ -677,5 +750,5 @@ pub fn radiance_weights(scene: &Scene) -> Weights {
     if !(reference > 0.0 && reference.is_finite()) {
         reference = (e_avg as f32).max(f32::MIN_POSITIVE);
     }
-    Weights { radiance, reference }
+    Weights { radiance, reference, ambient: ambient as f32 }
 }
