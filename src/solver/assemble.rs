@@ -14,6 +14,9 @@ use crate::scene::Scene;
 /// "No index" in the arenas.
 pub const NONE: u32 = u32::MAX;
 
+/// Rays that re-check, per element, a link its coarser pair judged fully visible.
+const VISIBILITY_PROBE_RAYS: u32 = 8;
+
 /// Relative spread of a form factor across an element above which the image re-evaluates the
 /// link at every pixel rather than take the element's value.
 pub const DETAIL_SPREAD: f32 = 0.1;
@@ -278,8 +281,27 @@ impl Hierarchy {
                     for l in &self.dlinks[s..t] {
                         let src = &self.patches[l.src as usize].geom;
                         let (f, spread) = super::estimate::patch_form_factor(eg, src);
-                        let vis = if l.vis < 1.0 && q != e {
+                        let estimate = || {
                             super::estimate::visibility(tracer, eg, src, params.visibility_rays, params.seed)
+                        };
+                        let vis = if l.vis < 1.0 && q != e {
+                            estimate()
+                        } else if l.vis >= 1.0 {
+                            // "Fully visible" may be a coarser pair's verdict, inherited (section
+                            // 4.3), and miss an occluder only this element sees (the floor at a
+                            // box's foot): a few probe rays check it, a full estimate if they hit.
+                            let probe = super::estimate::visibility(
+                                tracer,
+                                eg,
+                                src,
+                                VISIBILITY_PROBE_RAYS,
+                                params.seed ^ 0x9E0B,
+                            );
+                            if probe >= 1.0 {
+                                1.0
+                            } else {
+                                estimate()
+                            }
                         } else {
                             l.vis
                         };
