@@ -419,21 +419,33 @@ struct ShadowSampler<'r> {
 }
 
 impl ShadowSampler<'_> {
-    fn visible_fraction(&mut self, tracer: &Tracer, x: Vec3, src: &PatchGeom) -> f32 {
+    fn visible_fraction(&mut self, tracer: &Tracer, x: Vec3, normal: Vec3, src: &PatchGeom) -> f32 {
         let n = (self.ray_side * self.spp_side) as f32;
         let eps = tracer.epsilon();
-        let mut seen = 0u32;
+        let (mut seen, mut facing) = (0u32, 0u32);
         for ry in 0..self.ray_side {
             for rx in 0..self.ray_side {
                 let gx = (rx * self.spp_side + self.sample.0) as f32;
                 let gy = (ry * self.spp_side + self.sample.1) as f32;
                 let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
-                if tracer.visible(x, src.point(uv) + src.normal * eps) {
+                let y = src.point(uv) + src.normal * eps;
+                // Only rays between points that face each other count: the point form factor
+                // already clips away the part of the source behind the receiver's plane (or
+                // facing away), and a ray to it would be read as a shadow a second time.
+                if normal.dot(y - x) <= 0.0 || src.normal.dot(x - y) <= 0.0 {
+                    continue;
+                }
+                facing += 1;
+                if tracer.visible(x, y) {
                     seen += 1;
                 }
             }
         }
-        seen as f32 / (self.ray_side * self.ray_side) as f32
+        if facing == 0 {
+            1.0
+        } else {
+            seen as f32 / facing as f32
+        }
     }
 }
 
@@ -480,7 +492,7 @@ fn shade(
             let src = &h.patches[l.src as usize].geom;
             let mut f = point_form_factor(x, sp.normal, src);
             if l.vis < 1.0 && f > 0.0 {
-                f *= shadow.visible_fraction(tracer, x, src);
+                f *= shadow.visible_fraction(tracer, x, sp.normal, src);
             }
             terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
         }
@@ -504,7 +516,8 @@ fn shade(
                     if t <= 0.0 {
                         continue;
                     }
-                    let v = if l.vis < 1.0 { shadow.visible_fraction(tracer, x, &l.src) } else { 1.0 };
+                    let v =
+                        if l.vis < 1.0 { shadow.visible_fraction(tracer, x, sp.normal, &l.src) } else { 1.0 };
                     if v > 0.0 {
                         terms.push(source(l.src_idx, l.src_node, mat.specular * (t * v)));
                     }

@@ -17,6 +17,9 @@ pub const NONE: u32 = u32::MAX;
 /// Rays that re-check, per element, a link its coarser pair judged fully visible.
 const VISIBILITY_PROBE_RAYS: u32 = 8;
 
+/// The re-check runs when `visibility_rays` is at least this (`high`).
+const PROBE_FROM_RAYS: u32 = 32;
+
 /// Relative spread of a form factor across an element above which the image re-evaluates the
 /// link at every pixel rather than take the element's value.
 pub const DETAIL_SPREAD: f32 = 0.1;
@@ -286,10 +289,14 @@ impl Hierarchy {
                         };
                         let vis = if l.vis < 1.0 && q != e {
                             estimate()
-                        } else if l.vis >= 1.0 {
+                        } else if l.vis >= 1.0 && params.visibility_rays >= PROBE_FROM_RAYS {
                             // "Fully visible" may be a coarser pair's verdict, inherited (section
                             // 4.3), and miss an occluder only this element sees (the floor at a
                             // box's foot): a few probe rays check it, a full estimate if they hit.
+                            // Only with many visibility rays: a link found partly visible gets
+                            // shadow rays at every pixel, whose noise at `normal`'s few rays
+                            // outweighed the shadow found (Cornell at 256x256: 0.070 -> 0.081
+                            // at normal, 0.058 -> 0.051 at high).
                             let probe = super::estimate::visibility(
                                 tracer,
                                 eg,

@@ -151,7 +151,10 @@ pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
 }
 
 /// Fraction of `rays` jittered segments between `a` and `b` that reach unoccluded: stratified
-/// points on both patches, seeded by the pair's names so the estimate is reproducible.
+/// points on both patches, seeded by the pair's names so the estimate is reproducible. Only
+/// segments whose ends face each other count: one that leaves a patch backwards carries no
+/// light (the form factor clips it away), and counting it as blocked would darken every pair
+/// whose patches straddle each other's planes twice over (a box standing on the floor).
 pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed: u64) -> f32 {
     let rng = Rng::new(hash_words(&[
         seed,
@@ -163,7 +166,7 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
     let eps = tracer.epsilon();
     // Stratified on the first end, uniform on the second.
     visible_fraction(tracer, a, rays, rng, |rng| {
-        b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps
+        (b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps, Some(b.normal))
     })
 }
 
@@ -175,31 +178,43 @@ pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, s
         a.key.path ^ (u64::from(a.key.depth) << 58),
         0xE7E,
     ]));
-    visible_fraction(tracer, a, rays, rng, |_| p)
+    visible_fraction(tracer, a, rays, rng, |_| (p, None))
 }
 
 /// Shared loop of the visibility estimates: `rays` (rounded up to a square) stratified points
-/// on `a`, each tested against the far end `target` gives.
+/// on `a`, each tested against the far end `target` gives (a point, and its surface's normal
+/// unless it is the eye), over the pairs that face each other; 1 when none does (the form
+/// factor is then zero or nearly, and decides).
 fn visible_fraction(
     tracer: &Tracer,
     a: &PatchGeom,
     rays: u32,
     mut rng: Rng,
-    target: impl Fn(&mut Rng) -> Vec3,
+    target: impl Fn(&mut Rng) -> (Vec3, Option<Vec3>),
 ) -> f32 {
     let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
     let n = side * side;
     let eps = tracer.epsilon();
-    let mut seen = 0u32;
+    let (mut seen, mut facing) = (0u32, 0u32);
     for s in 0..n {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
         let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
         let pa = a.point(ua) + a.normal * eps;
-        if tracer.visible(pa, target(&mut rng)) {
+        let (pb, nb) = target(&mut rng);
+        let d = pb - pa;
+        if a.normal.dot(d) <= 0.0 || nb.is_some_and(|nb| nb.dot(d) >= 0.0) {
+            continue;
+        }
+        facing += 1;
+        if tracer.visible(pa, pb) {
             seen += 1;
         }
     }
-    seen as f32 / n as f32
+    if facing == 0 {
+        1.0
+    } else {
+        seen as f32 / facing as f32
+    }
 }
 
 /// `F_ji`: the form factor from patch `j` to patch `i`, unoccluded, as the average over `j` of
