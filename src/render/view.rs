@@ -243,10 +243,6 @@ fn non_negative(c: Rgb) -> Rgb {
 /// Eye samples per side in pixels whose first samples meet different surfaces.
 const EDGE_SPP_SIDE: u32 = 6;
 
-/// Share of an element's gathered radiance under which a link is taken at the element's value
-/// rather than re-evaluated at the pixel.
-const DETAIL_SHARE: f32 = 0.002;
-
 /// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
 /// jittered samples, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge
 /// between surfaces.
@@ -278,7 +274,8 @@ fn pixel_terms(
                 spp_side: side,
                 ray_side: params.shadow_side.max(1),
             };
-            let hit = shade(scene, tracer, h, view, cam.position, dir, &mut shadow, terms);
+            let hit =
+                shade(scene, tracer, h, view, cam.position, dir, &mut shadow, params.detail_share, terms);
             match first {
                 None => first = Some(hit),
                 Some(f) => mixed |= f != hit,
@@ -458,6 +455,7 @@ fn shade(
     eye: Vec3,
     dir: Vec3,
     shadow: &mut ShadowSampler<'_>,
+    detail_share: f32,
     terms: &mut Vec<Term>,
 ) -> Option<u32> {
     let sp = surface_point(scene, tracer, eye, dir)?;
@@ -479,11 +477,11 @@ fn shade(
         // The element's radiance includes its emission.
         terms.push(source(p, u32::MAX, Rgb::splat(1.0)));
         let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
-        // A link that brings under DETAIL_SHARE of the element's light cannot change the pixel
+        // A link that brings under `detail_share` of the element's light cannot change the pixel
         // by more than that however its form factor varies: the element's value stands. Judged
         // by refinement's radiance weights, not the solution, so a re-lit view makes the same
         // choices as a fresh one.
-        let floor = DETAIL_SHARE * h.gather_weight[p as usize];
+        let floor = detail_share * h.gather_weight[p as usize];
         for l in &h.detail_links[s..e] {
             let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
             if l.ff * weight < floor {

@@ -35,6 +35,12 @@ pub struct SolverParams {
     /// Shadow rays per eye sample and partly visible link, per side (`shadow_side²` rays,
     /// stratified over the source across the pixel's samples).
     pub shadow_side: u32,
+    /// Share of an element's gathered light under which the image takes a link at the
+    /// element's value instead of re-evaluating its form factor and shadow at each pixel: the
+    /// image's main cost. `draft` 0.02; `normal` and `high` 0.002: at 0.005 or more, many
+    /// small links skipped together leave pixels of a closed box 1.1-1.5% off E/(1-ρ).
+    #[serde(default = "default_detail_share")]
+    pub detail_share: f32,
     /// Seed of every jittered sample.
     pub seed: u64,
     /// Most elements (leaf patches) a solve may create.
@@ -83,6 +89,7 @@ impl Quality {
             ceps: 0.01,
             aeps: 2e-3,
             refine_passes: default_refine_passes(),
+            detail_share: default_detail_share(),
             max_iterations: 100,
             tolerance: 1e-4,
             visibility_rays: 16,
@@ -105,6 +112,7 @@ impl Quality {
                 tolerance: 1e-3,
                 // One refinement pass: previews skip the second refinement and gather.
                 refine_passes: 1,
+                detail_share: 0.02,
                 ..base
             },
             Quality::Normal => base,
@@ -121,6 +129,10 @@ impl Quality {
             },
         }
     }
+}
+
+fn default_detail_share() -> f32 {
+    0.002
 }
 
 fn default_refine_passes() -> u32 {
@@ -160,6 +172,7 @@ impl SolverParams {
         pos("seps", self.seps)?;
         pos("ceps", self.ceps)?;
         pos("tolerance", self.tolerance)?;
+        pos("detail_share", self.detail_share)?;
         if !(self.aeps.is_finite() && self.aeps >= 1e-12 && self.aeps <= 1.0) {
             return Err(SolveError::Invalid(format!("aeps must be in [1e-12, 1], got {}", self.aeps)));
         }
