@@ -1,6 +1,8 @@
 //! glTF import: the sample scenes, the conventions of DESIGN.md ("Scene conventions"), and
 //! hostile input that must give a clear error, never a panic.
 
+mod common;
+
 use std::path::PathBuf;
 
 use trirad::brdf::max_glossy_albedo;
@@ -612,30 +614,6 @@ fn no_geometry_is_empty() {
 // GLB, textures and limits
 // ------------------------------------------------------------------------------------------
 
-/// A GLB of a JSON document and its binary chunk.
-fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
-    let mut json = json.as_bytes().to_vec();
-    while !json.len().is_multiple_of(4) {
-        json.push(b' ');
-    }
-    let mut bin = bin.to_vec();
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let total = 12 + 8 + json.len() + 8 + bin.len();
-    let mut out = Vec::new();
-    out.extend(b"glTF");
-    out.extend(2u32.to_le_bytes());
-    out.extend((total as u32).to_le_bytes());
-    out.extend((json.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(&json);
-    out.extend((bin.len() as u32).to_le_bytes());
-    out.extend(b"BIN\0");
-    out.extend(&bin);
-    out
-}
-
 #[test]
 fn glb_with_a_binary_chunk_loads() {
     let doc = square();
@@ -644,10 +622,10 @@ fn glb_with_a_binary_chunk_loads() {
     let at = json.find(r#", "uri""#).unwrap();
     let end = at + json[at..].find('}').unwrap();
     let json = format!("{}{}", &json[..at], &json[end..]);
-    let scene = load_slice(&glb(&json, &bin)).unwrap();
+    let scene = load_slice(&common::glb(json.as_bytes(), &bin)).unwrap();
     assert_eq!(scene.polygons.len(), 1);
     // A GLB whose JSON wants the binary chunk but has none.
-    let no_bin = glb(&json, &[]);
+    let no_bin = common::glb(json.as_bytes(), &[]);
     let mut short = no_bin[..no_bin.len() - 8].to_vec();
     let len = short.len() as u32;
     short[8..12].copy_from_slice(&len.to_le_bytes());

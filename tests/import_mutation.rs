@@ -6,6 +6,8 @@
 //! text. Every mutant must load to a valid scene or fail with a one-line error; none may panic,
 //! hang or allocate by an untrusted count (the process's peak memory is checked at the end).
 
+mod common;
+
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
@@ -56,24 +58,7 @@ fn to_glb(doc: &Value, bin: &[u8]) -> Vec<u8> {
     if let Some(b) = doc.pointer_mut("/buffers/0").and_then(Value::as_object_mut) {
         b.remove("uri");
     }
-    glb(serde_json::to_vec(&doc).expect("serialises"), bin.to_vec())
-}
-
-fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
-    json.resize(json.len().next_multiple_of(4), b' ');
-    bin.resize(bin.len().next_multiple_of(4), 0);
-    let total = 12 + 8 + json.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend(b"glTF");
-    out.extend(2u32.to_le_bytes());
-    out.extend((total as u32).to_le_bytes());
-    out.extend((json.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(&json);
-    out.extend((bin.len() as u32).to_le_bytes());
-    out.extend(b"BIN\0");
-    out.extend(&bin);
-    out
+    common::glb(&serde_json::to_vec(&doc).expect("serialises"), bin)
 }
 
 /// A random value in the document: its path from the root.
