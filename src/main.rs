@@ -136,6 +136,13 @@ enum Command {
         /// full colour at half the reference's mean).
         #[arg(long)]
         diff: Option<PathBuf>,
+        /// Also the relative RMSE of the means of N x N pixel blocks ("block_rel_rmse"): the
+        /// error left when single pixels (edges, sampling noise) are averaged out.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+        block: Option<u32>,
+        /// Also the mean-luminance ratio inside columns X0..X1, rows Y0..Y1 ("region_ratio").
+        #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = parse_region)]
+        region: Option<[u32; 4]>,
     },
     /// List the sample scenes.
     Samples,
@@ -253,7 +260,9 @@ fn main() -> ExitCode {
         Some(Command::Render(a)) => render(a),
         Some(Command::Bench(a)) => set_threads(a.threads).and_then(|_| bench(&a)),
         Some(Command::Reference(a)) => reference(a),
-        Some(Command::Compare { image, reference, diff }) => compare(&image, &reference, diff.as_deref()),
+        Some(Command::Compare { image, reference, diff, block, region }) => {
+            compare(&image, &reference, diff.as_deref(), block, region)
+        }
         Some(Command::Samples) => {
             for n in samples::names() {
                 println!("{n}");
@@ -414,15 +423,50 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn compare(image: &Path, reference: &Path, diff: Option<&Path>) -> Result<(), String> {
+fn parse_region(s: &str) -> Result<[u32; 4], String> {
+    let v: Vec<u32> =
+        s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    match v[..] {
+        [x0, y0, x1, y1] if x0 < x1 && y0 < y1 => Ok([x0, y0, x1, y1]),
+        _ => Err(format!("expected X0,Y0,X1,Y1 with X0 < X1 and Y0 < Y1, got {s:?}")),
+    }
+}
+
+fn compare(
+    image: &Path,
+    reference: &Path,
+    diff: Option<&Path>,
+    block: Option<u32>,
+    region: Option<[u32; 4]>,
+) -> Result<(), String> {
+    use trirad::render::relative_rmse;
     let a = trirad::render::Image::load_exr(image).map_err(|e| e.to_string())?;
     let b = trirad::render::Image::load_exr(reference).map_err(|e| e.to_string())?;
     if (a.width, a.height) != (b.width, b.height) {
         return Err(format!("sizes differ: {}x{} and {}x{}", a.width, a.height, b.width, b.height));
     }
-    let rmse = trirad::render::relative_rmse(&a, &b);
-    let ratio = a.mean_luminance() / b.mean_luminance().max(f32::MIN_POSITIVE);
-    println!("{{\"rel_rmse\": {rmse}, \"mean_ratio\": {ratio}}}");
+    let ratio = |a: &trirad::render::Image, b: &trirad::render::Image| {
+        a.mean_luminance() / b.mean_luminance().max(f32::MIN_POSITIVE)
+    };
+    let mut out = format!("{{\"rel_rmse\": {}, \"mean_ratio\": {}", relative_rmse(&a, &b), ratio(&a, &b));
+    if let Some(n) = block {
+        let (ba, bb) = (a.block_means(n), b.block_means(n));
+        if ba.pixels.is_empty() {
+            return Err(format!("--block {n} is larger than the {}x{} image", a.width, a.height));
+        }
+        out += &format!(", \"block_rel_rmse\": {}", relative_rmse(&ba, &bb));
+    }
+    if let Some([x0, y0, x1, y1]) = region {
+        let (ra, rb) = (a.crop((x0, y0), (x1, y1)), b.crop((x0, y0), (x1, y1)));
+        if ra.pixels.is_empty() {
+            return Err(format!(
+                "--region {x0},{y0},{x1},{y1} is outside the {}x{} image",
+                a.width, a.height
+            ));
+        }
+        out += &format!(", \"region_ratio\": {}", ratio(&ra, &rb));
+    }
+    println!("{out}}}");
     if let Some(path) = diff {
         let scale = 2.0 / b.mean_luminance().max(f32::MIN_POSITIVE);
         let pixels = a

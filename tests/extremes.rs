@@ -335,7 +335,7 @@ fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() 
         let out = render(&s, &st);
         assert!(all_finite(&out.image), "scale {k}: NaN or infinite pixel");
         let pixels = relative_rmse(&out.image, &one.image);
-        let blocks = rel_rmse_raw(&common::blocks4(&out.image), &common::blocks4(&one.image));
+        let blocks = rel_rmse_raw(&out.image.block_means(4), &one.image.block_means(4));
         eprintln!(
             "scale {k}: rel RMSE of 4x4 blocks {blocks:.2e} (of pixels {pixels:.2e}), elements {} vs {}",
             out.stats.elements, one.stats.elements
@@ -609,8 +609,7 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
     assert!(c.image != a.image, "the seed drives the jittered samples");
     // At 48x48 with 2x2 jittered eye samples a pixel straddling an edge swings between the two
     // sides with the seed, so compare 4x4 blocks (clamped to 1 like `relative_rmse`) and means.
-    let block = common::blocks4;
-    let d = rel_rmse_raw(&block(&c.image), &block(&a.image));
+    let d = rel_rmse_raw(&c.image.block_means(4), &a.image.block_means(4));
     // Means of the clamped images (the project's measure): unclamped, the few pixels on the
     // lamp's edge, at radiance 51, swing the mean with the seed's coverage of them.
     let clamped_mean = |img: &Image| img.pixels.iter().map(|p| p.min_scalar(1.0).mean()).sum::<f32>();

@@ -334,8 +334,8 @@ proptest! {
         let out = render(&scene, &st)?;
         let moved = common::transform(&scene, &|p| q * (p * k) + t * k, &|d| q * d);
         let out2 = render(&moved, &st)?;
-        let a = common::blocks4(&out.image);
-        let b = common::blocks4(&out2.image);
+        let a = out.image.block_means(4);
+        let b = out2.image.block_means(4);
         let mean = a.pixels.iter().map(|p| p.mean()).sum::<f32>() / a.pixels.len() as f32;
         prop_assume!(mean > 1e-3);
         let rms = (a.pixels.iter().zip(&b.pixels).map(|(x, y)| {

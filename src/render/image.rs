@@ -52,6 +52,37 @@ impl Image {
         self.pixels[y as usize * self.width as usize + x as usize]
     }
 
+    /// Means of `side` x `side` pixel blocks (whole blocks only), each pixel clamped to 1 like
+    /// [`relative_rmse`]: what remains of an image when single pixels (edge coverage, sampling
+    /// noise) are averaged out, to compare images at a coarser scale.
+    pub fn block_means(&self, side: u32) -> Image {
+        let side = side.max(1);
+        let (w, h) = (self.width / side, self.height / side);
+        let mut out = Image::new(w, h);
+        let norm = 1.0 / (side * side) as f32;
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = Rgb::BLACK;
+                for dy in 0..side {
+                    for dx in 0..side {
+                        acc += self.get(side * x + dx, side * y + dy).min_scalar(1.0);
+                    }
+                }
+                out.pixels[(y * w + x) as usize] = acc * norm;
+            }
+        }
+        out
+    }
+
+    /// The pixels of columns `x0..x1` and rows `y0..y1`, cut to the image.
+    pub fn crop(&self, (x0, y0): (u32, u32), (x1, y1): (u32, u32)) -> Image {
+        let (x1, y1) = (x1.min(self.width), y1.min(self.height));
+        let (x0, y0) = (x0.min(x1), y0.min(y1));
+        let pixels =
+            (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).map(|(x, y)| self.get(x, y)).collect();
+        Image { width: x1 - x0, height: y1 - y0, pixels }
+    }
+
     /// Mean luminance over all pixels.
     pub fn mean_luminance(&self) -> f32 {
         if self.pixels.is_empty() {
@@ -122,4 +153,28 @@ pub fn relative_rmse(image: &Image, reference: &Image) -> f32 {
     }
     let n = image.pixels.len().max(1) as f64;
     ((se / n).sqrt() / (mean / n).max(1e-30)) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_means_clamp_and_average_whole_blocks_and_crop_cuts_to_the_image() {
+        // 5x2: columns 0..4 make two 2x2 blocks, column 4 is left over.
+        let mut img = Image::new(5, 2);
+        for (i, p) in img.pixels.iter_mut().enumerate() {
+            *p = Rgb::splat(i as f32 * 0.1);
+        }
+        img.pixels[0] = Rgb::splat(9.0); // clamped to 1 first
+        let b = img.block_means(2);
+        assert_eq!((b.width, b.height), (2, 1));
+        // Block 0: pixels 0, 1, 5, 6 = 1, 0.1, 0.5, 0.6; block 1: 2, 3, 7, 8.
+        assert!((b.pixels[0].r - (1.0 + 0.1 + 0.5 + 0.6) / 4.0).abs() < 1e-6);
+        assert!((b.pixels[1].r - (0.2 + 0.3 + 0.7 + 0.8) / 4.0).abs() < 1e-6);
+        let c = img.crop((3, 1), (9, 9));
+        assert_eq!((c.width, c.height), (2, 1));
+        assert_eq!(c.pixels, vec![img.get(3, 1), img.get(4, 1)]);
+        assert!(img.crop((7, 0), (9, 2)).pixels.is_empty());
+    }
 }

@@ -2,7 +2,6 @@
 #![allow(dead_code)]
 
 use glam::Vec3;
-use trirad::render::Image;
 use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
 use trirad::Rgb;
 
@@ -62,25 +61,6 @@ pub fn transform(s: &Scene, f: &dyn Fn(Vec3) -> Vec3, r: &dyn Fn(Vec3) -> Vec3) 
         yfov: s.camera.yfov,
     };
     Scene { polygons, camera, ..s.clone() }
-}
-
-/// Means of 4x4 pixel blocks, each pixel clamped to 1 like `relative_rmse`: what remains of an
-/// image when the coverage of single edge pixels (a sampling decision) is averaged out.
-pub fn blocks4(img: &Image) -> Image {
-    let (w, h) = (img.width / 4, img.height / 4);
-    let mut o = Image::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = Rgb::BLACK;
-            for dy in 0..4 {
-                for dx in 0..4 {
-                    acc += img.get(4 * x + dx, 4 * y + dy).min_scalar(1.0);
-                }
-            }
-            o.pixels[(y * w + x) as usize] = acc * (1.0 / 16.0);
-        }
-    }
-    o
 }
 
 /// A GLB (binary glTF) of a JSON document and its binary chunk, each padded to four bytes.
