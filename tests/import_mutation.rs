@@ -232,12 +232,6 @@ fn check_valid(scene: &Scene) -> Result<(), String> {
     Ok(())
 }
 
-fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? / 1000.0)
-}
-
 #[test]
 fn mutated_sample_scenes_load_or_fail_with_one_line_and_never_panic() {
     let mut rng = Rng::new(0x5eed_1e55);
@@ -305,7 +299,7 @@ fn mutated_sample_scenes_load_or_fail_with_one_line_and_never_panic() {
             }
         }
     }
-    let peak = peak_rss_mb().unwrap_or(0.0);
+    let peak = common::peak_rss_mb().expect("Linux /proc/self/status has VmHWM");
     eprintln!(
         "{} mutants in {:.1} s: {loaded} loaded ({rendered} of them solved), {failed} refused; slowest {:?} ({}); \
          peak RSS {peak:.0} MB",

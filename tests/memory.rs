@@ -12,14 +12,6 @@ use trirad::scene::{Camera, Material, Scene};
 use trirad::solver::{Quality, Silent, SolveError, SolverParams};
 use trirad::Rgb;
 
-/// Peak resident set size of this process in MB (`VmHWM` of /proc/self/status).
-fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1000.0)
-}
-
 /// A glossy floor under a square lamp: tight bounds and the smallest Aeps refine it without end.
 fn lamp_over_glossy_floor() -> Scene {
     let floor = common::quad(
@@ -59,7 +51,7 @@ fn a_solve_past_the_memory_bound_stops_with_an_error_and_the_process_stays_bound
     const BOUND_MB: usize = 200;
     let scene = lamp_over_glossy_floor();
     assert_eq!(scene.polygons.len(), 2, "both squares are valid polygons");
-    let before = peak_rss_mb().unwrap_or(0.0);
+    let before = common::peak_rss_mb().unwrap_or(0.0);
     let settings = RenderSettings {
         width: 32,
         height: 32,
@@ -79,7 +71,7 @@ fn a_solve_past_the_memory_bound_stops_with_an_error_and_the_process_stays_bound
     let t0 = std::time::Instant::now();
     let result = render_scene(&scene, &settings, &Silent);
     let seconds = t0.elapsed().as_secs_f64();
-    let peak = peak_rss_mb();
+    let peak = common::peak_rss_mb();
     eprintln!("peak RSS before {before:.1} MB, after {peak:?} MB, {seconds:.2} s");
     match result {
         Err(RenderError::Solve(err @ SolveError::Limit { what, limit })) => {

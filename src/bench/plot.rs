@@ -81,19 +81,70 @@ fn save_rgb(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// Draw a `w x h` picture with `draw` (told whether a font is there for text) and save it.
+fn plot_png(
+    path: &Path,
+    (w, h): (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>, bool) -> Result<(), String>,
+) -> Result<(), String> {
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        draw(&root, font_available())?;
+        root.present().map_err(err)?;
+    }
+    save_rgb(path, &buf, w, h)
+}
+
+/// The text of a log-log chart.
+struct Axes<'t> {
+    caption: &'t str,
+    x: &'t str,
+    y: &'t str,
+    /// Room for the y labels, in pixels.
+    y_area: u32,
+}
+
+/// A chart drawing on a bitmap with logarithmic axes.
+type LogLogChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// A log-log chart over `xr` x `yr` with its grid drawn, labelled by `axes` when `text`.
+fn log_log_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    xr: std::ops::Range<f64>,
+    yr: std::ops::Range<f64>,
+    axes: &Axes,
+    text: bool,
+) -> Result<LogLogChart<'a, 'b>, String> {
+    let mut builder = ChartBuilder::on(root);
+    builder.margin(20);
+    if text {
+        builder
+            .caption(axes.caption, ("sans-serif", 22))
+            .x_label_area_size(45)
+            .y_label_area_size(axes.y_area);
+    }
+    let mut chart = builder.build_cartesian_2d(xr.log_scale(), yr.log_scale()).map_err(err)?;
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc(axes.x)
+            .y_desc(axes.y)
+            .label_style(("sans-serif", 15))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick);
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw().map_err(err)?;
+    Ok(chart)
+}
+
 /// `trade.png`: rel_rmse against total seconds on log axes. Per scene (one colour): every
 /// sweep render as a small dot, the Pareto front as a line, the presets as a triangle (draft),
 /// square (normal) and diamond-like cross (high), and the path tracer's curve dashed-looking
 /// with crosses at each sample count.
 pub fn trade_plot(path: &Path, result: &TradeResult) -> Result<(), String> {
-    let (w, h) = (1000u32, 700u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        draw_trade(&root, result, font_available())?;
-        root.present().map_err(err)?;
-    }
-    save_rgb(path, &buf, w, h)
+    plot_png(path, (1000, 700), |root, text| draw_trade(root, result, text))
 }
 
 fn draw_trade(
@@ -110,30 +161,13 @@ fn draw_trade(
         .map(|r| clamp(r.rel_rmse))
         .chain(result.path_tracer.iter().map(|r| clamp(r.rel_rmse)));
     let (xr, yr) = (log_range(xs), log_range(ys));
-    let mut builder = ChartBuilder::on(root);
-    builder.margin(20);
-    if text {
-        builder
-            .caption(
-                "error against time: hierarchical solver (solid) and path tracer (crosses)",
-                ("sans-serif", 22),
-            )
-            .x_label_area_size(45)
-            .y_label_area_size(65);
-    }
-    let mut chart =
-        builder.build_cartesian_2d(xr.clone().log_scale(), yr.clone().log_scale()).map_err(err)?;
-    let mut mesh = chart.configure_mesh();
-    if text {
-        mesh.x_desc("seconds (total render)")
-            .y_desc("relative RMSE")
-            .label_style(("sans-serif", 15))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick);
-    } else {
-        mesh.x_labels(0).y_labels(0);
-    }
-    mesh.draw().map_err(err)?;
+    let axes = Axes {
+        caption: "error against time: hierarchical solver (solid) and path tracer (crosses)",
+        x: "seconds (total render)",
+        y: "relative RMSE",
+        y_area: 65,
+    };
+    let mut chart = log_log_chart(root, xr.clone(), yr.clone(), &axes, text)?;
 
     let on_front = pareto_front(&result.rows);
     let mut scenes: Vec<&str> = Vec::new();
@@ -230,14 +264,7 @@ fn draw_trade(
 /// `growth.png`: triples against n on log axes, one curve per glossy exponent (the paper's
 /// Figures 7 and 8), with the n and n² slopes as grey guides through the first point.
 pub fn growth_plot(path: &Path, curves: &[(f32, Vec<GrowthPoint>)]) -> Result<(), String> {
-    let (w, h) = (900u32, 650u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        draw_growth(&root, curves, font_available())?;
-        root.present().map_err(err)?;
-    }
-    save_rgb(path, &buf, w, h)
+    plot_png(path, (900, 650), |root, text| draw_growth(root, curves, text))
 }
 
 fn draw_growth(
@@ -249,27 +276,13 @@ fn draw_growth(
     let pts = || curves.iter().flat_map(|(_, c)| c.iter());
     let xr = log_range(pts().map(|p| p.n));
     let yr = log_range(pts().map(|p| p.triples.max(1) as f64));
-    let mut builder = ChartBuilder::on(root);
-    builder.margin(20);
-    if text {
-        builder
-            .caption("fig6-parallel: triples against n (grey: slopes 1 and 2)", ("sans-serif", 22))
-            .x_label_area_size(45)
-            .y_label_area_size(70);
-    }
-    let mut chart =
-        builder.build_cartesian_2d(xr.clone().log_scale(), yr.clone().log_scale()).map_err(err)?;
-    let mut mesh = chart.configure_mesh();
-    if text {
-        mesh.x_desc("n (finest elements Aeps allows)")
-            .y_desc("triples")
-            .label_style(("sans-serif", 15))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick);
-    } else {
-        mesh.x_labels(0).y_labels(0);
-    }
-    mesh.draw().map_err(err)?;
+    let axes = Axes {
+        caption: "fig6-parallel: triples against n (grey: slopes 1 and 2)",
+        x: "n (finest elements Aeps allows)",
+        y: "triples",
+        y_area: 70,
+    };
+    let mut chart = log_log_chart(root, xr.clone(), yr.clone(), &axes, text)?;
     if let Some(p0) = pts().next() {
         let (x0, y0) = (p0.n, p0.triples.max(1) as f64);
         for slope in [1.0, 2.0] {

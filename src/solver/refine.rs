@@ -151,34 +151,23 @@ impl<'a> RefineContext<'a> {
         self
     }
 
-    /// How much the radiance of the source `key` varies over it in the first solution: linking
-    /// it whole takes its average, which is wrong by up to half that times the form factor
-    /// (a ceiling whose middle a lamp hides is dark there and bright around it). Zero below the
+    /// The outgoing radiance (max channel) that weighs errors of light leaving `key`, and how
+    /// much it varies over `key` in the first solution: linking the source whole takes its
+    /// average, which is wrong by up to half that spread times the form factor (a ceiling whose
+    /// middle a lamp hides is dark there and bright around it). The spread is zero below the
     /// first solution's elements, and without one.
-    fn source_spread(&self, key: PatchKey) -> f32 {
-        match self.prior {
-            Some(h) => {
-                let p = h.find_patch(key) as usize;
-                if h.patches[p].geom.key.depth < key.depth {
-                    0.0
-                } else {
-                    self.prior_spread[p]
-                }
-            }
-            None => 0.0,
-        }
-    }
-
-    /// The outgoing radiance (max channel) that weighs errors of light leaving `key`.
-    fn source_radiance(&self, key: PatchKey) -> f32 {
+    fn source_estimate(&self, key: PatchKey) -> (f32, f32) {
         let input = key.input as usize;
         match self.prior {
             Some(h) => {
-                let b = h.patches[h.find_patch(key) as usize].b.max_channel();
+                let p = h.find_patch(key) as usize;
                 // The glossy part of the radiance is not in `b`: take its ambient estimate.
-                b + self.inputs[input].rho_s.max_channel() * self.weights.ambient
+                let radiance = h.patches[p].b.max_channel()
+                    + self.inputs[input].rho_s.max_channel() * self.weights.ambient;
+                let spread = if h.patches[p].geom.key.depth < key.depth { 0.0 } else { self.prior_spread[p] };
+                (radiance, spread)
             }
-            None => self.weights.radiance[input],
+            None => (self.weights.radiance[input], 0.0),
         }
     }
 
@@ -343,7 +332,8 @@ impl<'a> RefineContext<'a> {
         if self.stopped() {
             return;
         }
-        let w = scale * self.source_radiance(i.key);
+        let (radiance, spread) = self.source_estimate(i.key);
+        let w = scale * radiance;
         let fd = pair_disk_form_factor(i, j);
         let straddles = self.straddles(i, j) || self.straddles(j, i);
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
@@ -352,7 +342,7 @@ impl<'a> RefineContext<'a> {
         // the darkness twice, in the average and in the visible fraction). Its weight was set on
         // the Cornell box against the path tracer (README, Accuracy): 0.5, the strict bound of
         // the average's error, left walls 3% dark; 2 takes them within 1%.
-        let err = w * df + scale * fd * 2.0 * self.source_spread(i.key);
+        let err = w * df + scale * fd * 2.0 * spread;
         let side =
             if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {
@@ -472,7 +462,7 @@ impl<'a> RefineContext<'a> {
         if self.stopped() {
             return;
         }
-        let w = scale * self.source_radiance(i.key);
+        let w = scale * self.source_estimate(i.key).0;
         let info = &self.inputs[j.key.input as usize];
         let far = k.as_far();
         let Some(est) =

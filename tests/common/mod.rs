@@ -82,3 +82,12 @@ pub fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
     out.extend(&bin);
     out
 }
+
+/// Peak resident set size of this process in MB (`VmHWM` of /proc/self/status), where Linux
+/// reports it.
+pub fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1000.0)
+}
