@@ -217,11 +217,15 @@ struct RenderArgs {
     /// Bound on the secant (grazing) part of the reflection error; defaults to --seps.
     #[arg(long)]
     ceps: Option<f32>,
-    /// Smallest splittable area, as a fraction of the squared scene diagonal.
+    /// Smallest splittable area, as a fraction of the scene's total surface area.
     #[arg(long)]
     aeps: Option<f32>,
     #[arg(long)]
     max_iterations: Option<u32>,
+    /// Share of an element's light under which a link is taken at the element's value in the
+    /// image instead of being re-evaluated per pixel.
+    #[arg(long)]
+    detail_share: Option<f32>,
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
@@ -366,6 +370,9 @@ fn render(a: RenderArgs) -> Result<(), String> {
     }
     if let Some(v) = a.max_iterations {
         params.max_iterations = v;
+    }
+    if let Some(v) = a.detail_share {
+        params.detail_share = v;
     }
     if let Some(v) = a.seed {
         params.seed = v;

@@ -295,8 +295,7 @@ impl Hierarchy {
                             // box's foot): a few probe rays check it, a full estimate if they hit.
                             // Only with many visibility rays: a link found partly visible gets
                             // shadow rays at every pixel, whose noise at `normal`'s few rays
-                            // outweighed the shadow found (Cornell at 256x256: 0.070 -> 0.081
-                            // at normal, 0.058 -> 0.051 at high).
+                            // outweighed the shadow found on the Cornell box (README, Accuracy).
                             let probe = super::estimate::visibility(
                                 tracer,
                                 eg,
