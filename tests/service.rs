@@ -627,23 +627,25 @@ fn element_triple_and_scene_size_limits_are_enforced_and_named() {
         .unwrap();
     assert_eq!(small.status(), StatusCode::CREATED, "a scene under the limit is taken");
 
-    let limits = Limits { max_triples: 10, ..Limits::default() };
-    let base = &start(Config { workers: 1, limits, ..Config::default() });
-    let id = submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
-    let v = wait(&c, base, &id, Duration::from_secs(30));
-    assert_eq!(v["status"], "failed", "{v}");
-    let error = v["error"].as_str().unwrap();
-    assert!(error.contains("limit of 10") && error.contains("--max-triples"), "{error}");
-    healthy(&c, base);
-
-    let limits = Limits { max_job_memory_mb: 1, ..Limits::default() };
-    let base = &start(Config { workers: 1, limits, ..Config::default() });
-    let id = submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "normal"}));
-    let v = wait(&c, base, &id, Duration::from_secs(30));
-    assert_eq!(v["status"], "failed", "{v}");
-    let error = v["error"].as_str().unwrap();
-    assert!(error.contains("limit of 1 MB") && error.contains("--max-job-memory-mb"), "{error}");
-    healthy(&c, base);
+    // A job past a per-job limit fails with a reason naming the limit and its flag.
+    let per_job = [
+        (Limits { max_triples: 10, ..Limits::default() }, "draft", ["limit of 10", "--max-triples"]),
+        (
+            Limits { max_job_memory_mb: 1, ..Limits::default() },
+            "normal",
+            ["limit of 1 MB", "--max-job-memory-mb"],
+        ),
+    ];
+    for (limits, quality, needles) in per_job {
+        let base = &start(Config { workers: 1, limits, ..Config::default() });
+        let id =
+            submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": quality}));
+        let v = wait(&c, base, &id, Duration::from_secs(30));
+        assert_eq!(v["status"], "failed", "{v}");
+        let error = v["error"].as_str().unwrap();
+        assert!(needles.iter().all(|n| error.contains(n)), "{error}");
+        healthy(&c, base);
+    }
 }
 
 #[test]
