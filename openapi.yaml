@@ -38,7 +38,8 @@ paths:
       description: |
         trirad_jobs{state}, trirad_queue_length, trirad_scenes, trirad_cache_bytes,
         trirad_cache_entries, trirad_finished_bytes, trirad_cache_hits_total, trirad_cache_misses_total,
-        trirad_cache_evictions_total, trirad_rejected_total, trirad_mesh_pictures_total and the
+        trirad_cache_evictions_total, trirad_rejected_total, trirad_mesh_pictures_total,
+        trirad_views_reused_total and the
         trirad_solve_seconds histogram.
       responses:
         '200':

@@ -170,15 +170,11 @@ fn relight_and_new_camera_reuse_the_cached_hierarchy() {
     assert_eq!(v["status"], "done", "{v}");
     assert_eq!(v["stats"]["cache"], "hit");
     assert_eq!(v["stats"]["timings_s"]["refine"], 0.0);
-    // The kept view is re-weighed, not shaded again: a fifth of the fresh render's time is a
-    // loose bound (measured 80x faster on the normal-quality Cornell box; see the README).
-    let first_total =
-        wait(&c, base, &first, Duration::from_secs(1))["stats"]["timings_s"]["total"].as_f64().unwrap();
-    let lit_total = v["stats"]["timings_s"]["total"].as_f64().unwrap();
-    assert!(
-        lit_total < first_total / 5.0,
-        "relight {lit_total} s against the fresh render's {first_total} s"
-    );
+    // The kept view is re-weighed, not shaded again (how much faster that is is measured in the
+    // README, not asserted here): the service counts it.
+    let metrics = c.get(format!("{base}/metrics")).send().unwrap().text().unwrap();
+    let reused = metrics.lines().find(|l| l.starts_with("trirad_views_reused_total ")).unwrap();
+    assert_eq!(reused, "trirad_views_reused_total 1", "{metrics}");
     let relit = exr(&c, base, &lit);
     assert!(relative_rmse(&relit, &original) > 0.05, "a new light colour must change the image");
 

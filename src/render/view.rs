@@ -131,47 +131,92 @@ fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
     }
 }
 
-/// `π F(x, src) fg(src -> x -> eye)`: the glossy transport from a source patch to the eye
-/// through the point `x`, integrated over the source at the lobe's resolution. A source far off
-/// the mirror direction contributes nothing; a source wider than the lobe is split (three levels
-/// at most) and, where still wider, the lobe is band limited to the piece's angular size
-/// (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source blurs the reflection
-/// rather than lose it between quadrature points.
-fn glossy_transport(
+/// The glossy transport toward the eye through one point `x` of a reflector with normal `n`,
+/// seen from direction `wr`: `π F(x, piece) fg(piece -> x -> eye)` over the pieces of an eye
+/// link's source, each reported with the hierarchy patch whose radiance it carries.
+struct GlossyPoint<'h> {
+    h: &'h Hierarchy,
     x: Vec3,
     n: Vec3,
-    src: &PatchGeom,
     wr: Vec3,
     alpha: f32,
     theta_bound: f32,
-    depth: u32,
-) -> f32 {
-    let d = src.center - x;
-    let dist = d.length();
-    if dist <= 0.0 {
-        return 0.0;
+    /// Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
+    lobe: f32,
+}
+
+/// Levels of the hierarchy below an eye link's source that a pixel descends to read the
+/// radiance of the part the lobe sees.
+const SOURCE_DESCENT: u32 = 4;
+
+/// Geometric splits of a source piece wider than the lobe, below the hierarchy's elements.
+const SOURCE_SPLITS: u32 = 3;
+
+impl<'h> GlossyPoint<'h> {
+    fn new(h: &'h Hierarchy, x: Vec3, n: Vec3, wr: Vec3, alpha: f32, theta_bound: f32) -> GlossyPoint<'h> {
+        let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
+        GlossyPoint { h, x, n, wr, alpha, theta_bound, lobe }
     }
-    let size = (src.radius / dist).min(1.0).asin();
-    // Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
-    let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
-    let mirror = 2.0 * n.dot(wr) * n - wr;
-    let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
-    if off > size + 4.0 * lobe {
-        return 0.0;
+
+    /// True when `src` has corners on both sides of the reflector's tangent plane at `x`.
+    fn straddles(&self, src: &PatchGeom) -> bool {
+        let count = if src.triangle { 3 } else { 4 };
+        let side = |c: &Vec3| self.n.dot(*c - self.x);
+        src.corners[..count].iter().any(|c| side(c) > 0.0)
+            && src.corners[..count].iter().any(|c| side(c) < 0.0)
     }
-    if size > lobe && depth < 3 {
-        return src
-            .children()
-            .iter()
-            .map(|c| glossy_transport(x, n, c, wr, alpha, theta_bound, depth + 1))
-            .sum();
+
+    /// Report `(patch, transport)` for the pieces of `src` (patch `idx` of the hierarchy when
+    /// `in_h`, else a piece of it). A source far off the mirror direction contributes nothing.
+    /// Where the lobe resolves the source, or the source straddles the tangent plane, the
+    /// pixel reads the radiance of the hierarchy's finer patches, so a reflection shows the
+    /// elements rather than their coarse average (which, straddling, includes a part the
+    /// point cannot see). A piece still wider than the lobe is split geometrically (three
+    /// levels at most) and, where still wider, the lobe is band limited to the piece's
+    /// angular size (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source
+    /// blurs the reflection rather than lose it between quadrature points.
+    fn pieces(
+        &self,
+        src: &PatchGeom,
+        (idx, in_h): (u32, bool),
+        (descent, splits): (u32, u32),
+        out: &mut impl FnMut(u32, f32),
+    ) {
+        let d = src.center - self.x;
+        let dist = d.length();
+        if dist <= 0.0 {
+            return;
+        }
+        let size = (src.radius / dist).min(1.0).asin();
+        let mirror = 2.0 * self.n.dot(self.wr) * self.n - self.wr;
+        let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
+        if off > size + 4.0 * self.lobe {
+            return;
+        }
+        let patch = &self.h.patches[idx as usize];
+        if in_h
+            && !patch.is_leaf()
+            && descent < SOURCE_DESCENT
+            && (size > 0.5 * self.lobe || self.straddles(src))
+        {
+            for &c in &patch.children {
+                self.pieces(&self.h.patches[c as usize].geom, (c, true), (descent + 1, splits), out);
+            }
+            return;
+        }
+        if size > self.lobe && splits < SOURCE_SPLITS {
+            for c in src.children() {
+                self.pieces(&c, (idx, false), (descent, splits + 1), out);
+            }
+            return;
+        }
+        let f = point_form_factor(self.x, self.n, src);
+        if f <= 0.0 {
+            return;
+        }
+        let alpha = if size > self.lobe { band_limited_exponent(self.alpha, 0.5 * size) } else { self.alpha };
+        out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound));
     }
-    let f = point_form_factor(x, n, src);
-    if f <= 0.0 {
-        return 0.0;
-    }
-    let alpha = if size > lobe { band_limited_exponent(alpha, 0.5 * size) } else { alpha };
-    PI * f * glossy_lobe(n, d / dist, wr, alpha, theta_bound)
 }
 
 /// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
@@ -504,20 +549,31 @@ fn shade(
     let mat = scene.material_of(&scene.polygons[sp.input as usize]);
     if mat.is_glossy() && !view.by_patch.is_empty() {
         let wr = (eye - sp.point).normalize_or_zero();
+        let gp = GlossyPoint::new(h, x, sp.normal, wr, mat.exponent, mat.theta_bound);
         let tri = scene.polygons[sp.input as usize].is_triangle();
         let mut key = PatchKey::root(sp.input);
         let mut uv = sp.uv;
         loop {
             if let Some(&(s, e)) = view.by_patch.get(&key) {
                 for l in &view.links[s as usize..e as usize] {
-                    let t = glossy_transport(x, sp.normal, &l.src, wr, mat.exponent, mat.theta_bound, 0);
-                    if t <= 0.0 {
-                        continue;
-                    }
-                    let v =
-                        if l.vis < 1.0 { shadow.visible_fraction(tracer, x, sp.normal, &l.src) } else { 1.0 };
-                    if v > 0.0 {
-                        terms.push(source(l.src_idx, l.src_node, mat.specular * (t * v)));
+                    // A glossy source's radiance toward this reflector is its interaction's, which
+                    // its finer patches do not hold: only a Lambertian source is descended.
+                    let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == l.src.key;
+                    let first = terms.len();
+                    gp.pieces(&l.src, (l.src_idx, in_h), (0, 0), &mut |idx, t| {
+                        if t > 0.0 {
+                            terms.push(source(idx, l.src_node, mat.specular * t));
+                        }
+                    });
+                    if terms.len() > first && l.vis < 1.0 {
+                        let v = shadow.visible_fraction(tracer, x, sp.normal, &l.src);
+                        if v <= 0.0 {
+                            terms.truncate(first);
+                        } else {
+                            for t in &mut terms[first..] {
+                                t.w *= v;
+                            }
+                        }
                     }
                 }
             }

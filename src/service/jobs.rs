@@ -517,7 +517,10 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     let view_key =
         ViewKey::new(cached.generation, &camera, settings.width, settings.height, &settings.params);
     let mut out = match ctx.cache.view(&view_key) {
-        Some(kept) => kept.relit(solved),
+        Some(kept) => {
+            ctx.metrics.views_reused.fetch_add(1, Ordering::Relaxed);
+            kept.relit(solved)
+        }
         None => {
             let (out, kept) = view_scene_keeping(&scene, tracer, solved, &settings, progress)?;
             ctx.cache.keep_view(view_key.clone(), Arc::new(kept));

@@ -19,6 +19,8 @@ pub struct Metrics {
     pub rejected: AtomicU64,
     /// Mesh pictures drawn (each on the first request for it).
     pub mesh_pictures: AtomicU64,
+    /// Renders made by re-weighing a kept view (same hierarchy, camera and size): no shading.
+    pub views_reused: AtomicU64,
     solve_buckets: [AtomicU64; BUCKETS.len()],
     solve_count: AtomicU64,
     solve_sum_us: AtomicU64,
@@ -99,6 +101,12 @@ impl Metrics {
             "trirad_mesh_pictures_total",
             "Mesh pictures drawn (on first request).",
             self.mesh_pictures.load(Relaxed),
+        );
+        counter(
+            &mut s,
+            "trirad_views_reused_total",
+            "Renders that re-weighed a kept view instead of shading.",
+            self.views_reused.load(Relaxed),
         );
         let _ = writeln!(
             s,

@@ -256,6 +256,27 @@ impl Hierarchy {
         total
     }
 
+    /// The pieces of glossy patch `src` whose radiance toward element `e` the interaction tree
+    /// tells apart, each with its interaction: `src` itself unless the tree splits it below
+    /// (`src`, `e`), then its children, recursively. A coarse link from a glossy source reads
+    /// the radiance toward its own element this way, not an average over the source (or over a
+    /// coarser receiver) that dilutes a sharp reflection (a slab mirroring the lamp onto the
+    /// floor at its foot lost nine tenths of it).
+    fn glossy_pieces(&self, src: u32, e: u32, out: &mut Vec<(u32, u32)>) {
+        let Some(n) = self.find_node(src, Target::Patch(e)) else {
+            out.push((src, NONE));
+            return;
+        };
+        let node = &self.nodes[n as usize];
+        if node.from == src && node.split == Side::From && node.children[0] != NONE {
+            for c in self.patches[src as usize].children {
+                self.glossy_pieces(c, e, out);
+            }
+        } else {
+            out.push((src, n));
+        }
+    }
+
     /// Expand every diffuse link to the elements under its receiver, recomputing `F` from each
     /// element. Pushing a coarse link's gathered radiance down unchanged (section 3.4) gives
     /// every element the receiver's *average* form factor; near a corner or a contact the
@@ -277,46 +298,62 @@ impl Hierarchy {
                 let eg = &self.patches[e as usize].geom;
                 let mut out = Vec::new();
                 let mut detail = Vec::new();
+                let mut pieces = Vec::new();
                 let mut q = e;
                 loop {
                     let (s, t) =
                         (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
                     for l in &self.dlinks[s..t] {
-                        let src = &self.patches[l.src as usize].geom;
-                        let (f, spread) = super::estimate::patch_form_factor(eg, src);
-                        let estimate = || {
-                            super::estimate::visibility(tracer, eg, src, params.visibility_rays, params.seed)
-                        };
-                        let vis = if l.vis < 1.0 && q != e {
-                            estimate()
-                        } else if l.vis >= 1.0 && params.visibility_rays >= PROBE_FROM_RAYS {
-                            // "Fully visible" may be a coarser pair's verdict, inherited (section
-                            // 4.3), and miss an occluder only this element sees (the floor at a
-                            // box's foot): a few probe rays check it, a full estimate if they hit.
-                            // Only with many visibility rays: a link found partly visible gets
-                            // shadow rays at every pixel, whose noise at `normal`'s few rays
-                            // outweighed the shadow found on the Cornell box (README, Accuracy).
-                            let probe = super::estimate::visibility(
-                                tracer,
-                                eg,
-                                src,
-                                VISIBILITY_PROBE_RAYS,
-                                params.seed ^ 0x9E0B,
-                            );
-                            if probe >= 1.0 {
-                                1.0
-                            } else {
-                                estimate()
-                            }
+                        pieces.clear();
+                        if l.src_node == NONE {
+                            pieces.push((l.src, NONE));
                         } else {
-                            l.vis
-                        };
-                        let ff = f * vis;
-                        if ff > 0.0 {
-                            let link = DLink { dst: e, ff, vis, ..*l };
-                            out.push(link);
-                            if l.vis < 1.0 || spread > DETAIL_SPREAD * f {
-                                detail.push(link);
+                            self.glossy_pieces(l.src, e, &mut pieces);
+                        }
+                        for &(piece, node) in &pieces {
+                            let src = &self.patches[piece as usize].geom;
+                            let (f, spread) = super::estimate::patch_form_factor(eg, src);
+                            let estimate = || {
+                                super::estimate::visibility(
+                                    tracer,
+                                    eg,
+                                    src,
+                                    params.visibility_rays,
+                                    params.seed,
+                                )
+                            };
+                            let vis = if l.vis < 1.0 && (q != e || piece != l.src) {
+                                estimate()
+                            } else if l.vis >= 1.0 && params.visibility_rays >= PROBE_FROM_RAYS {
+                                // "Fully visible" may be a coarser pair's verdict, inherited
+                                // (section 4.3), and miss an occluder only this element sees (the
+                                // floor at a box's foot): a few probe rays check it, a full
+                                // estimate if they hit. Only with many visibility rays: a link
+                                // found partly visible gets shadow rays at every pixel, whose
+                                // noise at `normal`'s few rays outweighed the shadow found on the
+                                // Cornell box (README, Accuracy).
+                                let probe = super::estimate::visibility(
+                                    tracer,
+                                    eg,
+                                    src,
+                                    VISIBILITY_PROBE_RAYS,
+                                    params.seed ^ 0x9E0B,
+                                );
+                                if probe >= 1.0 {
+                                    1.0
+                                } else {
+                                    estimate()
+                                }
+                            } else {
+                                l.vis
+                            };
+                            let ff = f * vis;
+                            if ff > 0.0 {
+                                let link = DLink { src: piece, src_node: node, dst: e, ff, vis };
+                                out.push(link);
+                                if l.vis < 1.0 || spread > DETAIL_SPREAD * f {
+                                    detail.push(link);
+                                }
                             }
                         }
                     }

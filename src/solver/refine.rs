@@ -9,7 +9,7 @@
 use std::f32::consts::PI;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::estimate::{
@@ -21,6 +21,7 @@ use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
+use crate::sampling::{hash_words, Rng};
 use crate::scene::Scene;
 
 /// A link for a Lambertian receiver: `dst` gathers `ρd F_dst,src` times the radiance of `src`
@@ -485,8 +486,18 @@ impl<'a> RefineContext<'a> {
         // Split it until it is clear of the plane, as the Lambertian refinement does.
         // Along the line where they cross the pieces keep straddling, so this stops 16 Aeps
         // short of the finest level: a few pieces' worth of light rather than a line of them.
+        // The same holds for a receiver straddling the reflector's plane (the floor a glossy
+        // slab stands on): with its centre behind the slab the triple reads zero, and the light
+        // the slab throws on the floor in front of it was lost.
         let coarse = 16.0 * self.aeps_abs;
-        if (i.area > coarse && self.straddles(i, j)) || (j.area > coarse && self.straddles(j, i)) {
+        let k_straddles = match k {
+            FarGeom::Patch(pk) => pk.area > coarse && self.straddles(&pk, j),
+            FarGeom::Eye(_) => false,
+        };
+        if (i.area > coarse && self.straddles(i, j))
+            || (j.area > coarse && self.straddles(j, i))
+            || k_straddles
+        {
             eg = eg.max(self.params.feps);
         }
         if eg < self.params.feps && es < self.params.seps && ec < self.params.ceps {
@@ -637,7 +648,10 @@ impl<'a> RefineContext<'a> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        let mut s = glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound);
+        let mut s = match k {
+            FarGeom::Patch(pk) if alpha < info.alpha => mean_lobe(i, j, &pk, info, self.params.seed),
+            _ => glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound),
+        };
         if let FarGeom::Patch(pk) = k {
             // Energy (section 2.2, property 1): the light j reflects into any one receiver is at
             // most its albedo, π F_jk ρs·S̄ ≤ 1 - ρd, and by reciprocity the same holds summed over
@@ -660,6 +674,43 @@ impl<'a> RefineContext<'a> {
             out.push(TripleLink { src: i.key, j: j.key, k: k.key(), r, alpha, vis });
         }
     }
+}
+
+/// Points per side of the quadrature of [`mean_lobe`] on the reflector and on the receiver.
+const LOBE_QUADRATURE_SIDE: u32 = 2;
+
+/// The lobe `S_kji` of a triple toward a patch whose lobe the pair cannot resolve, as its mean
+/// over stratified points of `j` and of `k` (with `i` at its centre), blurred only by the
+/// source's angular size and the quadrature's spacing. Band limiting the lobe to the whole
+/// half-vector cone instead, as section 4.3 does, spreads a sharp lobe over every receiver the
+/// cone holds when the pair is near (a glossy slab and the floor it stands on: α = 500 becomes
+/// about 10) and throws the light beyond them; the mean keeps it where the mirror sends it.
+fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
+    let words = |p: &PatchGeom| [u64::from(p.key.input), p.key.path ^ (u64::from(p.key.depth) << 58)];
+    let (wj, wk) = (words(j), words(k));
+    let mut rng = Rng::new(hash_words(&[seed, 0x10BE, wj[0], wj[1], wk[0], wk[1]]));
+    let side = LOBE_QUADRATURE_SIDE;
+    let angle = |r: f32, d: f32| (r / d.max(1e-12)).min(1.0).asin();
+    let source = angle(i.radius, (i.center - j.center).length());
+    let spacing = angle((j.radius + k.radius) / side as f32, (k.center - j.center).length());
+    let alpha = band_limited_exponent(info.alpha, 0.5 * source.max(spacing));
+    let strata = |rng: &mut Rng, s: u32| {
+        Vec2::new(
+            ((s % side) as f32 + rng.next_f32()) / side as f32,
+            ((s / side) as f32 + rng.next_f32()) / side as f32,
+        )
+    };
+    let n = side * side;
+    let mut sum = 0.0;
+    for a in 0..n {
+        let y = j.point(strata(&mut rng, a));
+        let wi = (i.center - y).normalize_or_zero();
+        for b in 0..n {
+            let z = k.point(strata(&mut rng, b));
+            sum += glossy_lobe(j.normal, wi, (z - y).normalize_or_zero(), alpha, info.theta_bound);
+        }
+    }
+    sum / (n * n) as f32
 }
 
 /// One recursive call of the triple refinement: `(i, j, k, vis_ij, vis_jk)`.
