@@ -166,7 +166,23 @@ impl<'h> GlossyPoint<'h> {
             && src.corners[..count].iter().any(|c| side(c) < 0.0)
     }
 
-    /// Report `(patch, transport)` for the pieces of `src` (patch `idx` of the hierarchy when
+    /// A point of `src` in front of the tangent plane at `x`: its centre, or else the mean of
+    /// its corners in front.
+    fn front_point(&self, src: &PatchGeom) -> Vec3 {
+        if self.n.dot(src.center - self.x) > 0.0 {
+            return src.center;
+        }
+        let count = if src.triangle { 3 } else { 4 };
+        let front: Vec<Vec3> =
+            src.corners[..count].iter().copied().filter(|c| self.n.dot(*c - self.x) > 0.0).collect();
+        if front.is_empty() {
+            src.center
+        } else {
+            front.iter().copied().sum::<Vec3>() / front.len() as f32
+        }
+    }
+
+    /// Report `(patch, transport, point)` for the pieces of `src` (patch `idx` of the hierarchy when
     /// `in_h`, else a piece of it). A source far off the mirror direction contributes nothing.
     /// Where the lobe resolves the source, or the source straddles the tangent plane, the
     /// pixel reads the radiance of the hierarchy's finer patches, so a reflection shows the
@@ -174,13 +190,14 @@ impl<'h> GlossyPoint<'h> {
     /// point cannot see). A piece still wider than the lobe is split geometrically (three
     /// levels at most) and, where still wider, the lobe is band limited to the piece's
     /// angular size (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source
-    /// blurs the reflection rather than lose it between quadrature points.
+    /// blurs the reflection rather than lose it between quadrature points. `point` is set on
+    /// the pieces of an element the tangent plane cuts: the caller evaluates the element there.
     fn pieces(
         &self,
         src: &PatchGeom,
-        (idx, in_h): (u32, bool),
+        (idx, in_h, exact): (u32, bool, bool),
         (descent, splits): (u32, u32),
-        out: &mut impl FnMut(u32, f32),
+        out: &mut impl FnMut(u32, f32, Option<Vec3>),
     ) {
         let d = src.center - self.x;
         let dist = d.length();
@@ -190,23 +207,26 @@ impl<'h> GlossyPoint<'h> {
         let size = (src.radius / dist).min(1.0).asin();
         let mirror = 2.0 * self.n.dot(self.wr) * self.n - self.wr;
         let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
-        if off > size + 4.0 * self.lobe {
+        // A piece whose bounding sphere holds the point surrounds it: its centre's direction
+        // says nothing (the floor piece a slab stands in, seen from the slab's foot).
+        if src.radius < dist && off > size + 4.0 * self.lobe {
             return;
         }
         let patch = &self.h.patches[idx as usize];
-        if in_h
-            && !patch.is_leaf()
-            && descent < SOURCE_DESCENT
-            && (size > 0.5 * self.lobe || self.straddles(src))
-        {
+        let straddles = self.straddles(src);
+        if in_h && !patch.is_leaf() && descent < SOURCE_DESCENT && (size > 0.5 * self.lobe || straddles) {
             for &c in &patch.children {
-                self.pieces(&self.h.patches[c as usize].geom, (c, true), (descent + 1, splits), out);
+                self.pieces(&self.h.patches[c as usize].geom, (c, true, false), (descent + 1, splits), out);
             }
             return;
         }
-        if size > self.lobe && splits < SOURCE_SPLITS {
+        // An element the reflector's plane cuts is mostly what the point cannot see (the floor
+        // under a slab standing on it, in the slab's shadow): its average radiance is not what
+        // the reflection shows. Its pieces in front are evaluated at their own points.
+        let exact = exact || (in_h && patch.is_leaf() && straddles);
+        if (size > self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
             for c in src.children() {
-                self.pieces(&c, (idx, false), (descent, splits + 1), out);
+                self.pieces(&c, (idx, false, exact), (descent, splits + 1), out);
             }
             return;
         }
@@ -215,7 +235,8 @@ impl<'h> GlossyPoint<'h> {
             return;
         }
         let alpha = if size > self.lobe { band_limited_exponent(self.alpha, 0.5 * size) } else { self.alpha };
-        out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound));
+        let point = exact.then(|| self.front_point(src));
+        out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound), point);
     }
 }
 
@@ -491,6 +512,43 @@ impl ShadowSampler<'_> {
     }
 }
 
+/// The radiance of element `p` at point `x` (normal `n`) as terms weighted by `scale`: the
+/// element's gathered radiance (emission included), corrected at the point for the links whose
+/// form factor or visibility varies across the element.
+#[allow(clippy::too_many_arguments)]
+fn element_terms(
+    h: &Hierarchy,
+    tracer: &Tracer,
+    p: u32,
+    (x, n): (Vec3, Vec3),
+    shadow: &mut ShadowSampler<'_>,
+    detail_share: f32,
+    scale: Rgb,
+    terms: &mut Vec<Term>,
+) {
+    let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
+    terms.push(source(p, u32::MAX, scale));
+    let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * scale;
+    let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
+    // A link that brings under `detail_share` of the element's light cannot change the pixel by
+    // more than that however its form factor varies: the element's value stands. Judged by
+    // refinement's radiance weights, not the solution, so a re-lit view makes the same choices
+    // as a fresh one.
+    let floor = detail_share * h.gather_weight[p as usize];
+    for l in &h.detail_links[s..e] {
+        let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
+        if l.ff * weight < floor {
+            continue;
+        }
+        let src = &h.patches[l.src as usize].geom;
+        let mut f = point_form_factor(x, n, src);
+        if l.vis < 1.0 && f > 0.0 {
+            f *= shadow.visible_fraction(tracer, x, n, src);
+        }
+        terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn shade(
     scene: &Scene,
@@ -519,26 +577,7 @@ fn shade(
             p = h.patches[p as usize].children[c as usize];
             uv = local;
         }
-        // The element's radiance includes its emission.
-        terms.push(source(p, u32::MAX, Rgb::splat(1.0)));
-        let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
-        // A link that brings under `detail_share` of the element's light cannot change the pixel
-        // by more than that however its form factor varies: the element's value stands. Judged
-        // by refinement's radiance weights, not the solution, so a re-lit view makes the same
-        // choices as a fresh one.
-        let floor = detail_share * h.gather_weight[p as usize];
-        for l in &h.detail_links[s..e] {
-            let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
-            if l.ff * weight < floor {
-                continue;
-            }
-            let src = &h.patches[l.src as usize].geom;
-            let mut f = point_form_factor(x, sp.normal, src);
-            if l.vis < 1.0 && f > 0.0 {
-                f *= shadow.visible_fraction(tracer, x, sp.normal, src);
-            }
-            terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
-        }
+        element_terms(h, tracer, p, (x, sp.normal), shadow, detail_share, Rgb::splat(1.0), terms);
     } else {
         terms.push(Term { src: sp.input, node: u32::MAX, emission: true, w: Rgb::splat(1.0) });
     }
@@ -560,11 +599,30 @@ fn shade(
                     // its finer patches do not hold: only a Lambertian source is descended.
                     let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == l.src.key;
                     let first = terms.len();
-                    gp.pieces(&l.src, (l.src_idx, in_h), (0, 0), &mut |idx, t| {
+                    // Pieces of a cut element, by element: their transport and its centroid.
+                    let mut exact: Vec<(u32, f32, Vec3)> = Vec::new();
+                    gp.pieces(&l.src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
                         if t > 0.0 {
-                            terms.push(source(idx, l.src_node, mat.specular * t));
+                            match point {
+                                Some(y) => match exact.iter_mut().find(|e| e.0 == idx) {
+                                    Some(e) => {
+                                        e.1 += t;
+                                        e.2 += y * t;
+                                    }
+                                    None => exact.push((idx, t, y * t)),
+                                },
+                                None => terms.push(source(idx, l.src_node, mat.specular * t)),
+                            }
                         }
                     });
+                    // Each cut element is evaluated once, at the centroid of what the lobe sees of
+                    // it in front of the plane.
+                    for (idx, t, ty) in exact {
+                        let ny = h.patches[idx as usize].geom.normal;
+                        let y = ty / t + ny * eps;
+                        let w = mat.specular * t;
+                        element_terms(h, tracer, idx, (y, ny), shadow, detail_share, w, terms);
+                    }
                     if terms.len() > first && l.vis < 1.0 {
                         let v = shadow.visible_fraction(tracer, x, sp.normal, &l.src);
                         if v <= 0.0 {

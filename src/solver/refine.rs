@@ -473,9 +473,16 @@ impl<'a> RefineContext<'a> {
         };
         // An error in L_jk reaches a receiving patch k only through its form factor to j
         // (ΔB_k = ρ_k F_kj ΔL_jk); the eye sees L_jk directly.
+        // Taken at the largest of k's centre and corners: from the centre alone a receiver whose
+        // centre lies behind the reflector's plane (the floor round a slab standing on it) reads
+        // zero, and every error of the triple with it, so it was never refined.
         let reach = match k {
             FarGeom::Patch(pk) => {
-                form_factor_disk(pk.center, pk.normal, j.center, j.normal, j.area).max(1e-6)
+                let n = corner_count(&pk);
+                std::iter::once(pk.center)
+                    .chain(pk.corners[..n].iter().map(|&c| pk.center + 0.999 * (c - pk.center)))
+                    .map(|x| form_factor_disk(x, pk.normal, j.center, j.normal, j.area))
+                    .fold(1e-6f32, f32::max)
             }
             FarGeom::Eye(_) => 1.0,
         };
