@@ -151,6 +151,7 @@ const SOURCE_DESCENT: u32 = 4;
 
 /// Geometric splits of a source piece wider than the lobe, below the hierarchy's elements.
 const SOURCE_SPLITS: u32 = 3;
+const SPLIT_FRACTION: f32 = 0.5;
 
 impl<'h> GlossyPoint<'h> {
     fn new(h: &'h Hierarchy, x: Vec3, n: Vec3, wr: Vec3, alpha: f32, theta_bound: f32) -> GlossyPoint<'h> {
@@ -224,7 +225,7 @@ impl<'h> GlossyPoint<'h> {
         // under a slab standing on it, in the slab's shadow): its average radiance is not what
         // the reflection shows. Its pieces in front are evaluated at their own points.
         let exact = exact || (in_h && patch.is_leaf() && straddles);
-        if (size > self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
+        if (size > SPLIT_FRACTION * self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
             for c in src.children() {
                 self.pieces(&c, (idx, false, exact), (descent, splits + 1), out);
             }
@@ -234,7 +235,11 @@ impl<'h> GlossyPoint<'h> {
         if f <= 0.0 {
             return;
         }
-        let alpha = if size > self.lobe { band_limited_exponent(self.alpha, 0.5 * size) } else { self.alpha };
+        let alpha = if size > SPLIT_FRACTION * self.lobe {
+            band_limited_exponent(self.alpha, 0.5 * size)
+        } else {
+            self.alpha
+        };
         let point = exact.then(|| self.front_point(src));
         out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound), point);
     }
