@@ -120,7 +120,10 @@ impl Quality {
                 feps: 0.005,
                 seps: 0.005,
                 ceps: 0.005,
-                aeps: 1e-3,
+                // The finest Aeps of the sweep: on cube-slabs it took `high` from 0.116 to 0.090
+                // at 128x128 (its glossy reflections need small elements), on the Cornell box it
+                // costs nothing (docs/TRADE.md).
+                aeps: 6e-4,
                 visibility_rays: 32,
                 spp_side: 3,
                 shadow_side: 3,
