@@ -331,30 +331,99 @@ fn pixel_terms(
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
+    let shadow_side = params.shadow_side.max(1);
+    let eps = tracer.epsilon();
     let pass = |side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
-        let mut first: Option<Option<u32>> = None;
-        let mut mixed = false;
-        for s in 0..side * side {
+        let n = side * side;
+        // The surface each sample sees, and the element under it.
+        let mut hits: Vec<Option<(SurfacePoint, u32)>> = Vec::with_capacity(n as usize);
+        for s in 0..n {
             let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
             let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
             let dir = cam.ray_direction(sx, sy, aspect);
-            let mut shadow = ShadowSampler {
-                rng,
-                sample: (s % side, s / side),
-                spp_side: side,
-                ray_side: params.shadow_side.max(1),
-            };
-            let hit =
-                shade(scene, tracer, h, view, cam.position, dir, &mut shadow, params.detail_share, terms);
-            match first {
-                None => first = Some(hit),
-                Some(f) => mixed |= f != hit,
+            hits.push(surface_point(scene, tracer, cam.position, dir).map(|sp| {
+                let p = element_at(scene, h, &sp);
+                (sp, p)
+            }));
+        }
+        let first = hits[0].as_ref().map(|(sp, _)| sp.input);
+        let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _)| sp.input) != first);
+        // The samples on one element share its links' point form factors, taken once at their
+        // centroid (the form factor varies across a pixel's footprint by far less than across
+        // the element); shadow rays stay per sample, stratified over the pixel.
+        let mut groups: Vec<ElementSamples> = Vec::new();
+        for (sp, p) in hits.iter().flatten() {
+            if h.rho_d[sp.input as usize].max_channel() <= 0.0 {
+                continue;
+            }
+            match groups.iter_mut().find(|g| g.element == *p) {
+                Some(g) => {
+                    g.count += 1;
+                    g.sum += sp.point;
+                }
+                None => {
+                    groups.push(ElementSamples { element: *p, count: 1, sum: sp.point, links: Vec::new() })
+                }
             }
         }
-        let n = (side * side) as f32;
+        for g in &mut groups {
+            let normal = h.patches[g.element as usize].geom.normal;
+            let centroid = g.sum / g.count as f32 + normal * eps;
+            let (s, e) = (
+                h.detail_start[g.element as usize] as usize,
+                h.detail_start[g.element as usize + 1] as usize,
+            );
+            // A link that brings under `detail_share` of the element's light cannot change the
+            // pixel by more than that however its form factor varies: the element's value
+            // stands. Judged by refinement's radiance weights, not the solution, so a re-lit
+            // view makes the same choices as a fresh one.
+            let floor = params.detail_share * h.gather_weight[g.element as usize];
+            for (k, l) in h.detail_links[s..e].iter().enumerate() {
+                let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
+                if l.ff * weight < floor {
+                    continue;
+                }
+                let f = point_form_factor(centroid, normal, &h.patches[l.src as usize].geom);
+                g.links.push(((s + k) as u32, f, 0.0));
+            }
+        }
+        for (s, hit) in hits.iter().enumerate() {
+            let Some((sp, p)) = hit else { continue };
+            let s = s as u32;
+            let mut shadow =
+                ShadowSampler { rng, sample: (s % side, s / side), spp_side: side, ray_side: shadow_side };
+            let xs = sp.point + sp.normal * eps;
+            match groups.iter_mut().find(|g| g.element == *p) {
+                Some(g) => {
+                    // The element's radiance includes its emission.
+                    terms.push(Term { src: *p, node: u32::MAX, emission: false, w: Rgb::splat(1.0) });
+                    for (k, f, fv) in &mut g.links {
+                        let l = &h.detail_links[*k as usize];
+                        let v = if l.vis < 1.0 && *f > 0.0 {
+                            shadow.visible_fraction(tracer, xs, sp.normal, &h.patches[l.src as usize].geom)
+                        } else {
+                            1.0
+                        };
+                        *fv += *f * v;
+                    }
+                }
+                None => {
+                    terms.push(Term { src: sp.input, node: u32::MAX, emission: true, w: Rgb::splat(1.0) })
+                }
+            }
+            glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
+        }
+        for g in &groups {
+            let rho_d = h.rho_d[h.patches[g.element as usize].geom.key.input as usize];
+            for &(k, _, fv) in &g.links {
+                let l = &h.detail_links[k as usize];
+                let w = rho_d * (fv - g.count as f32 * l.ff);
+                terms.push(Term { src: l.src, node: l.src_node, emission: false, w });
+            }
+        }
         for t in terms.iter_mut() {
-            t.w = t.w / n;
+            t.w = t.w / n as f32;
         }
         mixed
     };
@@ -554,38 +623,45 @@ fn element_terms(
     }
 }
 
+/// The samples of a pixel that see one element: their count and summed points, and the
+/// element's detail links as `(index, point form factor at the samples' centroid, sum over the
+/// samples of that form factor times the sample's visible fraction)`.
+struct ElementSamples {
+    element: u32,
+    count: u32,
+    sum: Vec3,
+    links: Vec<(u32, f32, f32)>,
+}
+
+/// The element of the hierarchy under surface point `sp`.
+fn element_at(scene: &Scene, h: &Hierarchy, sp: &SurfacePoint) -> u32 {
+    let mut p = h.roots[sp.input as usize];
+    let mut uv = sp.uv;
+    let tri = scene.polygons[sp.input as usize].is_triangle();
+    while !h.patches[p as usize].is_leaf() {
+        let (c, local) = locate_child(tri, uv);
+        p = h.patches[p as usize].children[c as usize];
+        uv = local;
+    }
+    p
+}
+
+/// The glossy part of the radiance toward the eye at surface point `sp`, as terms.
 #[allow(clippy::too_many_arguments)]
-fn shade(
+fn glossy_terms(
     scene: &Scene,
     tracer: &Tracer,
     h: &Hierarchy,
     view: &View,
     eye: Vec3,
-    dir: Vec3,
+    sp: &SurfacePoint,
     shadow: &mut ShadowSampler<'_>,
     detail_share: f32,
     terms: &mut Vec<Term>,
-) -> Option<u32> {
-    let sp = surface_point(scene, tracer, eye, dir)?;
+) {
     let eps = tracer.epsilon();
     let x = sp.point + sp.normal * eps;
     let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
-    // Lambertian part: the element's gathered radiance, corrected at this point for the links
-    // whose form factor or visibility varies across the element.
-    let rho_d = h.rho_d[sp.input as usize];
-    if rho_d.max_channel() > 0.0 {
-        let mut p = h.roots[sp.input as usize];
-        let mut uv = sp.uv;
-        let tri = scene.polygons[sp.input as usize].is_triangle();
-        while !h.patches[p as usize].is_leaf() {
-            let (c, local) = locate_child(tri, uv);
-            p = h.patches[p as usize].children[c as usize];
-            uv = local;
-        }
-        element_terms(h, tracer, p, (x, sp.normal), shadow, detail_share, Rgb::splat(1.0), terms);
-    } else {
-        terms.push(Term { src: sp.input, node: u32::MAX, emission: true, w: Rgb::splat(1.0) });
-    }
     // Glossy part: the eye triples into the reflector's patches along the path to the point.
     // Each is evaluated with this pixel's own eye direction and the material's exponent: band
     // limiting (section 4.3) stands in for a lobe the mesh cannot resolve, which the view,
@@ -648,7 +724,6 @@ fn shade(
             uv = local;
         }
     }
-    Some(sp.input)
 }
 
 /// The element mesh drawn over an image: leaf edges of the patch quadtrees (and of the eye

@@ -18,7 +18,7 @@ pub const NONE: u32 = u32::MAX;
 const VISIBILITY_PROBE_RAYS: u32 = 8;
 
 /// The re-check runs when `visibility_rays` is at least this (`high`).
-const PROBE_FROM_RAYS: u32 = 32;
+const PROBE_FROM_RAYS: u32 = 64;
 
 /// Relative spread of a form factor across an element above which the image re-evaluates the
 /// link at every pixel rather than take the element's value.
@@ -328,10 +328,10 @@ impl Hierarchy {
                                 // "Fully visible" may be a coarser pair's verdict, inherited
                                 // (section 4.3), and miss an occluder only this element sees (the
                                 // floor at a box's foot): a few probe rays check it, a full
-                                // estimate if they hit. Only with many visibility rays: a link
-                                // found partly visible gets shadow rays at every pixel, whose
-                                // noise at `normal`'s few rays outweighed the shadow found on the
-                                // Cornell box (README, Accuracy).
+                                // estimate if they hit. Only at `high`: at `normal` it also found
+                                // the Cornell box's missed shadows, but darkened cube-slabs by 2%
+                                // and a furnace room by 0.4% (README, Accuracy); 32 visibility
+                                // rays there miss fewer occluders in the first place.
                                 let probe = super::estimate::visibility(
                                     tracer,
                                     eg,

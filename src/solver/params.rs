@@ -92,7 +92,7 @@ impl Quality {
             detail_share: default_detail_share(),
             max_iterations: 100,
             tolerance: 1e-4,
-            visibility_rays: 16,
+            visibility_rays: 32,
             spp_side: 2,
             shadow_side: 2,
             seed: 1,
@@ -124,7 +124,7 @@ impl Quality {
                 // at 128x128 (its glossy reflections need small elements), on the Cornell box it
                 // costs nothing (docs/TRADE.md).
                 aeps: 6e-4,
-                visibility_rays: 32,
+                visibility_rays: 64,
                 spp_side: 3,
                 shadow_side: 3,
                 tolerance: 1e-5,
