@@ -14,7 +14,7 @@ use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::reference::{render_reference_with_variance, ReferenceParams};
 use trirad::render::{render_image, Image, View};
 use trirad::rgb::Rgb;
-use trirad::scene::{load_slice, samples, Material, MaterialId, Polygon, Scene};
+use trirad::scene::{load_slice, samples, Camera, Material, MaterialId, Polygon, Scene};
 use trirad::solver::estimate::patch_form_factor;
 use trirad::solver::{solve, Quality, Silent};
 
@@ -288,4 +288,74 @@ fn a_kept_view_relit_equals_a_fresh_render_with_the_new_light() {
     // first solution's radiance) can differ: 1%.
     assert!(d < 0.01, "relit kept view vs fresh render: {d}");
     assert!(trirad::render::relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
+}
+
+/// A quad centred on `c` spanning `c ± u ± v`, facing `n`.
+fn rect(c: Vec3, u: Vec3, v: Vec3, n: Vec3, material: u32, emission: Rgb) -> Polygon {
+    let mut k = [c - u - v, c + u - v, c + u + v, c - u + v];
+    if (k[1] - k[0]).cross(k[2] - k[0]).dot(n) < 0.0 {
+        k = [k[0], k[3], k[2], k[1]];
+    }
+    common::quad(k, material, emission)
+}
+
+/// A lamp over a floor and one glossy slab (α = 500) standing on it, seen as in `cube-slabs`:
+/// the slab mirrors the lamp onto the floor in front of it, and the camera sees that floor both
+/// directly and in the slab.
+fn slab_on_a_floor() -> Scene {
+    let v = Vec3::new;
+    let mut glossy = Material::lambertian("slab", Rgb::splat(0.1));
+    glossy.specular = Rgb::splat(0.6);
+    glossy.exponent = 500.0;
+    let mut polygons = vec![
+        rect(v(0.0, 0.0, 0.0), v(3.0, 0.0, 0.0), v(0.0, 0.0, 3.0), Vec3::Y, 0, Rgb::BLACK),
+        rect(v(0.0, 3.49, 0.0), v(0.6, 0.0, 0.0), v(0.0, 0.0, 0.6), Vec3::NEG_Y, 2, Rgb::splat(25.0)),
+    ];
+    // The slab: 1.6 x 1.1 x 0.08, turned 70° about y, its broad faces glossy.
+    let (s, c) = 70f32.to_radians().sin_cos();
+    let turn = |p: Vec3| v(p.x * c + p.z * s, p.y, -p.x * s + p.z * c);
+    let at = v(-1.7, 0.0, -0.6);
+    let (hx, hy, hz) = (0.8, 0.55, 0.04);
+    for (centre, u, w, n, m) in [
+        (v(0.0, hy, hz), v(hx, 0.0, 0.0), v(0.0, hy, 0.0), Vec3::Z, 1),
+        (v(0.0, hy, -hz), v(hx, 0.0, 0.0), v(0.0, hy, 0.0), Vec3::NEG_Z, 1),
+        (v(0.0, 2.0 * hy, 0.0), v(hx, 0.0, 0.0), v(0.0, 0.0, hz), Vec3::Y, 0),
+        (v(hx, hy, 0.0), v(0.0, hy, 0.0), v(0.0, 0.0, hz), Vec3::X, 0),
+        (v(-hx, hy, 0.0), v(0.0, hy, 0.0), v(0.0, 0.0, hz), Vec3::NEG_X, 0),
+    ] {
+        polygons.push(rect(at + turn(centre), turn(u), turn(w), turn(n), m, Rgb::BLACK));
+    }
+    Scene {
+        polygons,
+        materials: vec![
+            Material::lambertian("floor", Rgb::splat(0.55)),
+            glossy,
+            Material::lambertian("lamp", Rgb::BLACK),
+        ],
+        camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+    }
+}
+
+#[test]
+fn a_glossy_slab_throws_the_lamp_onto_the_floor_at_its_foot() {
+    // Before the glossy-contact fixes (README, Accuracy) the slab's lower half and the floor in
+    // front of it came out at 0.74 of the reference, the whole image at 0.96, relative RMSE 0.17
+    // (now 0.93, 0.99 and 0.07).
+    let scene = slab_on_a_floor();
+    let tracer = Tracer::new(&scene);
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
+    let (reference, _) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let region = |im: &Image| im.crop((0, 32), (16, 48)).mean_luminance();
+    let near = region(&ours.image) / region(&reference);
+    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+    let rmse = trirad::render::relative_rmse(&ours.image, &reference);
+    eprintln!("slab on a floor: foot region {near:.3}, mean ratio {ratio:.4}, rel RMSE {rmse:.4}");
+    assert!((0.85..1.1).contains(&near), "the slab's foot and the floor before it: {near}");
+    assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
+    assert!(rmse < 0.1, "relative RMSE {rmse}");
 }
