@@ -94,7 +94,10 @@ impl Quality {
             tolerance: 1e-4,
             visibility_rays: 32,
             spp_side: 2,
-            shadow_side: 2,
+            // One shadow ray a sample, stratified over the pixel's four: over seeds 1-4 the
+            // Cornell box at 256x256 erred 0.0665 against 0.065 with four a sample, in 0.9 s
+            // instead of 1.5 s.
+            shadow_side: 1,
             seed: 1,
             max_elements: 2_000_000,
             max_triples: 20_000_000,
