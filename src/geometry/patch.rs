@@ -102,6 +102,11 @@ impl PatchGeom {
         PatchGeom { key, corners: c, triangle, normal, area: 0.5 * cross.length(), center, radius }
     }
 
+    /// Its real corners: three for a triangle, four for a quad.
+    pub fn vertices(&self) -> &[Vec3] {
+        &self.corners[..if self.triangle { 3 } else { 4 }]
+    }
+
     /// The geometry of the patch named `key` under input polygon `poly`.
     pub fn of_key(key: PatchKey, poly: &Polygon) -> PatchGeom {
         let mut g = PatchGeom::root(key.input, poly);

@@ -126,8 +126,7 @@ fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
     if src.radius * src.radius < 2e-3 * d2 {
         form_factor_disk(x, n, src.center, src.normal, src.area)
     } else {
-        let count = if src.triangle { 3 } else { 4 };
-        form_factor_point_polygon(x, n, &src.corners[..count], src.normal)
+        form_factor_point_polygon(x, n, src.vertices(), src.normal)
     }
 }
 
@@ -161,10 +160,8 @@ impl<'h> GlossyPoint<'h> {
 
     /// True when `src` has corners on both sides of the reflector's tangent plane at `x`.
     fn straddles(&self, src: &PatchGeom) -> bool {
-        let count = if src.triangle { 3 } else { 4 };
         let side = |c: &Vec3| self.n.dot(*c - self.x);
-        src.corners[..count].iter().any(|c| side(c) > 0.0)
-            && src.corners[..count].iter().any(|c| side(c) < 0.0)
+        src.vertices().iter().any(|c| side(c) > 0.0) && src.vertices().iter().any(|c| side(c) < 0.0)
     }
 
     /// A point of `src` in front of the tangent plane at `x`: its centre, or else the mean of
@@ -173,13 +170,15 @@ impl<'h> GlossyPoint<'h> {
         if self.n.dot(src.center - self.x) > 0.0 {
             return src.center;
         }
-        let count = if src.triangle { 3 } else { 4 };
-        let front: Vec<Vec3> =
-            src.corners[..count].iter().copied().filter(|c| self.n.dot(*c - self.x) > 0.0).collect();
-        if front.is_empty() {
+        let (sum, count) = src
+            .vertices()
+            .iter()
+            .filter(|c| self.n.dot(**c - self.x) > 0.0)
+            .fold((Vec3::ZERO, 0u32), |(s, k), c| (s + *c, k + 1));
+        if count == 0 {
             src.center
         } else {
-            front.iter().copied().sum::<Vec3>() / front.len() as f32
+            sum / count as f32
         }
     }
 

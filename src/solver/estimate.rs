@@ -146,8 +146,7 @@ pub fn triple_estimate(
 
 /// True when some corner of `p` lies strictly in front of the plane of `q`.
 pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
-    let n = if p.triangle { 3 } else { 4 };
-    p.corners[..n].iter().any(|c| q.normal.dot(*c - q.center) > eps)
+    p.vertices().iter().any(|c| q.normal.dot(*c - q.center) > eps)
 }
 
 /// Fraction of `rays` jittered segments between `a` and `b` that reach unoccluded: stratified
@@ -225,7 +224,7 @@ fn visible_fraction(
 /// factor varies across `j`, which is what a constant-radiance element cannot represent.
 pub fn patch_form_factor(j: &PatchGeom, i: &PatchGeom) -> (f32, f32) {
     use crate::geometry::form_factor::form_factor_point_polygon;
-    let ci = &i.corners[..if i.triangle { 3 } else { 4 }];
+    let ci = i.vertices();
     let f = |uv: Vec2| form_factor_point_polygon(j.point(uv), j.normal, ci, i.normal);
     let (a, b) = (0.5 - 0.5 / 3f32.sqrt(), 0.5 + 0.5 / 3f32.sqrt());
     let quad = [Vec2::new(a, a), Vec2::new(b, a), Vec2::new(a, b), Vec2::new(b, b)];

@@ -379,9 +379,8 @@ impl<'a> RefineContext<'a> {
     /// True when `p` has corners clearly on both sides of `q`'s plane.
     fn straddles(&self, p: &PatchGeom, q: &PatchGeom) -> bool {
         let e = 1e-3 * p.radius.max(self.eps());
-        let n = corner_count(p);
         let h = |c: &Vec3| q.normal.dot(*c - q.center);
-        p.corners[..n].iter().any(|c| h(c) > e) && p.corners[..n].iter().any(|c| h(c) < -e)
+        p.vertices().iter().any(|c| h(c) > e) && p.vertices().iter().any(|c| h(c) < -e)
     }
 
     /// Visibility is inherited down the hierarchy when the parent pair is fully visible or
@@ -477,13 +476,10 @@ impl<'a> RefineContext<'a> {
         // centre lies behind the reflector's plane (the floor round a slab standing on it) reads
         // zero, and every error of the triple with it, so it was never refined.
         let reach = match k {
-            FarGeom::Patch(pk) => {
-                let n = corner_count(&pk);
-                std::iter::once(pk.center)
-                    .chain(pk.corners[..n].iter().map(|&c| pk.center + 0.999 * (c - pk.center)))
-                    .map(|x| form_factor_disk(x, pk.normal, j.center, j.normal, j.area))
-                    .fold(1e-6f32, f32::max)
-            }
+            FarGeom::Patch(pk) => std::iter::once(pk.center)
+                .chain(pk.vertices().iter().map(|&c| pk.center + 0.999 * (c - pk.center)))
+                .map(|x| form_factor_disk(x, pk.normal, j.center, j.normal, j.area))
+                .fold(1e-6f32, f32::max),
             FarGeom::Eye(_) => 1.0,
         };
         let (mut eg, es, ec) =
@@ -725,15 +721,6 @@ type TripleTask = (PatchGeom, PatchGeom, FarGeom, f32, f32);
 
 /// Summed quadtree depth of a triple down to which its children are refined in parallel.
 const PARALLEL_DEPTH: u32 = 4;
-
-/// Corners a patch really has.
-fn corner_count(p: &PatchGeom) -> usize {
-    if p.triangle {
-        3
-    } else {
-        4
-    }
-}
 
 #[derive(Clone, Copy, Debug)]
 enum Split {
