@@ -22,6 +22,12 @@ pub struct PatchKey {
 }
 
 impl PatchKey {
+    /// The key as two words for seeding a hash (depth folded into the path's unused top bits),
+    /// so every patch's jitter is its own and reproducible.
+    pub fn words(self) -> [u64; 2] {
+        [u64::from(self.input), self.path ^ (u64::from(self.depth) << 58)]
+    }
+
     /// The root patch of input polygon `input`.
     pub fn root(input: u32) -> PatchKey {
         PatchKey { input, depth: 0, path: 0 }

@@ -155,13 +155,8 @@ pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
 /// light (the form factor clips it away), and counting it as blocked would darken every pair
 /// whose patches straddle each other's planes twice over (a box standing on the floor).
 pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed: u64) -> f32 {
-    let rng = Rng::new(hash_words(&[
-        seed,
-        u64::from(a.key.input),
-        a.key.path ^ (u64::from(a.key.depth) << 58),
-        u64::from(b.key.input),
-        b.key.path ^ (u64::from(b.key.depth) << 58),
-    ]));
+    let ([a0, a1], [b0, b1]) = (a.key.words(), b.key.words());
+    let rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1]));
     let eps = tracer.epsilon();
     // Stratified on the first end, uniform on the second.
     visible_fraction(tracer, a, rays, rng, |rng| {
@@ -171,12 +166,8 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
 
 /// Visibility between patch `a` and a point (the eye).
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
-    let rng = Rng::new(hash_words(&[
-        seed,
-        u64::from(a.key.input),
-        a.key.path ^ (u64::from(a.key.depth) << 58),
-        0xE7E,
-    ]));
+    let [a0, a1] = a.key.words();
+    let rng = Rng::new(hash_words(&[seed, a0, a1, 0xE7E]));
     visible_fraction(tracer, a, rays, rng, |_| (p, None))
 }
 

@@ -689,9 +689,8 @@ const LOBE_QUADRATURE_SIDE: u32 = 2;
 /// cone holds when the pair is near (a glossy slab and the floor it stands on: α = 500 becomes
 /// about 10) and throws the light beyond them; the mean keeps it where the mirror sends it.
 fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
-    let words = |p: &PatchGeom| [u64::from(p.key.input), p.key.path ^ (u64::from(p.key.depth) << 58)];
-    let (wj, wk) = (words(j), words(k));
-    let mut rng = Rng::new(hash_words(&[seed, 0x10BE, wj[0], wj[1], wk[0], wk[1]]));
+    let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
+    let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
     let side = LOBE_QUADRATURE_SIDE;
     let angle = |r: f32, d: f32| (r / d.max(1e-12)).min(1.0).asin();
     let source = angle(i.radius, (i.center - j.center).length());
