@@ -148,9 +148,13 @@ struct GlossyPoint<'h> {
 /// radiance of the part the lobe sees.
 const SOURCE_DESCENT: u32 = 4;
 
-/// Geometric splits of a source piece wider than the lobe, below the hierarchy's elements.
+/// Geometric splits of a source piece the lobe resolves, below the hierarchy's elements.
 const SOURCE_SPLITS: u32 = 3;
-const SPLIT_FRACTION: f32 = 0.5;
+
+/// A source piece wider (in bounding angle) than this share of the lobe is resolved by it: the
+/// pixel reads its finer elements, or splits it. At 1 the α = 500 cube top of cube-slabs showed
+/// stripes where the lobe swept across piece centres.
+const RESOLVED_FRACTION: f32 = 0.5;
 
 impl<'h> GlossyPoint<'h> {
     fn new(h: &'h Hierarchy, x: Vec3, n: Vec3, wr: Vec3, alpha: f32, theta_bound: f32) -> GlossyPoint<'h> {
@@ -187,7 +191,7 @@ impl<'h> GlossyPoint<'h> {
     /// Where the lobe resolves the source, or the source straddles the tangent plane, the
     /// pixel reads the radiance of the hierarchy's finer patches, so a reflection shows the
     /// elements rather than their coarse average (which, straddling, includes a part the
-    /// point cannot see). A piece still wider than the lobe is split geometrically (three
+    /// point cannot see). A piece the lobe still resolves is split geometrically (three
     /// levels at most) and, where still wider, the lobe is band limited to the piece's
     /// angular size (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source
     /// blurs the reflection rather than lose it between quadrature points. `point` is set on
@@ -214,7 +218,11 @@ impl<'h> GlossyPoint<'h> {
         }
         let patch = &self.h.patches[idx as usize];
         let straddles = self.straddles(src);
-        if in_h && !patch.is_leaf() && descent < SOURCE_DESCENT && (size > 0.5 * self.lobe || straddles) {
+        if in_h
+            && !patch.is_leaf()
+            && descent < SOURCE_DESCENT
+            && (size > RESOLVED_FRACTION * self.lobe || straddles)
+        {
             for &c in &patch.children {
                 self.pieces(&self.h.patches[c as usize].geom, (c, true, false), (descent + 1, splits), out);
             }
@@ -224,7 +232,7 @@ impl<'h> GlossyPoint<'h> {
         // under a slab standing on it, in the slab's shadow): its average radiance is not what
         // the reflection shows. Its pieces in front are evaluated at their own points.
         let exact = exact || (in_h && patch.is_leaf() && straddles);
-        if (size > SPLIT_FRACTION * self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
+        if (size > RESOLVED_FRACTION * self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
             for c in src.children() {
                 self.pieces(&c, (idx, false, exact), (descent, splits + 1), out);
             }
@@ -234,7 +242,7 @@ impl<'h> GlossyPoint<'h> {
         if f <= 0.0 {
             return;
         }
-        let alpha = if size > SPLIT_FRACTION * self.lobe {
+        let alpha = if size > RESOLVED_FRACTION * self.lobe {
             band_limited_exponent(self.alpha, 0.5 * size)
         } else {
             self.alpha
@@ -369,22 +377,10 @@ fn pixel_terms(
         for g in &mut groups {
             let normal = h.patches[g.element as usize].geom.normal;
             let centroid = g.sum / g.count as f32 + normal * eps;
-            let (s, e) = (
-                h.detail_start[g.element as usize] as usize,
-                h.detail_start[g.element as usize + 1] as usize,
-            );
-            // A link that brings under `detail_share` of the element's light cannot change the
-            // pixel by more than that however its form factor varies: the element's value
-            // stands. Judged by refinement's radiance weights, not the solution, so a re-lit
-            // view makes the same choices as a fresh one.
-            let floor = params.detail_share * h.gather_weight[g.element as usize];
-            for (k, l) in h.detail_links[s..e].iter().enumerate() {
-                let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
-                if l.ff * weight < floor {
-                    continue;
-                }
+            for k in pixel_detail_links(h, g.element, params.detail_share) {
+                let l = &h.detail_links[k];
                 let f = point_form_factor(centroid, normal, &h.patches[l.src as usize].geom);
-                g.links.push(((s + k) as u32, f, 0.0));
+                g.links.push((k as u32, f, 0.0));
             }
         }
         for (s, hit) in hits.iter().enumerate() {
@@ -602,17 +598,8 @@ fn element_terms(
     let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
     terms.push(source(p, u32::MAX, scale));
     let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * scale;
-    let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
-    // A link that brings under `detail_share` of the element's light cannot change the pixel by
-    // more than that however its form factor varies: the element's value stands. Judged by
-    // refinement's radiance weights, not the solution, so a re-lit view makes the same choices
-    // as a fresh one.
-    let floor = detail_share * h.gather_weight[p as usize];
-    for l in &h.detail_links[s..e] {
-        let weight = h.input_weights[h.patches[l.src as usize].geom.key.input as usize];
-        if l.ff * weight < floor {
-            continue;
-        }
+    for k in pixel_detail_links(h, p, detail_share) {
+        let l = &h.detail_links[k];
         let src = &h.patches[l.src as usize].geom;
         let mut f = point_form_factor(x, n, src);
         if l.vis < 1.0 && f > 0.0 {
@@ -620,6 +607,19 @@ fn element_terms(
         }
         terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
     }
+}
+
+/// Indices into `h.detail_links` of the links of element `p` that a pixel re-evaluates. A link
+/// that brings under `detail_share` of the element's light cannot change the pixel by more than
+/// that however its form factor varies: the element's value stands. Judged by refinement's
+/// radiance weights, not the solution, so a re-lit view makes the same choices as a fresh one.
+fn pixel_detail_links(h: &Hierarchy, p: u32, detail_share: f32) -> impl Iterator<Item = usize> + '_ {
+    let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
+    let floor = detail_share * h.gather_weight[p as usize];
+    (s..e).filter(move |&k| {
+        let l = &h.detail_links[k];
+        l.ff * h.input_weights[h.patches[l.src as usize].geom.key.input as usize] >= floor
+    })
 }
 
 /// The samples of a pixel that see one element: their count and summed points, and the
