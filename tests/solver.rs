@@ -299,6 +299,38 @@ fn rect(c: Vec3, u: Vec3, v: Vec3, n: Vec3, material: u32, emission: Rgb) -> Pol
     common::quad(k, material, emission)
 }
 
+/// A face of a box standing on the floor (it has no bottom).
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum BoxFace {
+    Top,
+    PlusX,
+    MinusX,
+    PlusZ,
+    MinusZ,
+}
+
+/// The outward faces of a box of `size` standing at `at` on y = 0, turned `yaw` degrees about
+/// y; `material` gives each face's material and emission.
+fn standing_box(at: Vec3, size: Vec3, yaw: f32, material: impl Fn(BoxFace) -> (u32, Rgb)) -> Vec<Polygon> {
+    let v = Vec3::new;
+    let (s, c) = yaw.to_radians().sin_cos();
+    let turn = |p: Vec3| v(p.x * c + p.z * s, p.y, -p.x * s + p.z * c);
+    let h = size * 0.5;
+    [
+        (BoxFace::PlusZ, v(0.0, h.y, h.z), v(h.x, 0.0, 0.0), v(0.0, h.y, 0.0), Vec3::Z),
+        (BoxFace::MinusZ, v(0.0, h.y, -h.z), v(h.x, 0.0, 0.0), v(0.0, h.y, 0.0), Vec3::NEG_Z),
+        (BoxFace::Top, v(0.0, size.y, 0.0), v(h.x, 0.0, 0.0), v(0.0, 0.0, h.z), Vec3::Y),
+        (BoxFace::PlusX, v(h.x, h.y, 0.0), v(0.0, h.y, 0.0), v(0.0, 0.0, h.z), Vec3::X),
+        (BoxFace::MinusX, v(-h.x, h.y, 0.0), v(0.0, h.y, 0.0), v(0.0, 0.0, h.z), Vec3::NEG_X),
+    ]
+    .into_iter()
+    .map(|(face, centre, u, w, n)| {
+        let (m, e) = material(face);
+        rect(at + turn(centre), turn(u), turn(w), turn(n), m, e)
+    })
+    .collect()
+}
+
 /// A lamp over a floor and one glossy slab (α = 500) standing on it, seen as in `cube-slabs`:
 /// the slab mirrors the lamp onto the floor in front of it, and the camera sees that floor both
 /// directly and in the slab.
@@ -312,19 +344,9 @@ fn slab_on_a_floor() -> Scene {
         rect(v(0.0, 3.49, 0.0), v(0.6, 0.0, 0.0), v(0.0, 0.0, 0.6), Vec3::NEG_Y, 2, Rgb::splat(25.0)),
     ];
     // The slab: 1.6 x 1.1 x 0.08, turned 70° about y, its broad faces glossy.
-    let (s, c) = 70f32.to_radians().sin_cos();
-    let turn = |p: Vec3| v(p.x * c + p.z * s, p.y, -p.x * s + p.z * c);
-    let at = v(-1.7, 0.0, -0.6);
-    let (hx, hy, hz) = (0.8, 0.55, 0.04);
-    for (centre, u, w, n, m) in [
-        (v(0.0, hy, hz), v(hx, 0.0, 0.0), v(0.0, hy, 0.0), Vec3::Z, 1),
-        (v(0.0, hy, -hz), v(hx, 0.0, 0.0), v(0.0, hy, 0.0), Vec3::NEG_Z, 1),
-        (v(0.0, 2.0 * hy, 0.0), v(hx, 0.0, 0.0), v(0.0, 0.0, hz), Vec3::Y, 0),
-        (v(hx, hy, 0.0), v(0.0, hy, 0.0), v(0.0, 0.0, hz), Vec3::X, 0),
-        (v(-hx, hy, 0.0), v(0.0, hy, 0.0), v(0.0, 0.0, hz), Vec3::NEG_X, 0),
-    ] {
-        polygons.push(rect(at + turn(centre), turn(u), turn(w), turn(n), m, Rgb::BLACK));
-    }
+    polygons.extend(standing_box(v(-1.7, 0.0, -0.6), v(1.6, 1.1, 0.08), 70.0, |face| {
+        (if face == BoxFace::PlusZ || face == BoxFace::MinusZ { 1 } else { 0 }, Rgb::BLACK)
+    }));
     Scene {
         polygons,
         materials: vec![
@@ -358,4 +380,37 @@ fn a_glossy_slab_throws_the_lamp_onto_the_floor_at_its_foot() {
     assert!((0.85..1.1).contains(&near), "the slab's foot and the floor before it: {near}");
     assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
     assert!(rmse < 0.1, "relative RMSE {rmse}");
+}
+
+#[test]
+fn a_furnace_room_with_a_box_and_a_slab_in_it_is_uniform() {
+    // Every surface emits 1 and reflects 0.5, so the radiance is 2 everywhere however the box and
+    // the slab hide parts of the room from each other: what visibility takes from one link the
+    // occluder's own link must give back.
+    let v = Vec3::new;
+    let e = Rgb::splat(1.0);
+    let mut polygons = common::box_faces(v(-3.0, 0.0, -3.0), v(3.0, 3.5, 3.0), 0, e);
+    polygons.extend(standing_box(Vec3::ZERO, Vec3::splat(1.5), 30.0, |_| (0, e)));
+    polygons.extend(standing_box(v(-1.7, 0.0, -0.6), v(1.6, 1.1, 0.08), 70.0, |_| (0, e)));
+    let scene = Scene {
+        polygons,
+        materials: vec![Material::lambertian("furnace", Rgb::splat(0.5))],
+        camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+    };
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let img = render_scene(&scene, &settings, &Silent).expect("render").image;
+    let mut dev: Vec<f32> = img.pixels.iter().map(|p| (p.mean() - 2.0).abs() / 2.0).collect();
+    dev.sort_by(f32::total_cmp);
+    let mean = img.pixels.iter().map(|p| p.mean()).sum::<f32>() / img.pixels.len() as f32;
+    let p95 = dev[dev.len() * 95 / 100];
+    eprintln!(
+        "furnace room: mean {mean:.4}, 95th-percentile deviation {p95:.4}, worst {:.4}",
+        dev[dev.len() - 1]
+    );
+    // Measured 1.9935; 1.9889, which fails, when `normal` probed every element link with 16
+    // visibility rays (README, Accuracy).
+    assert!((mean / 2.0 - 1.0).abs() < 0.005, "mean {mean}, within 0.5% of 2");
+    assert!(p95 < 0.02, "95% of pixels within 2%: {p95}");
 }
