@@ -164,7 +164,7 @@ struct BenchArgs {
     /// trade: image width and height (default 128; 32 with --quick).
     #[arg(long)]
     size: Option<u32>,
-    /// trade: samples per pixel of the converged reference (default 1024; 64 with --quick).
+    /// trade: samples per pixel of the converged reference (default 1024, also with --quick).
     #[arg(long)]
     ref_spp: Option<u32>,
     /// trade: tiny images, a small reference and a reduced sweep (for tests).

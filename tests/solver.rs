@@ -414,3 +414,97 @@ fn a_furnace_room_with_a_box_and_a_slab_in_it_is_uniform() {
     assert!((mean / 2.0 - 1.0).abs() < 0.005, "mean {mean}, within 0.5% of 2");
     assert!(p95 < 0.02, "95% of pixels within 2%: {p95}");
 }
+
+/// A lamp over a floor and a box standing on it, the camera before the box's lit face: the
+/// face's lower half sees mostly the floor in front of it.
+fn box_on_a_floor() -> Scene {
+    let v = Vec3::new;
+    let mut polygons = vec![
+        rect(v(0.0, 0.0, 0.0), v(3.0, 0.0, 0.0), v(0.0, 0.0, 3.0), Vec3::Y, 0, Rgb::BLACK),
+        rect(v(0.0, 2.5, 1.2), v(0.5, 0.0, 0.0), v(0.0, 0.0, 0.5), Vec3::NEG_Y, 1, Rgb::splat(25.0)),
+    ];
+    polygons.extend(standing_box(Vec3::ZERO, Vec3::splat(1.0), 0.0, |_| (0, Rgb::BLACK)));
+    Scene {
+        polygons,
+        materials: vec![
+            Material::lambertian("white", Rgb::splat(0.7)),
+            Material::lambertian("lamp", Rgb::BLACK),
+        ],
+        camera: Camera::look_at(v(0.0, 0.5, 2.6), v(0.0, 0.3, 0.0), Vec3::Y, 40f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+    }
+}
+
+#[test]
+fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
+    // The floor's centre lies under the box, behind the face's plane: the disk estimate of the
+    // pair was 0, so the face kept one link to the whole floor, whose average radiance is a
+    // third of what lies before the face. The lower half of the face came out at 0.68 of the
+    // reference, relative RMSE 0.18 (now 0.98 and 0.03).
+    let scene = box_on_a_floor();
+    let tracer = Tracer::new(&scene);
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
+    let (reference, _) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let region = |im: &Image| im.crop((16, 24), (48, 44)).mean_luminance();
+    let foot = region(&ours.image) / region(&reference);
+    let rmse = trirad::render::relative_rmse(&ours.image, &reference);
+    eprintln!("box on a floor: lower face {foot:.3}, rel RMSE {rmse:.4}");
+    assert!((0.95..1.05).contains(&foot), "the box face's lower half: {foot}");
+    assert!(rmse < 0.06, "relative RMSE {rmse}");
+}
+
+#[test]
+fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
+    // A lamp seen directly, its edges at odd fractions of a pixel. A pixel whose first samples
+    // all miss a sliver of lamp used to read 0 (a Cornell box pixel covered a fortieth read
+    // 0.16 against the reference's 0.99 once clamped); each pixel must read the lamp's radiance
+    // times the fraction of it the lamp covers, counted here on a 64 x 64 grid per pixel. Without
+    // the neighbours' hint `draft` was off by 0.35 rms, 0.98 at worst (now 0.009 and 0.023).
+    let v = Vec3::new;
+    let le = 20.0f32;
+    let lamp = rect(v(0.013, -0.021, 0.0), v(0.61, 0.0, 0.0), v(0.0, 0.43, 0.0), Vec3::Z, 0, Rgb::splat(le));
+    let scene = Scene {
+        polygons: vec![lamp],
+        materials: vec![Material::lambertian("lamp", Rgb::BLACK)],
+        camera: Camera::look_at(v(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 30f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+    };
+    let n = 32u32;
+    let tracer = Tracer::new(&scene);
+    for quality in [Quality::Draft, Quality::Normal, Quality::High] {
+        let settings =
+            RenderSettings { width: n, height: n, params: quality.params(), ..RenderSettings::default() };
+        let img = render_scene(&scene, &settings, &Silent).expect("render").image;
+        let (mut sq, mut edge, mut worst) = (0.0f64, 0u32, 0.0f32);
+        for y in 0..n {
+            for x in 0..n {
+                let g = 64;
+                let mut hits = 0u32;
+                for s in 0..g * g {
+                    let sx = (x as f32 + ((s % g) as f32 + 0.5) / g as f32) / n as f32;
+                    let sy = (y as f32 + ((s / g) as f32 + 0.5) / g as f32) / n as f32;
+                    let dir = scene.camera.ray_direction(sx, sy, 1.0);
+                    if tracer.intersect(scene.camera.position, dir, 0.0).is_some() {
+                        hits += 1;
+                    }
+                }
+                let cover = hits as f32 / (g * g) as f32;
+                if cover > 0.0 && cover < 1.0 {
+                    let got = img.pixels[(y * n + x) as usize].mean() / le;
+                    sq += f64::from((got - cover).powi(2));
+                    edge += 1;
+                    worst = worst.max((got - cover).abs());
+                }
+            }
+        }
+        let rms = (sq / f64::from(edge)).sqrt();
+        eprintln!("{quality:?}: {edge} edge pixels, coverage error rms {rms:.4}, worst {worst:.4}");
+        assert!(edge > 40, "the lamp's edges cross pixels");
+        assert!(rms < 0.03 && worst < 0.1, "{quality:?}: coverage error rms {rms}, worst {worst}");
+    }
+}

@@ -32,7 +32,7 @@ fn quick_sweep_writes_csvs_and_presets_are_ordered() {
     let pt = std::fs::read_to_string(dir.join("pathtracer.csv")).unwrap();
     assert_eq!(pt.lines().next(), Some(PATHTRACER_COLUMNS));
     assert_eq!(pt.lines().count(), 1 + config.pt_spp.len());
-    assert!(dir.join("ref-fig9-alpha25-32-64.exr").exists(), "the reference is cached");
+    assert!(dir.join("ref-fig9-alpha25-32-1024.exr").exists(), "the reference is cached");
 
     let (d, n, h) = (row(&result.rows, "draft"), row(&result.rows, "normal"), row(&result.rows, "high"));
     // Work is deterministic: compare counts, not seconds.

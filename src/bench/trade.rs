@@ -62,11 +62,11 @@ impl TradeConfig {
         }
     }
 
-    /// A few seconds' sweep for tests: 32x32, a 64 spp reference, 2 x 2 bounds plus the presets.
+    /// A few seconds' sweep for tests: 32x32, a 1024 spp reference (at 64 its noise, 12%, hid
+    /// the presets' differences), 2 x 2 bounds plus the presets.
     pub fn quick() -> TradeConfig {
         TradeConfig {
             size: 32,
-            ref_spp: 64,
             feps: vec![0.1, 0.02],
             aeps: vec![3e-3, 1e-3],
             pt_spp: vec![4, 16],

@@ -318,12 +318,65 @@ fn non_negative(c: Rgb) -> Rgb {
     Rgb::new(c.r.max(0.0), c.g.max(0.0), c.b.max(0.0))
 }
 
-/// Eye samples per side in pixels whose first samples meet different surfaces.
+/// Eye samples per side in pixels that straddle an edge between surfaces.
 const EDGE_SPP_SIDE: u32 = 6;
 
+/// Eye samples per side in pixels that straddle the edge of an emitter: the contrast there is
+/// that of the lamp against the room (a hundred to one in the Cornell box), and a pixel that a
+/// lamp covers by a fortieth must not read zero or a ninth.
+const EMITTER_EDGE_SPP_SIDE: u32 = 16;
+
+/// What a pixel's neighbourhood says about edges, from one ray through each pixel's centre: a
+/// pixel whose own samples all meet one surface may still hold a sliver of another.
+#[derive(Clone, Copy, Debug, Default)]
+struct EdgeHint {
+    /// The centres of the pixel and its eight neighbours meet different surfaces.
+    differ: bool,
+    /// One of those surfaces emits.
+    emitter: bool,
+}
+
+/// The surface through each pixel's centre (`u32::MAX` for none), and from it each pixel's
+/// [`EdgeHint`].
+fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u32, u32)) -> Vec<EdgeHint> {
+    let aspect = width as f32 / height as f32;
+    let centre: Vec<u32> = (0..width * height)
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|i| {
+            let (x, y) = (i % width, i / width);
+            let sx = (x as f32 + 0.5) / width as f32;
+            let sy = (y as f32 + 0.5) / height as f32;
+            surface_point(scene, tracer, cam.position, cam.ray_direction(sx, sy, aspect))
+                .map_or(u32::MAX, |sp| sp.input)
+        })
+        .collect();
+    let emits = |id: u32| id != u32::MAX && !scene.polygons[id as usize].emission.is_black();
+    (0..width * height)
+        .map(|i| {
+            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            let own = centre[i as usize];
+            let mut hint = EdgeHint::default();
+            for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= i64::from(width) || ny >= i64::from(height) {
+                    continue;
+                }
+                let other = centre[(ny * i64::from(width) + nx) as usize];
+                if other != own {
+                    hint.differ = true;
+                    hint.emitter |= emits(other) || emits(own);
+                }
+            }
+            hint
+        })
+        .collect()
+}
+
 /// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
-/// jittered samples, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge
-/// between surfaces.
+/// jittered samples, box filtered; `EDGE_SPP_SIDE²` where the pixel's samples or its
+/// neighbours' centres meet different surfaces, and `EMITTER_EDGE_SPP_SIDE²` (one shadow ray a
+/// sample) where one of those surfaces emits.
 #[allow(clippy::too_many_arguments)]
 fn pixel_terms(
     scene: &Scene,
@@ -333,14 +386,14 @@ fn pixel_terms(
     (width, height): (u32, u32),
     (x, y): (u32, u32),
     params: &SolverParams,
+    hint: EdgeHint,
     terms: &mut Vec<Term>,
 ) {
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
-    let shadow_side = params.shadow_side.max(1);
     let eps = tracer.epsilon();
-    let pass = |side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
+    let pass = |side: u32, shadow_side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
         // The surface each sample sees, and the element under it.
@@ -356,6 +409,8 @@ fn pixel_terms(
         }
         let first = hits[0].as_ref().map(|(sp, _)| sp.input);
         let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _)| sp.input) != first);
+        let emits =
+            hits.iter().flatten().any(|(sp, _)| !scene.polygons[sp.input as usize].emission.is_black());
         // The samples on one element share its links' point form factors, taken once at their
         // centroid (the form factor varies across a pixel's footprint by far less than across
         // the element); shadow rays stay per sample, stratified over the pixel.
@@ -420,13 +475,22 @@ fn pixel_terms(
         for t in terms.iter_mut() {
             t.w = t.w / n as f32;
         }
-        mixed
+        (mixed, emits)
     };
     let side = params.spp_side.max(1);
-    if pass(side, &mut rng, terms) && side < EDGE_SPP_SIDE {
+    let shadow_side = params.shadow_side.max(1);
+    let (mixed, emits) = pass(side, shadow_side, &mut rng, terms);
+    if mixed || hint.differ {
         // The pixel straddles an edge between surfaces (or a silhouette): its value is a
         // coverage fraction, which a few samples estimate poorly.
-        pass(EDGE_SPP_SIDE, &mut rng, terms);
+        let (edge_side, edge_shadow_side) = if (mixed && emits) || hint.emitter {
+            (EMITTER_EDGE_SPP_SIDE, 1)
+        } else {
+            (EDGE_SPP_SIDE, shadow_side)
+        };
+        if edge_side > side {
+            pass(edge_side, edge_shadow_side, &mut rng, terms);
+        }
     }
 }
 
@@ -442,6 +506,7 @@ fn for_pixels<T: Send>(
     progress: &dyn Progress,
     f: impl Fn(&[Term]) -> T + Sync,
 ) -> Result<Vec<T>, SolveError> {
+    let hints = edge_hints(scene, tracer, &view.camera, (width, height));
     let rows: Vec<Option<Vec<T>>> = (0..height)
         .into_par_iter()
         .map(|y| {
@@ -451,7 +516,8 @@ fn for_pixels<T: Send>(
             let mut terms = Vec::new();
             let row = (0..width)
                 .map(|x| {
-                    pixel_terms(scene, tracer, h, view, (width, height), (x, y), params, &mut terms);
+                    let hint = hints[(y * width + x) as usize];
+                    pixel_terms(scene, tracer, h, view, (width, height), (x, y), params, hint, &mut terms);
                     f(&terms)
                 })
                 .collect();

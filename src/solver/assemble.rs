@@ -21,8 +21,13 @@ const VISIBILITY_PROBE_RAYS: u32 = 8;
 const PROBE_FROM_RAYS: u32 = 64;
 
 /// Relative spread of a form factor across an element above which the image re-evaluates the
-/// link at every pixel rather than take the element's value.
-pub const DETAIL_SPREAD: f32 = 0.1;
+/// link at every pixel rather than take the element's value. At 0.1 the lamp's light on the
+/// Cornell box's back wall showed its elements (`high` 3.0% against 2.7% at 0.03, for 10% more
+/// image time; 0.01 buys nothing more: README, Accuracy).
+pub const DETAIL_SPREAD: f32 = 0.03;
+
+/// Points an element's exposed fraction is estimated from (`estimate::exposed_fraction`).
+const EXPOSURE_POINTS: u32 = 16;
 
 /// A node of a patch quadtree.
 #[derive(Clone, Debug)]
@@ -299,6 +304,8 @@ impl Hierarchy {
                 let mut out = Vec::new();
                 let mut detail = Vec::new();
                 let mut pieces = Vec::new();
+                // Computed when a partial visibility first needs it.
+                let mut exposed: Option<f32> = None;
                 let mut q = e;
                 loop {
                     let (s, t) =
@@ -347,11 +354,32 @@ impl Hierarchy {
                             } else {
                                 l.vis
                             };
-                            let ff = f * vis;
+                            // The visibility is the whole element's; what is seen of it is
+                            // its exposed part, which gathers all of it.
+                            let seen = if vis < 1.0 {
+                                let a = *exposed.get_or_insert_with(|| {
+                                    super::estimate::exposed_fraction(
+                                        tracer,
+                                        eg,
+                                        EXPOSURE_POINTS,
+                                        params.seed,
+                                    )
+                                });
+                                if a > 0.0 {
+                                    (vis / a).min(1.0)
+                                } else {
+                                    vis
+                                }
+                            } else {
+                                vis
+                            };
+                            let ff = f * seen;
                             if ff > 0.0 {
-                                let link = DLink { src: piece, src_node: node, dst: e, ff, vis };
+                                let link = DLink { src: piece, src_node: node, dst: e, ff, vis: seen };
                                 out.push(link);
-                                if l.vis < 1.0 || spread > DETAIL_SPREAD * f {
+                                // A partial visibility found here (by a probe) varies across
+                                // the element as much as one inherited: the pixels resolve it.
+                                if vis < 1.0 || spread > DETAIL_SPREAD * f {
                                     detail.push(link);
                                 }
                             }

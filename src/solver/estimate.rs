@@ -164,6 +164,43 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
     })
 }
 
+/// Fraction of patch `a` not enclosed by the back faces of the scene (floor under a box that
+/// stands on it, a wall behind a slab sunk into it): `points` (rounded up to a square)
+/// stratified points, each exposed when one of `EXPOSURE_DIRECTIONS` cosine-distributed rays
+/// escapes or meets a front face. Such a part receives nothing and is seen by nothing, so the
+/// part that is seen holds all of what the patch gathers: a visibility estimated over the whole
+/// patch, divided by this, is that of the exposed part. Seeded by the patch's name.
+pub fn exposed_fraction(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> f32 {
+    let [a0, a1] = a.key.words();
+    let mut rng = Rng::new(hash_words(&[seed, a0, a1, 0xE4905ED]));
+    let side = (points as f32).sqrt().ceil().max(1.0) as u32;
+    let eps = tracer.epsilon();
+    // A frame of the patch's own (so the rays turn with the scene): its first edge and normal.
+    let t = (a.corners[1] - a.corners[0]).normalize_or_zero();
+    let (t, b) = if t == Vec3::ZERO { a.normal.any_orthonormal_pair() } else { (t, a.normal.cross(t)) };
+    let mut exposed = 0u32;
+    for s in 0..side * side {
+        let (sx, sy) = ((s % side) as f32, (s / side) as f32);
+        let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
+        let pa = a.point(ua) + a.normal * eps;
+        let escapes = (0..EXPOSURE_DIRECTIONS).any(|d| {
+            // One direction per azimuth sector, cosine-distributed in elevation.
+            let phi = std::f32::consts::TAU * (d as f32 + rng.next_f32()) / EXPOSURE_DIRECTIONS as f32;
+            let u = rng.next_f32();
+            let r = u.sqrt();
+            let dir = t * (r * phi.cos()) + b * (r * phi.sin()) + a.normal * (1.0 - u).max(0.0).sqrt();
+            tracer.intersect(pa, dir, eps).is_none_or(|hit| hit.front)
+        });
+        if escapes {
+            exposed += 1;
+        }
+    }
+    exposed as f32 / (side * side) as f32
+}
+
+/// Rays a point of [`exposed_fraction`] tries before it counts as enclosed.
+const EXPOSURE_DIRECTIONS: u32 = 4;
+
 /// Visibility between patch `a` and a point (the eye).
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
     let [a0, a1] = a.key.words();

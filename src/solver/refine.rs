@@ -335,8 +335,16 @@ impl<'a> RefineContext<'a> {
         }
         let (radiance, spread) = self.source_estimate(i.key);
         let w = scale * radiance;
-        let fd = pair_disk_form_factor(i, j);
         let straddles = self.straddles(i, j) || self.straddles(j, i);
+        // The disk estimate looks from centre to centre, and one end's centre may lie behind the
+        // other's plane while much of it is in front (a floor under a box standing on it sees
+        // the box's faces with Fd = 0): a straddling pair takes its form factor from the
+        // receiver's points, and is uncertain by all of it.
+        let fd = if straddles {
+            pair_disk_form_factor(i, j).max(patch_form_factor(j, i).0)
+        } else {
+            pair_disk_form_factor(i, j)
+        };
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
         // The spread term stands for what the form-factor estimate cannot see: the source's
         // radiance varying over it, and hidden parts of it being dark (a coarse link then counts
