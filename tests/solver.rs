@@ -441,7 +441,9 @@ fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
     // The floor's centre lies under the box, behind the face's plane: the disk estimate of the
     // pair was 0, so the face kept one link to the whole floor, whose average radiance is a
     // third of what lies before the face. The lower half of the face came out at 0.68 of the
-    // reference, relative RMSE 0.18 (now 0.98 and 0.03).
+    // reference, relative RMSE 0.18 (now 0.98 and 0.03). The floor elements the box stands on
+    // are partly under it: gathering as their exposed part (not their whole area, a third of it
+    // dark) takes the RMSE from 0.048 to 0.030.
     let scene = box_on_a_floor();
     let tracer = Tracer::new(&scene);
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
@@ -454,7 +456,7 @@ fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
     let rmse = trirad::render::relative_rmse(&ours.image, &reference);
     eprintln!("box on a floor: lower face {foot:.3}, rel RMSE {rmse:.4}");
     assert!((0.95..1.05).contains(&foot), "the box face's lower half: {foot}");
-    assert!(rmse < 0.06, "relative RMSE {rmse}");
+    assert!(rmse < 0.04, "relative RMSE {rmse}");
 }
 
 #[test]
