@@ -17,8 +17,8 @@ pub const NONE: u32 = u32::MAX;
 /// Rays that re-check, per element, a link its coarser pair judged fully visible.
 const VISIBILITY_PROBE_RAYS: u32 = 8;
 
-/// The re-check runs when `visibility_rays` is at least this (`high`).
-const PROBE_FROM_RAYS: u32 = 64;
+/// The re-check runs when `visibility_rays` is at least this (`normal` and `high`).
+const PROBE_FROM_RAYS: u32 = 32;
 
 /// Relative spread of a form factor across an element above which the image re-evaluates the
 /// link at every pixel rather than take the element's value. At 0.1 the lamp's light on the
@@ -26,8 +26,9 @@ const PROBE_FROM_RAYS: u32 = 64;
 /// image time; 0.01 buys nothing more: README, Accuracy).
 pub const DETAIL_SPREAD: f32 = 0.03;
 
-/// Points an element's exposed fraction is estimated from (`estimate::exposed_fraction`).
-const EXPOSURE_POINTS: u32 = 16;
+/// Points (a square number) an element's exposed part is found from
+/// (`estimate::exposed_points`).
+const EXPOSURE_POINTS: u32 = 36;
 
 /// A node of a patch quadtree.
 #[derive(Clone, Debug)]
@@ -304,8 +305,9 @@ impl Hierarchy {
                 let mut out = Vec::new();
                 let mut detail = Vec::new();
                 let mut pieces = Vec::new();
-                // Computed when a partial visibility first needs it.
-                let mut exposed: Option<f32> = None;
+                // The element's exposed points, found when a partial visibility first needs them
+                // (`None` while not, or when the whole element is exposed).
+                let mut exposed: Option<Option<Vec<glam::Vec3>>> = None;
                 let mut q = e;
                 loop {
                     let (s, t) =
@@ -335,10 +337,10 @@ impl Hierarchy {
                                 // "Fully visible" may be a coarser pair's verdict, inherited
                                 // (section 4.3), and miss an occluder only this element sees (the
                                 // floor at a box's foot): a few probe rays check it, a full
-                                // estimate if they hit. Only at `high`: at `normal` it also found
-                                // the Cornell box's missed shadows, but darkened cube-slabs by 2%
-                                // and a furnace room by 0.4% (README, Accuracy); 32 visibility
-                                // rays there miss fewer occluders in the first place.
+                                // estimate if they hit. It darkened whatever stood on a floor
+                                // while an element's visibility counted its part under the box
+                                // as shadow (README, Accuracy); from the exposed part, it does
+                                // not, and `normal` probes too.
                                 let probe = super::estimate::visibility(
                                     tracer,
                                     eg,
@@ -354,21 +356,30 @@ impl Hierarchy {
                             } else {
                                 l.vis
                             };
-                            // The visibility is the whole element's; what is seen of it is
-                            // its exposed part, which gathers all of it.
+                            // That visibility is the whole element's. Where back faces enclose
+                            // part of it, what is seen of the element is its exposed part, which
+                            // gathers all of it: its visibility is taken from there.
                             let seen = if vis < 1.0 {
-                                let a = *exposed.get_or_insert_with(|| {
-                                    super::estimate::exposed_fraction(
+                                let points = exposed.get_or_insert_with(|| {
+                                    let pts = super::estimate::exposed_points(
                                         tracer,
                                         eg,
                                         EXPOSURE_POINTS,
                                         params.seed,
-                                    )
+                                    );
+                                    let all = EXPOSURE_POINTS.isqrt().pow(2) as usize;
+                                    (!pts.is_empty() && pts.len() < all).then_some(pts)
                                 });
-                                if a > 0.0 {
-                                    (vis / a).min(1.0)
-                                } else {
-                                    vis
+                                match points {
+                                    Some(points) => super::estimate::visibility_from_points(
+                                        tracer,
+                                        eg,
+                                        points,
+                                        src,
+                                        params.visibility_rays,
+                                        params.seed,
+                                    ),
+                                    None => vis,
                                 }
                             } else {
                                 vis

@@ -164,13 +164,13 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
     })
 }
 
-/// Fraction of patch `a` not enclosed by the back faces of the scene (floor under a box that
-/// stands on it, a wall behind a slab sunk into it): `points` (rounded up to a square)
-/// stratified points, each exposed when one of `EXPOSURE_DIRECTIONS` cosine-distributed rays
-/// escapes or meets a front face. Such a part receives nothing and is seen by nothing, so the
-/// part that is seen holds all of what the patch gathers: a visibility estimated over the whole
-/// patch, divided by this, is that of the exposed part. Seeded by the patch's name.
-pub fn exposed_fraction(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> f32 {
+/// The points of patch `a` that the scene's back faces do not enclose (floor under a box that
+/// stands on it, a wall behind a slab sunk into it), among `points` (rounded up to a square)
+/// stratified points, each lifted off the surface: a point is exposed when one of
+/// `EXPOSURE_DIRECTIONS` cosine-distributed rays escapes or meets a front face. An enclosed
+/// part receives nothing and is seen by nothing, so what the patch's pixels and receivers see is
+/// what its exposed part gathers. Seeded by the patch's name.
+pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> Vec<Vec3> {
     let [a0, a1] = a.key.words();
     let mut rng = Rng::new(hash_words(&[seed, a0, a1, 0xE4905ED]));
     let side = (points as f32).sqrt().ceil().max(1.0) as u32;
@@ -178,7 +178,7 @@ pub fn exposed_fraction(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) 
     // A frame of the patch's own (so the rays turn with the scene): its first edge and normal.
     let t = (a.corners[1] - a.corners[0]).normalize_or_zero();
     let (t, b) = if t == Vec3::ZERO { a.normal.any_orthonormal_pair() } else { (t, a.normal.cross(t)) };
-    let mut exposed = 0u32;
+    let mut exposed = Vec::new();
     for s in 0..side * side {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
         let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
@@ -192,14 +192,51 @@ pub fn exposed_fraction(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) 
             tracer.intersect(pa, dir, eps).is_none_or(|hit| hit.front)
         });
         if escapes {
-            exposed += 1;
+            exposed.push(pa);
         }
     }
-    exposed as f32 / (side * side) as f32
+    exposed
 }
 
-/// Rays a point of [`exposed_fraction`] tries before it counts as enclosed.
+/// Rays a point of [`exposed_points`] tries before it counts as enclosed.
 const EXPOSURE_DIRECTIONS: u32 = 4;
+
+/// Visibility from the given points of patch `a` (its exposed ones) to patch `b`: at least
+/// `rays` segments, cycling over the points, to uniform points on `b`, over the pairs that face
+/// each other (as [`visibility`]).
+pub fn visibility_from_points(
+    tracer: &Tracer,
+    a: &PatchGeom,
+    points: &[Vec3],
+    b: &PatchGeom,
+    rays: u32,
+    seed: u64,
+) -> f32 {
+    if points.is_empty() {
+        return 1.0;
+    }
+    let ([a0, a1], [b0, b1]) = (a.key.words(), b.key.words());
+    let mut rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1, 0xE4905ED]));
+    let eps = tracer.epsilon();
+    let n = (rays as usize).div_ceil(points.len()) * points.len();
+    let (mut seen, mut facing) = (0u32, 0u32);
+    for &pa in points.iter().cycle().take(n) {
+        let pb = b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps;
+        let d = pb - pa;
+        if a.normal.dot(d) <= 0.0 || b.normal.dot(d) >= 0.0 {
+            continue;
+        }
+        facing += 1;
+        if tracer.visible(pa, pb) {
+            seen += 1;
+        }
+    }
+    if facing == 0 {
+        1.0
+    } else {
+        seen as f32 / facing as f32
+    }
+}
 
 /// Visibility between patch `a` and a point (the eye).
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
