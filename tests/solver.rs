@@ -465,7 +465,7 @@ fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
     // all miss a sliver of lamp used to read 0 (a Cornell box pixel covered a fortieth read
     // 0.16 against the reference's 0.99 once clamped); each pixel must read the lamp's radiance
     // times the fraction of it the lamp covers, counted here on a 64 x 64 grid per pixel. Without
-    // the neighbours' hint `draft` was off by 0.35 rms, 0.98 at worst (now 0.009 and 0.023).
+    // the neighbours' hint `draft` was off by 0.35 rms, 0.98 at worst (now 0.014 and 0.039).
     let v = Vec3::new;
     let le = 20.0f32;
     let lamp = rect(v(0.013, -0.021, 0.0), v(0.61, 0.0, 0.0), v(0.0, 0.43, 0.0), Vec3::Z, 0, Rgb::splat(le));

@@ -318,13 +318,17 @@ fn non_negative(c: Rgb) -> Rgb {
     Rgb::new(c.r.max(0.0), c.g.max(0.0), c.b.max(0.0))
 }
 
-/// Eye samples per side in pixels that straddle an edge between surfaces.
+/// Eye samples per side, at most, in pixels that straddle an edge between surfaces (four times
+/// the preset's own: `draft`'s one a pixel gets 4x4. At 6x6 cube-slabs' draft image took 1.2 s
+/// instead of 0.8 s at 128x128 for the same error; at 3x3, 0.5 s, but rounding moved enough
+/// edge samples to put the Cornell box scaled by 1e-3 1.1% from the unscaled one over 4x4
+/// blocks, past the 1% of `cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image`).
 const EDGE_SPP_SIDE: u32 = 6;
 
 /// Eye samples per side in pixels that straddle the edge of an emitter: the contrast there is
 /// that of the lamp against the room (a hundred to one in the Cornell box), and a pixel that a
 /// lamp covers by a fortieth must not read zero or a ninth.
-const EMITTER_EDGE_SPP_SIDE: u32 = 16;
+const EMITTER_EDGE_SPP_SIDE: u32 = 10;
 
 /// What a pixel's neighbourhood says about edges, from one ray through each pixel's centre: a
 /// pixel whose own samples all meet one surface may still hold a sliver of another.
@@ -374,8 +378,8 @@ fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u3
 }
 
 /// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
-/// jittered samples, box filtered; `EDGE_SPP_SIDE²` where the pixel's samples or its
-/// neighbours' centres meet different surfaces, and `EMITTER_EDGE_SPP_SIDE²` (one shadow ray a
+/// jittered samples, box filtered; `(4 spp_side)²`, at most `EDGE_SPP_SIDE²`, where the pixel's
+/// samples or its neighbours' centres meet different surfaces, and `EMITTER_EDGE_SPP_SIDE²` (one shadow ray a
 /// sample) where one of those surfaces emits.
 #[allow(clippy::too_many_arguments)]
 fn pixel_terms(
@@ -486,7 +490,7 @@ fn pixel_terms(
         let (edge_side, edge_shadow_side) = if (mixed && emits) || hint.emitter {
             (EMITTER_EDGE_SPP_SIDE, 1)
         } else {
-            (EDGE_SPP_SIDE, shadow_side)
+            ((4 * side).min(EDGE_SPP_SIDE), shadow_side)
         };
         if edge_side > side {
             pass(edge_side, edge_shadow_side, &mut rng, terms);
@@ -535,7 +539,8 @@ fn for_pixels<T: Send>(
 }
 
 /// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
-/// pixel, box filtered, and `EDGE_SPP_SIDE²` where the pixel straddles an edge between surfaces.
+/// pixel, box filtered, and more (see `pixel_terms`) where the pixel straddles an edge between
+/// surfaces.
 #[allow(clippy::too_many_arguments)]
 pub fn render_image(
     scene: &Scene,
