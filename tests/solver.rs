@@ -360,22 +360,27 @@ fn slab_on_a_floor() -> Scene {
     }
 }
 
+/// `scene` at 64x64 with the default preset, and its 1024-spp reference.
+fn ours_and_reference(scene: &Scene) -> (Image, Image) {
+    let tracer = Tracer::new(scene);
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
+    let (reference, _) =
+        render_reference_with_variance(scene, &tracer, &params, &|| false).expect("reference");
+    (ours.image, reference)
+}
+
 #[test]
 fn a_glossy_slab_throws_the_lamp_onto_the_floor_at_its_foot() {
     // Before the glossy-contact fixes (README, Accuracy) the slab's lower half and the floor in
     // front of it came out at 0.74 of the reference, the whole image at 0.96, relative RMSE 0.17
     // (now 0.93, 0.99 and 0.07).
-    let scene = slab_on_a_floor();
-    let tracer = Tracer::new(&scene);
-    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
-    let ours = render_scene(&scene, &settings, &Silent).expect("render");
-    let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
-    let (reference, _) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (ours, reference) = ours_and_reference(&slab_on_a_floor());
     let region = |im: &Image| im.crop((0, 32), (16, 48)).mean_luminance();
-    let near = region(&ours.image) / region(&reference);
-    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
-    let rmse = trirad::render::relative_rmse(&ours.image, &reference);
+    let near = region(&ours) / region(&reference);
+    let ratio = ours.mean_luminance() / reference.mean_luminance();
+    let rmse = trirad::render::relative_rmse(&ours, &reference);
     eprintln!("slab on a floor: foot region {near:.3}, mean ratio {ratio:.4}, rel RMSE {rmse:.4}");
     assert!((0.85..1.1).contains(&near), "the slab's foot and the floor before it: {near}");
     assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
@@ -444,16 +449,10 @@ fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
     // reference, relative RMSE 0.18 (now 0.98 and 0.03). The floor elements the box stands on
     // are partly under it: gathering as their exposed part (not their whole area, a third of it
     // dark) takes the RMSE from 0.048 to 0.030.
-    let scene = box_on_a_floor();
-    let tracer = Tracer::new(&scene);
-    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
-    let ours = render_scene(&scene, &settings, &Silent).expect("render");
-    let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
-    let (reference, _) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (ours, reference) = ours_and_reference(&box_on_a_floor());
     let region = |im: &Image| im.crop((16, 24), (48, 44)).mean_luminance();
-    let foot = region(&ours.image) / region(&reference);
-    let rmse = trirad::render::relative_rmse(&ours.image, &reference);
+    let foot = region(&ours) / region(&reference);
+    let rmse = trirad::render::relative_rmse(&ours, &reference);
     eprintln!("box on a floor: lower face {foot:.3}, rel RMSE {rmse:.4}");
     assert!((0.95..1.05).contains(&foot), "the box face's lower half: {foot}");
     assert!(rmse < 0.04, "relative RMSE {rmse}");

@@ -219,23 +219,11 @@ pub fn visibility_from_points(
     let mut rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1, 0xE4905ED]));
     let eps = tracer.epsilon();
     let n = (rays as usize).div_ceil(points.len()) * points.len();
-    let (mut seen, mut facing) = (0u32, 0u32);
-    for &pa in points.iter().cycle().take(n) {
-        let pb = b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps;
-        let d = pb - pa;
-        if a.normal.dot(d) <= 0.0 || b.normal.dot(d) >= 0.0 {
-            continue;
-        }
-        facing += 1;
-        if tracer.visible(pa, pb) {
-            seen += 1;
-        }
-    }
-    if facing == 0 {
-        1.0
-    } else {
-        seen as f32 / facing as f32
-    }
+    let pairs =
+        points.iter().cycle().take(n).map(|&pa| {
+            (pa, b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps, Some(b.normal))
+        });
+    fraction_seen(tracer, a.normal, pairs)
 }
 
 /// Visibility between patch `a` and a point (the eye).
@@ -257,16 +245,25 @@ fn visible_fraction(
     target: impl Fn(&mut Rng) -> (Vec3, Option<Vec3>),
 ) -> f32 {
     let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
-    let n = side * side;
     let eps = tracer.epsilon();
-    let (mut seen, mut facing) = (0u32, 0u32);
-    for s in 0..n {
+    let pairs = (0..side * side).map(move |s| {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
         let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
         let pa = a.point(ua) + a.normal * eps;
         let (pb, nb) = target(&mut rng);
+        (pa, pb, nb)
+    });
+    fraction_seen(tracer, a.normal, pairs)
+}
+
+/// The fraction of segments `(pa, pb)` from a surface of normal `na` to a point `pb` (on a
+/// surface of normal `nb`, or the eye) that arrive, over those whose ends face each other; 1
+/// when none does.
+fn fraction_seen(tracer: &Tracer, na: Vec3, pairs: impl Iterator<Item = (Vec3, Vec3, Option<Vec3>)>) -> f32 {
+    let (mut seen, mut facing) = (0u32, 0u32);
+    for (pa, pb, nb) in pairs {
         let d = pb - pa;
-        if a.normal.dot(d) <= 0.0 || nb.is_some_and(|nb| nb.dot(d) >= 0.0) {
+        if na.dot(d) <= 0.0 || nb.is_some_and(|nb| nb.dot(d) >= 0.0) {
             continue;
         }
         facing += 1;
