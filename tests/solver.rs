@@ -461,10 +461,9 @@ fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
 #[test]
 fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
     // A lamp seen directly, its edges at odd fractions of a pixel. A pixel whose first samples
-    // all miss a sliver of lamp used to read 0 (a Cornell box pixel covered a fortieth read
-    // 0.16 against the reference's 0.99 once clamped); each pixel must read the lamp's radiance
-    // times the fraction of it the lamp covers, counted here on a 64 x 64 grid per pixel. Without
-    // the neighbours' hint `draft` was off by 0.35 rms, 0.98 at worst (now 0.014 and 0.039).
+    // all miss a sliver of lamp used to read 0; each pixel must read the lamp's radiance times
+    // the fraction of it the lamp covers, counted here on a 64 x 64 grid per pixel. Without the
+    // neighbours' hint `draft` was off by 0.35 rms, 0.98 at worst (now 0.014 and 0.039).
     let v = Vec3::new;
     let le = 20.0f32;
     let lamp = rect(v(0.013, -0.021, 0.0), v(0.61, 0.0, 0.0), v(0.0, 0.43, 0.0), Vec3::Z, 0, Rgb::splat(le));
@@ -477,35 +476,31 @@ fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
     };
     let n = 32u32;
     let tracer = Tracer::new(&scene);
+    // The pixels the lamp's edges cross, with the share of each it covers.
+    let g = 64u32;
+    let edges: Vec<(usize, f32)> = (0..n * n)
+        .filter_map(|i| {
+            let (x, y) = (i % n, i / n);
+            let hits = (0..g * g)
+                .filter(|s| {
+                    let sx = (x as f32 + ((s % g) as f32 + 0.5) / g as f32) / n as f32;
+                    let sy = (y as f32 + ((s / g) as f32 + 0.5) / g as f32) / n as f32;
+                    let dir = scene.camera.ray_direction(sx, sy, 1.0);
+                    tracer.intersect(scene.camera.position, dir, 0.0).is_some()
+                })
+                .count();
+            (hits > 0 && hits < (g * g) as usize).then(|| (i as usize, hits as f32 / (g * g) as f32))
+        })
+        .collect();
+    assert!(edges.len() > 40, "the lamp's edges cross pixels");
     for quality in [Quality::Draft, Quality::Normal, Quality::High] {
         let settings =
             RenderSettings { width: n, height: n, params: quality.params(), ..RenderSettings::default() };
         let img = render_scene(&scene, &settings, &Silent).expect("render").image;
-        let (mut sq, mut edge, mut worst) = (0.0f64, 0u32, 0.0f32);
-        for y in 0..n {
-            for x in 0..n {
-                let g = 64;
-                let mut hits = 0u32;
-                for s in 0..g * g {
-                    let sx = (x as f32 + ((s % g) as f32 + 0.5) / g as f32) / n as f32;
-                    let sy = (y as f32 + ((s / g) as f32 + 0.5) / g as f32) / n as f32;
-                    let dir = scene.camera.ray_direction(sx, sy, 1.0);
-                    if tracer.intersect(scene.camera.position, dir, 0.0).is_some() {
-                        hits += 1;
-                    }
-                }
-                let cover = hits as f32 / (g * g) as f32;
-                if cover > 0.0 && cover < 1.0 {
-                    let got = img.pixels[(y * n + x) as usize].mean() / le;
-                    sq += f64::from((got - cover).powi(2));
-                    edge += 1;
-                    worst = worst.max((got - cover).abs());
-                }
-            }
-        }
-        let rms = (sq / f64::from(edge)).sqrt();
-        eprintln!("{quality:?}: {edge} edge pixels, coverage error rms {rms:.4}, worst {worst:.4}");
-        assert!(edge > 40, "the lamp's edges cross pixels");
+        let errors: Vec<f32> = edges.iter().map(|&(i, cover)| img.pixels[i].mean() / le - cover).collect();
+        let rms = (errors.iter().map(|e| f64::from(e * e)).sum::<f64>() / errors.len() as f64).sqrt();
+        let worst = errors.iter().fold(0.0f32, |w, e| w.max(e.abs()));
+        eprintln!("{quality:?}: {} edge pixels, coverage error rms {rms:.4}, worst {worst:.4}", edges.len());
         assert!(rms < 0.03 && worst < 0.1, "{quality:?}: coverage error rms {rms}, worst {worst}");
     }
 }

@@ -358,18 +358,16 @@ fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u3
     let emits = |id: u32| id != u32::MAX && !scene.polygons[id as usize].emission.is_black();
     (0..width * height)
         .map(|i| {
-            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            let (x, y) = (i % width, i / width);
             let own = centre[i as usize];
             let mut hint = EdgeHint::default();
-            for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= i64::from(width) || ny >= i64::from(height) {
-                    continue;
-                }
-                let other = centre[(ny * i64::from(width) + nx) as usize];
-                if other != own {
-                    hint.differ = true;
-                    hint.emitter |= emits(other) || emits(own);
+            for ny in y.saturating_sub(1)..=(y + 1).min(height - 1) {
+                for nx in x.saturating_sub(1)..=(x + 1).min(width - 1) {
+                    let other = centre[(ny * width + nx) as usize];
+                    if other != own {
+                        hint.differ = true;
+                        hint.emitter |= emits(other) || emits(own);
+                    }
                 }
             }
             hint

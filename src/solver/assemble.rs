@@ -26,8 +26,7 @@ const PROBE_FROM_RAYS: u32 = 32;
 /// image time; 0.01 buys nothing more: README, Accuracy).
 pub const DETAIL_SPREAD: f32 = 0.03;
 
-/// Points (a square number) an element's exposed part is found from
-/// (`estimate::exposed_points`).
+/// Points an element's exposed part is found from (`estimate::exposed_points`).
 const EXPOSURE_POINTS: u32 = 36;
 
 /// A node of a patch quadtree.
@@ -361,14 +360,7 @@ impl Hierarchy {
                             // gathers all of it: its visibility is taken from there.
                             let seen = if vis < 1.0 {
                                 let points = exposed.get_or_insert_with(|| {
-                                    let pts = super::estimate::exposed_points(
-                                        tracer,
-                                        eg,
-                                        EXPOSURE_POINTS,
-                                        params.seed,
-                                    );
-                                    let all = EXPOSURE_POINTS.isqrt().pow(2) as usize;
-                                    (!pts.is_empty() && pts.len() < all).then_some(pts)
+                                    super::estimate::exposed_points(tracer, eg, EXPOSURE_POINTS, params.seed)
                                 });
                                 match points {
                                     Some(points) => super::estimate::visibility_from_points(

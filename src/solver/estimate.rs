@@ -169,8 +169,9 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
 /// stratified points, each lifted off the surface: a point is exposed when one of
 /// `EXPOSURE_DIRECTIONS` cosine-distributed rays escapes or meets a front face. An enclosed
 /// part receives nothing and is seen by nothing, so what the patch's pixels and receivers see is
-/// what its exposed part gathers. Seeded by the patch's name.
-pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> Vec<Vec3> {
+/// what its exposed part gathers. `None` unless the patch is partly enclosed (every point
+/// exposed, or none). Seeded by the patch's name.
+pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> Option<Vec<Vec3>> {
     let [a0, a1] = a.key.words();
     let mut rng = Rng::new(hash_words(&[seed, a0, a1, 0xE4905ED]));
     let side = (points as f32).sqrt().ceil().max(1.0) as u32;
@@ -195,7 +196,7 @@ pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) ->
             exposed.push(pa);
         }
     }
-    exposed
+    (!exposed.is_empty() && exposed.len() < (side * side) as usize).then_some(exposed)
 }
 
 /// Rays a point of [`exposed_points`] tries before it counts as enclosed.

@@ -340,11 +340,8 @@ impl<'a> RefineContext<'a> {
         // other's plane while much of it is in front (a floor under a box standing on it sees
         // the box's faces with Fd = 0): a straddling pair takes its form factor from the
         // receiver's points, and is uncertain by all of it.
-        let fd = if straddles {
-            pair_disk_form_factor(i, j).max(patch_form_factor(j, i).0)
-        } else {
-            pair_disk_form_factor(i, j)
-        };
+        let fd = pair_disk_form_factor(i, j);
+        let fd = if straddles { fd.max(patch_form_factor(j, i).0) } else { fd };
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
         // The spread term stands for what the form-factor estimate cannot see: the source's
         // radiance varying over it, and hidden parts of it being dark (a coarse link then counts
