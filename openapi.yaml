@@ -439,7 +439,7 @@ components:
       description: The statistics contract of DESIGN.md.
       type: object
       required: [input_patches, patches, elements, triples, potential_triples, links_by_kind, eye_triples,
-                 iterations, residual, degenerate_dropped, timings_s, cache, peak_mb, warnings]
+                 clusters, cluster_links, iterations, residual, degenerate_dropped, timings_s, cache, peak_mb, warnings]
       properties:
         input_patches: {type: integer}
         patches: {type: integer}
@@ -453,6 +453,12 @@ components:
             glossy: {type: integer}
             lambertian: {type: integer}
         eye_triples: {type: integer}
+        clusters:
+          type: integer
+          description: Clusters in the tree over the input polygons (clustering, README How it works).
+        cluster_links:
+          type: integer
+          description: Links with a cluster at one end or both (part of links_by_kind.lambertian).
         iterations: {type: integer}
         residual: {type: number}
         degenerate_dropped: {type: integer}

@@ -302,13 +302,30 @@ pub fn load_scene(name: &str) -> Result<Scene, String> {
     if path.exists() {
         return load_path(path).map_err(|e| format!("{name}: {e}"));
     }
+    if let Some(size) = name.strip_prefix("scale-") {
+        let triangles = parse_size(size).ok_or_else(|| {
+            format!("{name}: a scale scene is named by its triangle count, as scale-16k or scale-2000")
+        })?;
+        return Ok(trirad::bench::scale::scale_scene(triangles));
+    }
     match samples::get(name) {
         Some(bytes) => load_slice(bytes).map_err(|e| format!("sample {name}: {e}")),
         None => Err(format!(
-            "{name}: no such file, and no sample scene of that name (samples: {})",
+            "{name}: no such file, and no sample scene of that name (samples: {}; and the scale \
+             benchmark's rooms scale-1k to scale-256k)",
             samples::names().join(", ")
         )),
     }
+}
+
+/// A count like `16k` or `2000`, at most 4 million.
+fn parse_size(s: &str) -> Option<usize> {
+    let (digits, scale) = match s.strip_suffix('k') {
+        Some(d) => (d, 1000),
+        None => (s, 1),
+    };
+    let n = digits.parse::<usize>().ok()?.checked_mul(scale)?;
+    (1..=4_000_000).contains(&n).then_some(n)
 }
 
 fn parse_light(s: &str) -> Result<(String, Rgb), String> {

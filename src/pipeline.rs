@@ -84,6 +84,10 @@ pub struct Stats {
     pub links_by_kind: LinksByKind,
     /// Triples toward the eye (part of `links_by_kind.glossy`).
     pub eye_triples: usize,
+    /// Clusters in the cluster tree over the input polygons.
+    pub clusters: usize,
+    /// Links with a cluster at one end or both (part of `links_by_kind.lambertian`).
+    pub cluster_links: usize,
     /// Gather iterations.
     pub iterations: u32,
     /// Relative change of the last iteration.
@@ -276,10 +280,15 @@ pub fn view_scene_keeping(
         input_patches: scene.polygons.len(),
         patches,
         elements,
-        triples: h.dlinks.len() + h.tlinks.len() + view.triples,
+        triples: h.dlinks.len() + h.clinks.len() + h.nlinks.len() + h.tlinks.len() + view.triples,
         potential_triples: potential_triples(scene, h.aeps_abs),
-        links_by_kind: LinksByKind { glossy: h.tlinks.len() + view.triples, lambertian: h.dlinks.len() },
+        links_by_kind: LinksByKind {
+            glossy: h.tlinks.len() + view.triples,
+            lambertian: h.dlinks.len() + h.clinks.len() + h.nlinks.len(),
+        },
         eye_triples: view.triples,
+        clusters: h.clusters.nodes.len(),
+        cluster_links: h.clinks.len() + h.nlinks.len(),
         iterations: solved.report.iterations,
         residual: solved.report.residual,
         degenerate_dropped: scene.degenerate_dropped,
@@ -336,18 +345,23 @@ pub fn finest_element_counts(scene: &Scene, aeps_abs: f32) -> Vec<f64> {
         .collect()
 }
 
+/// Inputs above which [`potential_triples`] counts every pair as facing.
+pub const FACING_TEST_INPUTS: usize = 1024;
+
 /// Element triples of the naive method at the finest subdivision Aeps allows (the paper's
 /// Table 1 count): for every reflecting input `j`, the elements of the inputs facing it as
-/// sources, times its own, times the receivers facing it plus the eye. Facing tests are
-/// skipped (all pairs counted) above 4096 inputs.
+/// sources, times its own, times the receivers facing it plus the eye. Facing tests, which
+/// cost k² (a statistic must not cost more than the solve), are skipped (all pairs counted)
+/// above [`FACING_TEST_INPUTS`] inputs.
 pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
     let finest = finest_element_counts(scene, aeps_abs);
     let k = scene.polygons.len();
     let total: f64 = finest.iter().sum();
+    let eps = 1e-6 * scene.scale();
     let faces = |a: usize, b: usize| {
         let (pa, pb) = (&scene.polygons[a], &scene.polygons[b]);
         let front = |p: &crate::scene::Polygon, q: &crate::scene::Polygon| {
-            p.corners().iter().any(|c| q.normal.dot(*c - q.vertices[0]) > 1e-6 * scene.scale())
+            p.corners().iter().any(|c| q.normal.dot(*c - q.vertices[0]) > eps)
         };
         front(pa, pb) && front(pb, pa)
     };
@@ -356,7 +370,7 @@ pub fn potential_triples(scene: &Scene, aeps_abs: f32) -> f64 {
         if !scene.material_of(&scene.polygons[j]).reflects() {
             continue;
         }
-        let (src, dst) = if k > 4096 {
+        let (src, dst) = if k > FACING_TEST_INPUTS {
             (total - finest[j], total - finest[j])
         } else {
             let s: f64 =

@@ -2,6 +2,7 @@
 //! paper's Figures 7 and 8), solve timings, and the speed/accuracy trade ([`trade`], [`plot`]).
 
 pub mod plot;
+pub mod scale;
 pub mod trade;
 
 use serde::Serialize;

@@ -1,6 +1,7 @@
 //! Geometry: quadtree patches over the input polygons, bounding spheres and cones, form-factor
 //! estimates, and ray casting through a BVH for visibility.
 
+pub mod cluster;
 pub mod cone;
 pub mod form_factor;
 pub mod patch;

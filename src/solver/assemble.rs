@@ -3,10 +3,14 @@
 //! compressed rows by receiver, ready for gathering.
 
 use std::collections::HashMap;
+use std::sync::Arc;
+
+use glam::Vec3;
 
 use super::estimate::{canonical_split, Side};
-use super::refine::{DiffuseLink, TripleLink};
+use super::links::{End, PriorRadiance, Refined, NORMAL_BINS};
 use super::{SolveError, SolverParams};
+use crate::geometry::cluster::ClusterTree;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
 use crate::scene::Scene;
@@ -111,6 +115,43 @@ pub struct TLink {
     pub vis: f32,
 }
 
+/// One end of a cluster link in index form.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Member {
+    /// A cluster of the cluster tree.
+    Cluster(u32),
+    /// A patch (index into the patch arena).
+    Patch(u32),
+}
+
+/// A link with a cluster at one end or both, in index form (see `solver::ClusterLink`).
+#[derive(Clone, Copy, Debug)]
+pub struct CLink {
+    /// The sending end.
+    pub src: Member,
+    /// The receiving end.
+    pub dst: Member,
+    /// Unit direction from the source's centroid to the receiver's.
+    pub dir: Vec3,
+    /// Visible fraction over the squared distance.
+    pub g: f32,
+}
+
+/// A near link in index form (see `solver::NearLink`).
+#[derive(Clone, Copy, Debug)]
+pub struct NLink {
+    /// The sending end.
+    pub src: Member,
+    /// The receiving end.
+    pub dst: Member,
+    /// Mean direction of the light, source to receiver.
+    pub dir: Vec3,
+    /// `π` over the source's projected area toward `dir`.
+    pub g: f32,
+    /// Mean form factor to the source by the receiving member's normal bin.
+    pub f: [f32; NORMAL_BINS],
+}
+
 /// The refined interaction hierarchy and its radiances.
 #[derive(Clone, Debug)]
 pub struct Hierarchy {
@@ -137,6 +178,13 @@ pub struct Hierarchy {
     pub detail_links: Vec<DLink>,
     /// `detail_links[detail_start[p]..detail_start[p + 1]]` belong to element `p`.
     pub detail_start: Vec<u32>,
+    /// The cluster tree over the input polygons.
+    pub clusters: Arc<ClusterTree>,
+    /// Links with a cluster at one end or both, receivers that are patches first (sorted by
+    /// patch), then receivers that are clusters (sorted by cluster).
+    pub clinks: Vec<CLink>,
+    /// Near links, ordered as `clinks`.
+    pub nlinks: Vec<NLink>,
     /// Triple links sorted by receiving interaction.
     pub tlinks: Vec<TLink>,
     /// `tlinks[tlink_start[n]..tlink_start[n + 1]]` are the links into interaction `n`.
@@ -148,7 +196,7 @@ pub struct Hierarchy {
     /// Aeps in scene units, as refined.
     pub aeps_abs: f32,
     /// The radiance weight of each input polygon that refinement used (estimated outgoing
-    /// radiance; see `solver::refine::radiance_weights`), kept so that the view chooses its
+    /// radiance; see `solver::radiance_weights`), kept so that the view chooses its
     /// per-pixel work by the same, emission-independent measure.
     pub input_weights: Vec<f32>,
     /// Per patch, `Σ ff · weight(source)` over its expanded links: the scale against which the
@@ -160,12 +208,13 @@ impl Hierarchy {
     /// Assemble the arenas from the refinement's links.
     pub fn assemble(
         scene: &Scene,
+        clusters: Arc<ClusterTree>,
         tracer: &Tracer,
         params: &SolverParams,
         aeps_abs: f32,
-        diffuse: &[DiffuseLink],
-        triples: &[TripleLink],
+        refined: &Refined,
     ) -> Result<Hierarchy, SolveError> {
+        let (diffuse, triples) = (&refined.diffuse, &refined.triples);
         let mut h = Hierarchy {
             patches: Vec::new(),
             roots: Vec::new(),
@@ -177,12 +226,15 @@ impl Hierarchy {
             leaf_start: Vec::new(),
             detail_links: Vec::new(),
             detail_start: Vec::new(),
+            clusters,
+            clinks: Vec::new(),
+            nlinks: Vec::new(),
             tlinks: Vec::new(),
             tlink_start: Vec::new(),
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
             rho_d: scene.polygons.iter().map(|p| scene.material_of(p).diffuse).collect(),
             aeps_abs,
-            input_weights: super::refine::radiance_weights(scene).radiance,
+            input_weights: super::weights::radiance_weights(scene).radiance,
             gather_weight: Vec::new(),
         };
         for (i, p) in scene.polygons.iter().enumerate() {
@@ -220,6 +272,28 @@ impl Hierarchy {
         for link in &mut dl {
             link.src_node = h.find_node(link.src, Target::Patch(link.dst)).unwrap_or(NONE);
         }
+        let member = |h: &mut Hierarchy, e: End| match e {
+            End::Cluster(c) => Member::Cluster(c),
+            End::Patch(key) => Member::Patch(h.ensure_patch(key)),
+        };
+        let receiver_order = |m: &Member| match *m {
+            Member::Patch(p) => (0, p),
+            Member::Cluster(c) => (1, c),
+        };
+        let mut cl: Vec<CLink> = Vec::with_capacity(refined.cluster.len());
+        for c in &refined.cluster {
+            let (src, dst) = (member(&mut h, c.src), member(&mut h, c.dst));
+            cl.push(CLink { src, dst, dir: c.dir, g: c.g });
+        }
+        cl.sort_by_key(|l| receiver_order(&l.dst));
+        h.clinks = cl;
+        let mut nl: Vec<NLink> = Vec::with_capacity(refined.near.len());
+        for c in &refined.near {
+            let (src, dst) = (member(&mut h, c.src), member(&mut h, c.dst));
+            nl.push(NLink { src, dst, dir: c.dir, g: c.g, f: c.f });
+        }
+        nl.sort_by_key(|l| receiver_order(&l.dst));
+        h.nlinks = nl;
         dl.sort_by_key(|l| l.dst);
         tl.sort_by_key(|l| l.dst);
         h.dlink_start = row_starts(dl.iter().map(|l| l.dst), h.patches.len());
@@ -579,6 +653,33 @@ impl Hierarchy {
         node.split = side;
     }
 
+    /// The radiance table a second refinement pass weighs sources by: each patch's largest
+    /// channel and its spread over the patch's elements.
+    pub fn prior_radiance(&self) -> PriorRadiance {
+        // Children follow their parents in the arena: one pass up gathers each subtree's range.
+        let n = self.patches.len();
+        let (mut lo, mut hi) = (vec![f32::INFINITY; n], vec![f32::NEG_INFINITY; n]);
+        for p in (0..n).rev() {
+            let patch = &self.patches[p];
+            if patch.is_leaf() {
+                let b = patch.b.max_channel();
+                lo[p] = lo[p].min(b);
+                hi[p] = hi[p].max(b);
+            }
+            if patch.parent != NONE {
+                let q = patch.parent as usize;
+                lo[q] = lo[q].min(lo[p]);
+                hi[q] = hi[q].max(hi[p]);
+            }
+        }
+        PriorRadiance {
+            roots: self.roots.clone(),
+            children: self.patches.iter().map(|p| p.children).collect(),
+            radiance: self.patches.iter().map(|p| p.b.max_channel()).collect(),
+            spread: lo.iter().zip(&hi).map(|(l, h)| if h >= l { h - l } else { 0.0 }).collect(),
+        }
+    }
+
     /// Elements: leaf patches.
     pub fn element_count(&self) -> usize {
         self.patches.iter().filter(|p| p.is_leaf()).count()
@@ -594,6 +695,9 @@ impl Hierarchy {
             + (self.leaf_start.capacity() + self.detail_start.capacity()) * 4
             + (self.input_weights.capacity() + self.gather_weight.capacity()) * 4
             + self.tlinks.capacity() * size_of::<TLink>()
+            + self.clinks.capacity() * size_of::<CLink>()
+            + self.nlinks.capacity() * size_of::<NLink>()
+            + self.clusters.bytes()
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)
             + (self.emission.capacity() + self.rho_d.capacity()) * size_of::<Rgb>()

@@ -68,8 +68,9 @@ impl Hierarchy {
                 self.tlinks[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.r).sum()
             })
             .collect();
-        for (p, g) in self.patches.iter_mut().zip(bg) {
-            p.bg = g;
+        let from_clusters = self.gather_clusters();
+        for ((p, g), c) in self.patches.iter_mut().zip(bg).zip(from_clusters) {
+            p.bg = g + c;
         }
         for (n, g) in self.nodes.iter_mut().zip(lg) {
             n.lg = g;

@@ -12,13 +12,18 @@
 mod assemble;
 pub mod estimate;
 mod gather;
+mod gather_cluster;
+pub mod links;
 mod params;
 pub mod refine;
+mod weights;
 
 pub use assemble::{Hierarchy, Node, Patch, Target};
 pub use estimate::{canonical_split, Side, Weights};
+pub use links::{ClusterLink, DiffuseLink, End, PriorRadiance, TripleLink};
 pub use params::{Quality, SolverParams};
-pub use refine::{DiffuseLink, RefineContext, TripleLink};
+pub use refine::RefineContext;
+pub use weights::radiance_weights;
 
 use serde::Serialize;
 
@@ -72,7 +77,10 @@ pub enum SolveError {
 
 pub use gather::IterationReport;
 
+use std::sync::Arc;
 use std::time::Instant;
+
+use crate::geometry::cluster::ClusterTree;
 
 use crate::geometry::Tracer;
 use crate::scene::Scene;
@@ -103,18 +111,22 @@ pub fn refine(
     // re-light over a cached hierarchy gathers over exactly the links a fresh solve with the
     // new light would refine. (Emitters of very different brightness are weighed alike.)
     let unit = unit_emission(scene);
-    let ctx = RefineContext::new(&unit, tracer, params);
-    let (diffuse, triples) = ctx.refine_all(progress)?;
+    let tree = Arc::new(ClusterTree::new(scene));
+    let ctx = RefineContext::new(&unit, &tree, tracer, params);
+    let refined = ctx.refine_all(progress)?;
     if params.refine_passes < 2 {
-        return Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples);
+        return Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined);
     }
     // Second pass: solve the first hierarchy and refine again weighing each source by its
     // solved radiance and the spread of it (see `RefineContext::with_prior`).
-    let mut first = Hierarchy::assemble(&unit, tracer, params, ctx.aeps_abs, &diffuse, &triples)?;
+    let mut first = Hierarchy::assemble(&unit, tree.clone(), tracer, params, ctx.aeps_abs, &refined)?;
+    drop(refined);
     first.iterate(params.max_iterations, params.tolerance, progress)?;
-    let ctx = RefineContext::new(&unit, tracer, params).with_prior(&first);
-    let (diffuse, triples) = ctx.refine_all(progress)?;
-    Hierarchy::assemble(scene, tracer, params, ctx.aeps_abs, &diffuse, &triples)
+    let prior = first.prior_radiance();
+    drop(first);
+    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_prior(&prior);
+    let refined = ctx.refine_all(progress)?;
+    Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
 }
 
 /// `scene` with every emitter's radiance set to 1 (what refinement weighs by).

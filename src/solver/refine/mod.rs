@@ -16,45 +16,18 @@ use super::estimate::{
     canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, splittable,
     triple_estimate, visibility, visibility_to_point, Far, Side, Weights,
 };
-use super::{Hierarchy, Phase, Progress, SolveError, SolverParams};
+use super::links::{DiffuseLink, PriorRadiance, Refined, TripleLink};
+use super::weights::radiance_weights;
+use super::{Phase, Progress, SolveError, SolverParams};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
+use crate::geometry::cluster::ClusterTree;
 use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::Scene;
 
-/// A link for a Lambertian receiver: `dst` gathers `ρd F_dst,src` times the radiance of `src`
-/// toward it (`R_kji = ρ_j F_ji`, independent of k).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DiffuseLink {
-    /// Source patch `i`.
-    pub src: PatchKey,
-    /// Receiving patch `j`.
-    pub dst: PatchKey,
-    /// `F_ji` times the visible fraction.
-    pub ff: f32,
-    /// Visible fraction between the two patches.
-    pub vis: f32,
-}
-
-/// A linked triple `(ij, jk)` through glossy reflector `j`: interaction `jk` gathers
-/// `R_kji = π F_ji S_kji` (glossy lobe only) times the radiance of `i` toward `j`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TripleLink {
-    /// Source patch `i`.
-    pub src: PatchKey,
-    /// Reflector patch `j`.
-    pub j: PatchKey,
-    /// Receiving patch `k`; `None` is the eye.
-    pub k: Option<PatchKey>,
-    /// Area reflectance `R_kji` per channel.
-    pub r: Rgb,
-    /// Exponent after band limiting (section 4.3).
-    pub alpha: f32,
-    /// Visible fraction between `i` and `j`.
-    pub vis: f32,
-}
+mod cluster;
 
 /// Per-input-polygon facts the refinement reads often.
 #[derive(Clone, Debug)]
@@ -71,6 +44,8 @@ struct InputInfo {
 pub struct RefineContext<'a> {
     /// The scene.
     pub scene: &'a Scene,
+    /// The cluster tree over the scene's polygons.
+    pub tree: &'a ClusterTree,
     /// Ray casting for visibility.
     pub tracer: &'a Tracer,
     /// The knobs.
@@ -80,9 +55,7 @@ pub struct RefineContext<'a> {
     /// Radiance weights.
     pub weights: Weights,
     /// A first solution whose radiances weigh the sources instead of the ambient estimate.
-    prior: Option<&'a Hierarchy>,
-    /// Per patch of `prior`, the spread (max - min, max channel) of its elements' radiance.
-    prior_spread: Vec<f32>,
+    prior: Option<&'a PriorRadiance>,
     inputs: Vec<InputInfo>,
     links: AtomicUsize,
     over_limit: AtomicBool,
@@ -90,11 +63,16 @@ pub struct RefineContext<'a> {
 
 /// Rays for the first visibility estimate of an input pair: more than deeper down, where a
 /// fully visible or fully hidden parent passes its verdict on.
-const ROOT_VISIBILITY_RAYS: u32 = 64;
+pub(super) const ROOT_VISIBILITY_RAYS: u32 = 64;
 
 impl<'a> RefineContext<'a> {
     /// Prepare refinement of `scene`.
-    pub fn new(scene: &'a Scene, tracer: &'a Tracer, params: &SolverParams) -> RefineContext<'a> {
+    pub fn new(
+        scene: &'a Scene,
+        tree: &'a ClusterTree,
+        tracer: &'a Tracer,
+        params: &SolverParams,
+    ) -> RefineContext<'a> {
         let inputs: Vec<InputInfo> = scene
             .polygons
             .iter()
@@ -114,12 +92,12 @@ impl<'a> RefineContext<'a> {
         let weights = radiance_weights(scene);
         RefineContext {
             scene,
+            tree,
             tracer,
             aeps_abs: params.aeps_area(scene),
             params: params.clone(),
             weights,
             prior: None,
-            prior_spread: Vec::new(),
             inputs,
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
@@ -130,25 +108,8 @@ impl<'a> RefineContext<'a> {
     /// radiance of the finest patch of `first` containing it), instead of the ambient estimate:
     /// Hanrahan, Salzman and Aupperle's BF refinement with the solved B. A source much brighter
     /// than the ambient estimate (a floor under a lamp) then gets the links its light needs.
-    pub fn with_prior(mut self, first: &'a Hierarchy) -> RefineContext<'a> {
+    pub fn with_prior(mut self, first: &'a PriorRadiance) -> RefineContext<'a> {
         self.prior = Some(first);
-        // Children follow their parents in the arena: one pass up gathers each subtree's range.
-        let n = first.patches.len();
-        let (mut lo, mut hi) = (vec![f32::INFINITY; n], vec![f32::NEG_INFINITY; n]);
-        for p in (0..n).rev() {
-            let patch = &first.patches[p];
-            if patch.is_leaf() {
-                let b = patch.b.max_channel();
-                lo[p] = lo[p].min(b);
-                hi[p] = hi[p].max(b);
-            }
-            if patch.parent != super::assemble::NONE {
-                let q = patch.parent as usize;
-                lo[q] = lo[q].min(lo[p]);
-                hi[q] = hi[q].max(hi[p]);
-            }
-        }
-        self.prior_spread = lo.iter().zip(&hi).map(|(l, h)| if h >= l { h - l } else { 0.0 }).collect();
         self
     }
 
@@ -160,13 +121,10 @@ impl<'a> RefineContext<'a> {
     fn source_estimate(&self, key: PatchKey) -> (f32, f32) {
         let input = key.input as usize;
         match self.prior {
-            Some(h) => {
-                let p = h.find_patch(key) as usize;
+            Some(prior) => {
+                let (b, spread) = prior.lookup(key);
                 // The glossy part of the radiance is not in `b`: take its ambient estimate.
-                let radiance = h.patches[p].b.max_channel()
-                    + self.inputs[input].rho_s.max_channel() * self.weights.ambient;
-                let spread = if h.patches[p].geom.key.depth < key.depth { 0.0 } else { self.prior_spread[p] };
-                (radiance, spread)
+                (b + self.inputs[input].rho_s.max_channel() * self.weights.ambient, spread)
             }
             None => (self.weights.radiance[input], 0.0),
         }
@@ -215,40 +173,26 @@ impl<'a> RefineContext<'a> {
         }
     }
 
-    /// Refine every input pair with a Lambertian receiver and every triple family with a glossy
-    /// reflector (toward every receiving polygon; the eye is refined with the view).
-    pub fn refine_all(
-        &self,
-        progress: &dyn Progress,
-    ) -> Result<(Vec<DiffuseLink>, Vec<TripleLink>), SolveError> {
+    /// Refine the links of every Lambertian receiver through the cluster tree, and every
+    /// triple family with a glossy reflector (toward every receiving polygon; the eye is refined
+    /// with the view). A scene without an emitter has no light to carry: no links at all.
+    pub fn refine_all(&self, progress: &dyn Progress) -> Result<Refined, SolveError> {
+        if !self.inputs.iter().any(|i| i.emits) {
+            return Ok(Refined::default());
+        }
+        let diffuse = self.refine_links(progress)?;
         let k = self.inputs.len();
-        let diffuse_pairs: Vec<(usize, usize)> = (0..k)
-            .filter(|&j| self.inputs[j].rho_d.max_channel() > 0.0)
-            .flat_map(|j| (0..k).map(move |i| (i, j)))
-            .filter(|&(i, j)| i != j && self.can_send(i) && self.faces(i, j))
-            .collect();
         let glossy_pairs: Vec<(usize, usize)> = (0..k)
             .filter(|&j| self.is_glossy(j as u32))
             .flat_map(|j| (0..k).map(move |kk| (j, kk)))
             .filter(|&(j, kk)| j != kk && self.faces(j, kk) && self.receives(kk))
             .collect();
-        let total = (diffuse_pairs.len() + glossy_pairs.len()).max(1) as f32;
+        let total = glossy_pairs.len().max(1) as f32;
         let done = AtomicUsize::new(0);
         let tick = || {
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            progress.report(Phase::Refine, d as f32 / total);
+            progress.report(Phase::Refine, 0.5 + 0.5 * d as f32 / total);
         };
-        let diffuse: Vec<Vec<DiffuseLink>> = diffuse_pairs
-            .par_iter()
-            .map(|&(i, j)| {
-                if progress.cancelled() || self.stopped() {
-                    return Vec::new();
-                }
-                let out = self.refine_diffuse_input(i, j);
-                tick();
-                out
-            })
-            .collect();
         let triples: Vec<Vec<TripleLink>> = glossy_pairs
             .par_iter()
             .map(|&(j, kk)| {
@@ -266,7 +210,12 @@ impl<'a> RefineContext<'a> {
         if self.stopped() {
             return Err(self.limit_error());
         }
-        Ok((diffuse.into_iter().flatten().collect(), triples.into_iter().flatten().collect()))
+        Ok(Refined {
+            diffuse: diffuse.patch,
+            cluster: diffuse.cluster,
+            near: diffuse.near,
+            triples: triples.into_iter().flatten().collect(),
+        })
     }
 
     /// Refine the triples through every glossy reflector toward the eye at `eye`.
@@ -306,23 +255,6 @@ impl<'a> RefineContext<'a> {
     fn receives(&self, k: usize) -> bool {
         let info = &self.inputs[k];
         info.rho_d.max_channel() > 0.0 || info.rho_s.max_channel() > 0.0
-    }
-
-    fn refine_diffuse_input(&self, i: usize, j: usize) -> Vec<DiffuseLink> {
-        let (pi, pj) = (&self.inputs[i].root, &self.inputs[j].root);
-        let vis = visibility(
-            self.tracer,
-            pi,
-            pj,
-            ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays),
-            self.params.seed,
-        );
-        let mut out = Vec::new();
-        if vis > 0.0 {
-            let scale = self.inputs[j].rho_d.max_channel() / self.weights.reference;
-            self.refine_diffuse(pi, pj, vis, scale, &mut out);
-        }
-        out
     }
 
     /// Hanrahan-Salzman-Aupperle refinement of one source/receiver pair, with the disk estimate
@@ -757,37 +689,4 @@ impl FarGeom {
     fn key(&self) -> Option<PatchKey> {
         self.patch().map(|p| p.key)
     }
-}
-
-/// Radiance weights from an ambient estimate (Cohen et al.'s ambient term): each input's
-/// outgoing radiance is its emission plus its reflectance times the mean emission over one
-/// minus the mean reflectance; errors are measured against the mean reflected radiance.
-pub fn radiance_weights(scene: &Scene) -> Weights {
-    let mut area = 0.0f64;
-    let mut emitted = 0.0f64;
-    let mut reflect = 0.0f64;
-    let rho: Vec<f32> = scene
-        .polygons
-        .iter()
-        .map(|p| {
-            let m = scene.material_of(p);
-            (m.diffuse + m.specular).max_channel().min(1.0)
-        })
-        .collect();
-    for (p, r) in scene.polygons.iter().zip(&rho) {
-        area += p.area as f64;
-        emitted += (p.emission.max_channel() * p.area) as f64;
-        reflect += (r * p.area) as f64;
-    }
-    let area = area.max(f64::MIN_POSITIVE);
-    let e_avg = emitted / area;
-    let rho_avg = (reflect / area).min(0.95);
-    let ambient = e_avg / (1.0 - rho_avg);
-    let radiance =
-        scene.polygons.iter().zip(&rho).map(|(p, r)| p.emission.max_channel() + r * ambient as f32).collect();
-    let mut reference = (rho_avg * ambient) as f32;
-    if !(reference > 0.0 && reference.is_finite()) {
-        reference = (e_avg as f32).max(f32::MIN_POSITIVE);
-    }
-    Weights { radiance, reference, ambient: ambient as f32 }
 }

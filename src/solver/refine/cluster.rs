@@ -1,0 +1,596 @@
+//! Refinement through the cluster tree for Lambertian receivers (Smits, Arvo and Greenberg
+//! 1994; Sillion 1995): links start as the root cluster's link with itself and are split down
+//! through clusters into input polygons, where the patch refinement of section 3.2 takes over
+//! (`refine_diffuse`), so no cost is ever proportional to the k² input pairs.
+//!
+//! # The bound of a link with a cluster at either end
+//!
+//! For source `s` and receiver `r` with bounding spheres `(c_s, ρ_s)`, `(c_r, ρ_r)` at gap
+//! `d = |c_r - c_s| - ρ_s - ρ_r > 0`, the form factor from any point of `r` to `s` is at most
+//! `F_max = min(1, A_s / (π d²))` (every member at distance `d` or more, both cosines at most
+//! 1). The link carries at most `T = w_s ρ_r F_max / L_ref` (the radiance weights of the patch
+//! refinement: `w_s` the largest estimated radiance of a member of `s`, `ρ_r` the largest
+//! Lambertian reflectance of a member of `r`). The cluster link evaluates the member cosines
+//! exactly but distance and direction between the centroids, and one visible fraction for all
+//! member pairs, so its error is bounded by
+//!
+//! `T · min(1, 2 (ρ_s + ρ_r) / |c_r - c_s|) + T · min(v, 1 - v) + 2 ρ_r F_max spread_s / L_ref`
+//!
+//! (the relative change of `1/r²` and of the direction across the spheres, the visible
+//! fraction's uncertainty, and the spread of the source's radiance in a first solution), and the
+//! link is made when that is under Feps. A patch end whose plane the other end's box straddles is
+//! uncertain by all of `T`: the centroid direction says nothing of which part is in front.
+//! Pairs are dropped at the highest level that proves they exchange no light: a source that
+//! neither emits nor reflects, a receiver with no Lambertian reflectance, normal cones that face
+//! away from the cone of directions between the spheres, a box wholly behind a patch's plane,
+//! or a visible fraction of zero whose rays leave at most Feps unaccounted.
+
+use std::f32::consts::PI;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::{RefineContext, ROOT_VISIBILITY_RAYS};
+use crate::geometry::cluster::{Child, ClusterTree};
+use crate::geometry::cone::{sphere_cone, Cone};
+use crate::geometry::patch::{locate_child, polygon_uv};
+use crate::geometry::{PatchGeom, PatchKey};
+use crate::sampling::{hash_words, Rng};
+use crate::solver::estimate::{in_front_of, splittable, visibility};
+use crate::solver::links::{normal_bin, ClusterLink, DiffuseLink, End, NearLink, NORMAL_BINS};
+use crate::solver::{Phase, Progress, SolveError};
+
+/// What the cluster bounds read of each cluster, over its members.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct ClusterInfo {
+    /// Some member emits or reflects.
+    pub sends: bool,
+    /// Largest Lambertian reflectance (max channel) of a member.
+    pub rho_d: f32,
+    /// Largest estimated outgoing radiance of a member (the refinement's source weight).
+    pub weight: f32,
+    /// Smallest estimated outgoing radiance of a member.
+    pub weight_lo: f32,
+    /// Some member is glossy.
+    pub glossy: bool,
+}
+
+/// The links refinement makes for Lambertian receivers.
+#[derive(Debug, Default)]
+pub(super) struct DiffuseOut {
+    pub patch: Vec<DiffuseLink>,
+    pub cluster: Vec<ClusterLink>,
+    pub near: Vec<NearLink>,
+}
+
+/// One step of the refinement: the links within a cluster, or a link between two ends.
+#[derive(Clone, Copy, Debug)]
+enum Task {
+    Within(u32),
+    Pair(End, End),
+}
+
+/// Slots of the top of the recursion, expanded breadth first so that they run in parallel.
+enum Slot {
+    Done(DiffuseOut),
+    Pending(Task),
+}
+
+/// Scenes of at most this many input polygons link every ordered pair of them, as without
+/// clusters: `k²` is small there, and the patch refinement exact where clusters approximate.
+pub(super) const ALL_PAIRS_INPUTS: usize = 128;
+
+/// Tasks the top of the recursion is expanded into before they run in parallel.
+const PARALLEL_TASKS: usize = 512;
+
+/// `(ρ_s + ρ_r) / distance` from which a link between ends that cannot be split is sampled
+/// rather than taken between centroids: at 0.5 the inverse square law changes across the pair
+/// by a factor of 9.
+const NEAR_REACH: f32 = 0.5;
+
+/// Fewest member pairs a near link is sampled over.
+const NEAR_SAMPLES: u32 = 16;
+
+/// Geometry and bounds of one end, as the cluster bounds read them.
+struct EndView {
+    center: Vec3,
+    radius: f32,
+    centroid: Vec3,
+    area: f32,
+    normals: Cone,
+    lo: Vec3,
+    hi: Vec3,
+    sends: bool,
+    rho_d: f32,
+    weight: f32,
+    spread: f32,
+    /// The patch's plane, when the end is a patch.
+    plane: Option<(Vec3, Vec3)>,
+}
+
+/// The eight corners of a box.
+fn box_corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
+    std::array::from_fn(|i| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
+/// A cosine-distributed unit direction about `n` from two uniform numbers.
+fn cosine_direction(n: Vec3, u1: f32, u2: f32) -> Vec3 {
+    let (t, b) = n.any_orthonormal_pair();
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize_or(n)
+}
+
+/// The ends a cluster's child names.
+pub(super) fn child_end(c: Child) -> End {
+    match c {
+        Child::Cluster(d) => End::Cluster(d),
+        Child::Input(p) => End::Patch(PatchKey::root(p)),
+    }
+}
+
+/// True when some normal of `normals` has a positive dot product with some direction of `dirs`.
+fn can_face(normals: &Cone, dirs: &Cone) -> bool {
+    if normals.half_angle >= PI || dirs.half_angle >= PI {
+        return true;
+    }
+    let a = normals.axis.dot(dirs.axis).clamp(-1.0, 1.0).acos();
+    a < 0.5 * PI + normals.half_angle + dirs.half_angle
+}
+
+impl RefineContext<'_> {
+    /// Per cluster, children before parents, what the bounds read of its members.
+    pub(super) fn cluster_infos(&self) -> Vec<ClusterInfo> {
+        let tree = self.tree;
+        let mut out = vec![ClusterInfo::default(); tree.nodes.len()];
+        for c in (0..tree.nodes.len()).rev() {
+            let mut info =
+                ClusterInfo { weight_lo: f32::INFINITY, weight: f32::NEG_INFINITY, ..ClusterInfo::default() };
+            for ch in tree.nodes[c].children {
+                let part = match ch {
+                    Child::Cluster(d) => out[d as usize],
+                    Child::Input(p) => {
+                        let w = self.source_estimate(PatchKey::root(p)).0;
+                        let i = &self.inputs[p as usize];
+                        ClusterInfo {
+                            sends: self.can_send(p as usize),
+                            rho_d: i.rho_d.max_channel(),
+                            weight: w,
+                            weight_lo: w,
+                            glossy: i.rho_s.max_channel() > 0.0,
+                        }
+                    }
+                };
+                info.sends |= part.sends;
+                info.rho_d = info.rho_d.max(part.rho_d);
+                info.weight = info.weight.max(part.weight);
+                info.weight_lo = info.weight_lo.min(part.weight_lo);
+                info.glossy |= part.glossy;
+            }
+            out[c] = info;
+        }
+        out
+    }
+
+    /// Refine the links of every Lambertian receiver, from the root cluster's link with itself.
+    pub(super) fn refine_links(&self, progress: &dyn Progress) -> Result<DiffuseOut, SolveError> {
+        let walk = Walk { ctx: self, tree: self.tree, clusters: self.cluster_infos() };
+        let k = self.inputs.len();
+        let mut slots = if k <= ALL_PAIRS_INPUTS {
+            // Few inputs: every pair is cheap, and linked by the patch refinement alone, with no
+            // cluster approximation at all.
+            (0..k as u32)
+                .flat_map(|j| (0..k as u32).map(move |i| (i, j)))
+                .filter(|&(i, j)| i != j)
+                .map(|(i, j)| {
+                    Slot::Pending(Task::Pair(End::Patch(PatchKey::root(i)), End::Patch(PatchKey::root(j))))
+                })
+                .collect()
+        } else {
+            match self.tree.root() {
+                Some(Child::Cluster(c)) => vec![Slot::Pending(Task::Within(c))],
+                _ => Vec::new(),
+            }
+        };
+        // Breadth first until there is enough to share among the threads.
+        while slots.len() < PARALLEL_TASKS && slots.iter().any(|s| matches!(s, Slot::Pending(_))) {
+            let mut next = Vec::with_capacity(slots.len() * 4);
+            for slot in slots {
+                match slot {
+                    Slot::Pending(task) => {
+                        let mut out = DiffuseOut::default();
+                        let subs = walk.step(task, &mut out);
+                        next.push(Slot::Done(out));
+                        next.extend(subs.into_iter().map(Slot::Pending));
+                    }
+                    done => next.push(done),
+                }
+            }
+            slots = next;
+            if self.stopped() {
+                break;
+            }
+        }
+        let total = slots.len().max(1) as f32;
+        let done = AtomicUsize::new(0);
+        let parts: Vec<DiffuseOut> = slots
+            .into_par_iter()
+            .map(|slot| {
+                let out = match slot {
+                    Slot::Done(out) => out,
+                    Slot::Pending(task) => {
+                        let mut out = DiffuseOut::default();
+                        walk.run(task, &mut out, progress);
+                        out
+                    }
+                };
+                let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                progress.report(Phase::Refine, 0.5 * d as f32 / total);
+                out
+            })
+            .collect();
+        if progress.cancelled() {
+            return Err(SolveError::Cancelled);
+        }
+        if self.stopped() {
+            return Err(self.limit_error());
+        }
+        let mut out = DiffuseOut {
+            patch: Vec::with_capacity(parts.iter().map(|p| p.patch.len()).sum()),
+            cluster: Vec::with_capacity(parts.iter().map(|p| p.cluster.len()).sum()),
+            near: Vec::with_capacity(parts.iter().map(|p| p.near.len()).sum()),
+        };
+        for p in parts {
+            out.patch.extend(p.patch);
+            out.cluster.extend(p.cluster);
+            out.near.extend(p.near);
+        }
+        Ok(out)
+    }
+}
+
+/// The refinement walk over the cluster tree.
+struct Walk<'c, 'a> {
+    ctx: &'c RefineContext<'a>,
+    tree: &'c ClusterTree,
+    clusters: Vec<ClusterInfo>,
+}
+
+impl Walk<'_, '_> {
+    fn run(&self, task: Task, out: &mut DiffuseOut, progress: &dyn Progress) {
+        if progress.cancelled() || self.ctx.stopped() {
+            return;
+        }
+        for sub in self.step(task, out) {
+            self.run(sub, out, progress);
+        }
+    }
+
+    fn patch_geom(&self, key: PatchKey) -> PatchGeom {
+        let root = &self.ctx.inputs[key.input as usize].root;
+        if key.depth == 0 {
+            *root
+        } else {
+            PatchGeom::of_key(key, &self.ctx.scene.polygons[key.input as usize])
+        }
+    }
+
+    fn view(&self, end: End) -> EndView {
+        match end {
+            End::Cluster(c) => {
+                let n = &self.tree.nodes[c as usize];
+                let info = &self.clusters[c as usize];
+                EndView {
+                    center: n.center,
+                    radius: n.radius,
+                    centroid: n.centroid,
+                    area: n.area,
+                    normals: n.normals.cone(),
+                    lo: n.lo,
+                    hi: n.hi,
+                    sends: info.sends,
+                    rho_d: info.rho_d,
+                    weight: info.weight,
+                    spread: if self.ctx.prior.is_some() { info.weight - info.weight_lo } else { 0.0 },
+                    plane: None,
+                }
+            }
+            End::Patch(key) => {
+                let g = self.patch_geom(key);
+                let (lo, hi) = g
+                    .vertices()
+                    .iter()
+                    .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), v| {
+                        (lo.min(*v), hi.max(*v))
+                    });
+                let input = key.input as usize;
+                let (weight, spread) = self.ctx.source_estimate(key);
+                EndView {
+                    center: g.center,
+                    radius: g.radius,
+                    centroid: g.center,
+                    area: g.area,
+                    normals: Cone { axis: g.normal, half_angle: 0.0 },
+                    lo,
+                    hi,
+                    sends: self.ctx.can_send(input),
+                    rho_d: self.ctx.inputs[input].rho_d.max_channel(),
+                    weight,
+                    spread,
+                    plane: Some((g.center, g.normal)),
+                }
+            }
+        }
+    }
+
+    /// Do one task: make its links and return the tasks it splits into, in order.
+    fn step(&self, task: Task, out: &mut DiffuseOut) -> Vec<Task> {
+        match task {
+            Task::Within(c) => {
+                let ends = self.tree.nodes[c as usize].children.map(child_end);
+                let mut subs = Vec::with_capacity(4);
+                for ch in self.tree.nodes[c as usize].children {
+                    if let Child::Cluster(d) = ch {
+                        subs.push(Task::Within(d));
+                    }
+                }
+                subs.push(Task::Pair(ends[0], ends[1]));
+                subs.push(Task::Pair(ends[1], ends[0]));
+                subs
+            }
+            Task::Pair(End::Patch(i), End::Patch(j)) => {
+                self.patch_pair(i, j, &mut out.patch);
+                Vec::new()
+            }
+            Task::Pair(s, r) => self.cluster_pair(s, r, out),
+        }
+    }
+
+    /// Two patches: the patch refinement of section 3.2, from a visibility estimate of the pair.
+    fn patch_pair(&self, i: PatchKey, j: PatchKey, out: &mut Vec<DiffuseLink>) {
+        let ctx = self.ctx;
+        if i.input == j.input || !ctx.can_send(i.input as usize) {
+            return;
+        }
+        let rho_d = ctx.inputs[j.input as usize].rho_d.max_channel();
+        if rho_d <= 0.0 {
+            return;
+        }
+        let (pi, pj) = (self.patch_geom(i), self.patch_geom(j));
+        if !(in_front_of(&pj, &pi, ctx.eps()) && in_front_of(&pi, &pj, ctx.eps())) {
+            return;
+        }
+        let rays = ROOT_VISIBILITY_RAYS.max(ctx.params.visibility_rays);
+        let vis = visibility(ctx.tracer, &pi, &pj, rays, ctx.params.seed);
+        if vis > 0.0 {
+            ctx.refine_diffuse(&pi, &pj, vis, rho_d / ctx.weights.reference, out);
+        }
+    }
+
+    /// A pair with a cluster at one end or both: cull, link, or split (module docs).
+    fn cluster_pair(&self, s: End, r: End, out: &mut DiffuseOut) -> Vec<Task> {
+        let ctx = self.ctx;
+        let (a, b) = (self.view(s), self.view(r));
+        if !a.sends || b.rho_d <= 0.0 {
+            return Vec::new();
+        }
+        let dist = (b.center - a.center).length();
+        let gap = dist - a.radius - b.radius;
+        if gap > 0.0 {
+            let dirs = sphere_cone(a.center, a.radius, b.center, b.radius);
+            let back = Cone { axis: -dirs.axis, half_angle: dirs.half_angle };
+            if !can_face(&a.normals, &dirs) || !can_face(&b.normals, &back) {
+                return Vec::new();
+            }
+        }
+        let eps = ctx.eps();
+        // (in front, behind) of a patch end's plane, over the other end's box corners.
+        let sides = |plane: Option<(Vec3, Vec3)>, other: &EndView| {
+            plane.map(|(p, n)| {
+                let h = box_corners(other.lo, other.hi).map(|c| n.dot(c - p));
+                (h.iter().any(|&x| x > eps), h.iter().any(|&x| x < -eps))
+            })
+        };
+        let (sa, sb) = (sides(a.plane, &b), sides(b.plane, &a));
+        if sa.is_some_and(|(front, _)| !front) || sb.is_some_and(|(front, _)| !front) {
+            return Vec::new();
+        }
+        let straddles = sa.is_some_and(|(f, back)| f && back) || sb.is_some_and(|(f, back)| f && back);
+        let can_split = self.may_split(s, r) || self.may_split(r, s);
+        if gap <= 0.0 {
+            if can_split {
+                return self.split(s, r, &a, &b);
+            }
+            self.near_link(s, r, &mut out.near);
+            return Vec::new();
+        }
+        let scale = b.rho_d / ctx.weights.reference;
+        let f_max = (a.area / (PI * gap * gap)).min(1.0);
+        let t = a.weight * scale * f_max;
+        let reach = (a.radius + b.radius) / dist;
+        let geometric = if straddles { 1.0 } else { (2.0 * reach).min(1.0) };
+        let err = t * geometric + scale * f_max * 2.0 * a.spread;
+        if err >= ctx.params.feps && can_split {
+            return self.split(s, r, &a, &b);
+        }
+        if reach >= NEAR_REACH {
+            // Unsplittable and near: the centroids say too little, so sample.
+            self.near_link(s, r, &mut out.near);
+            return Vec::new();
+        }
+        let rays = ctx.params.visibility_rays;
+        let (v, uncertain) = self.visibility(s, r, rays);
+        let doubt = if uncertain { 0.5 } else { v.min(1.0 - v) };
+        if err + t * doubt < ctx.params.feps || !can_split {
+            let d = b.centroid - a.centroid;
+            let d2 = d.length_squared();
+            if v > 0.0 && d2 > 0.0 && ctx.count_link() {
+                out.cluster.push(ClusterLink { src: s, dst: r, dir: d / d2.sqrt(), g: v / d2 });
+            }
+            return Vec::new();
+        }
+        // Hidden, as far as the rays tell, and the light they could have missed is under Feps.
+        if v <= 0.0 && !uncertain && t / (rays as f32) < ctx.params.feps {
+            return Vec::new();
+        }
+        self.split(s, r, &a, &b)
+    }
+
+    /// True when `e` may be split in its link with `other`: a patch of more than Aeps; a
+    /// cluster of more than Aeps, or of any size against an emitting patch. A cluster of Aeps or
+    /// less is, like such a patch, as fine as the solution resolves its interreflection: its
+    /// members share its links, each with its own cosine. Direct light is resolved to the input
+    /// polygons: an emitter's links reach every member, so shadows fall on each one.
+    fn may_split(&self, e: End, other: End) -> bool {
+        match e {
+            End::Cluster(c) => {
+                self.tree.nodes[c as usize].area > self.ctx.aeps_abs
+                    || matches!(other, End::Patch(k) if self.ctx.inputs[k.input as usize].emits)
+            }
+            End::Patch(key) => splittable(&self.patch_geom(key), self.ctx.aeps_abs),
+        }
+    }
+
+    /// Link two ends too near for their centroids to stand for them (spheres overlapping, or
+    /// nearer than [`NEAR_REACH`] allows) and too small to split. Cosine-distributed rays from
+    /// area-sampled points of the receiver estimate, for the members of each normal bin, the
+    /// mean form factor to the front of the source's members (the fraction of rays whose first
+    /// hit is there: unbiased, visibility included, and bounded however near the members, where
+    /// fins face each other across a narrow gap); the mean of those rays is the light's
+    /// direction. Each member then receives `π L F` of its bin, at most the source's radiance
+    /// times π, so no member gathers more than it can see, as the far form's single direction
+    /// would make the members facing it do.
+    fn near_link(&self, s: End, r: End, out: &mut Vec<NearLink>) {
+        let ctx = self.ctx;
+        let n = ctx.params.visibility_rays.max(NEAR_SAMPLES);
+        let ([s0, s1], [r0, r1]) = (self.words(s), self.words(r));
+        let mut rng = Rng::new(hash_words(&[ctx.params.seed, 0x4EA2, s0, s1, r0, r1]));
+        let eps = ctx.eps();
+        let (mut rays, mut hits, mut dir) = ([0u32; NORMAL_BINS], [0u32; NORMAL_BINS], Vec3::ZERO);
+        for i in 0..n {
+            let u = (i as f32 + rng.next_f32()) / n as f32;
+            let (y, ny) = self.sample(r, u, Vec2::new(rng.next_f32(), rng.next_f32()));
+            let bin = normal_bin(ny);
+            rays[bin] += 1;
+            let w = cosine_direction(ny, rng.next_f32(), rng.next_f32());
+            let Some(hit) = ctx.tracer.intersect(y + ny * eps, w, eps) else { continue };
+            if hit.front && self.holds(s, hit.polygon, hit.point) {
+                hits[bin] += 1;
+                dir -= w;
+            }
+        }
+        let d = dir.normalize_or_zero();
+        if d == Vec3::ZERO {
+            return;
+        }
+        let ps = self.projected_area(s, d);
+        if ps > 0.0 && ctx.count_link() {
+            let f = std::array::from_fn(|b| if rays[b] == 0 { 0.0 } else { hits[b] as f32 / rays[b] as f32 });
+            out.push(NearLink { src: s, dst: r, dir: d, g: PI / ps, f });
+        }
+    }
+
+    /// True when the point `x` of input polygon `p` belongs to end `e`.
+    fn holds(&self, e: End, p: u32, x: Vec3) -> bool {
+        match e {
+            End::Cluster(c) => self.tree.holds(c, p),
+            End::Patch(key) if key.input == p => {
+                let poly = &self.ctx.scene.polygons[p as usize];
+                let mut uv = polygon_uv(poly, x);
+                (1..=key.depth).all(|level| {
+                    let (c, local) = locate_child(poly.is_triangle(), uv);
+                    uv = local;
+                    c == key.child_at(level)
+                })
+            }
+            End::Patch(_) => false,
+        }
+    }
+
+    /// `Σ A max(0, n · d)` over an end's members.
+    fn projected_area(&self, e: End, d: Vec3) -> f32 {
+        match e {
+            End::Cluster(c) => self.tree.projected_area(self.ctx.scene, Child::Cluster(c), d),
+            End::Patch(key) => {
+                let g = self.patch_geom(key);
+                g.area * g.normal.dot(d).max(0.0)
+            }
+        }
+    }
+
+    fn words(&self, e: End) -> [u64; 2] {
+        match e {
+            End::Cluster(c) => [0xC105_7E40, u64::from(c)],
+            End::Patch(k) => {
+                let [a, b] = k.words();
+                [a, b ^ (a << 32)]
+            }
+        }
+    }
+
+    /// Split the larger end that may be split (a cluster always may; a patch above Aeps).
+    fn split(&self, s: End, r: End, a: &EndView, b: &EndView) -> Vec<Task> {
+        let split_source = self.may_split(s, r) && (!self.may_split(r, s) || a.radius >= b.radius);
+        if split_source {
+            self.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
+        } else if self.may_split(r, s) {
+            self.children(r).into_iter().map(|c| Task::Pair(s, c)).collect()
+        } else {
+            Vec::new()
+        }
+    }
+
+    fn children(&self, e: End) -> Vec<End> {
+        match e {
+            End::Cluster(c) => self.tree.nodes[c as usize].children.map(child_end).to_vec(),
+            End::Patch(key) => (0..4).map(|c| End::Patch(key.child(c))).collect(),
+        }
+    }
+
+    /// A point and its normal at stratum `(u, uv)` of an end: area-weighted over a cluster's
+    /// members, bilinear on a patch.
+    fn sample(&self, e: End, u: f32, uv: Vec2) -> (Vec3, Vec3) {
+        let scene = self.ctx.scene;
+        match e {
+            End::Cluster(c) => {
+                let (p, x) = self.tree.sample(scene, c, u, uv);
+                (x, scene.polygons[p as usize].normal)
+            }
+            End::Patch(key) => {
+                let g = self.patch_geom(key);
+                (g.point(Vec2::new(u, uv.y)), g.normal)
+            }
+        }
+    }
+
+    /// The visible fraction between two ends over `rays` jittered segments whose ends face each
+    /// other, and whether too few did face each other for the fraction to mean much.
+    fn visibility(&self, s: End, r: End, rays: u32) -> (f32, bool) {
+        let ([s0, s1], [r0, r1]) = (self.words(s), self.words(r));
+        let mut rng = Rng::new(hash_words(&[self.ctx.params.seed, 0xC1, s0, s1, r0, r1]));
+        let eps = self.ctx.eps();
+        let (mut seen, mut facing) = (0u32, 0u32);
+        for n in 0..rays {
+            let u = (n as f32 + rng.next_f32()) / rays as f32;
+            let (x, nx) = self.sample(s, u, Vec2::new(rng.next_f32(), rng.next_f32()));
+            let (y, ny) = self.sample(r, rng.next_f32(), Vec2::new(rng.next_f32(), rng.next_f32()));
+            let d = y - x;
+            if nx.dot(d) <= 0.0 || ny.dot(d) >= 0.0 {
+                continue;
+            }
+            facing += 1;
+            if self.ctx.tracer.visible(x + nx * eps, y + ny * eps) {
+                seen += 1;
+            }
+        }
+        let v = if facing == 0 { 0.0 } else { seen as f32 / facing as f32 };
+        (v, 4 * facing < rays)
+    }
+}
