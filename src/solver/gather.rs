@@ -3,8 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, Target, NONE};
-use super::estimate::Side;
+use super::assemble::{Hierarchy, NONE};
 use super::{Phase, Progress, SolveError};
 use crate::rgb::Rgb;
 
@@ -142,17 +141,13 @@ impl Hierarchy {
         let (mut change, mut total) = (0.0, 0.0);
         let mut sum = Rgb::BLACK;
         let mut weight = 0.0f32;
-        for c in kids {
+        for c in kids.into_iter().filter(|&c| c != NONE) {
             let (dc, dt) = self.push_pull_node(c, here);
             change += dc;
             total += dt;
-            let child = &self.nodes[c as usize];
             // Area average over the end that was split.
-            let a = match (split, child.to) {
-                (Side::To, Target::Patch(t)) => self.patches[t as usize].geom.area,
-                _ => self.patches[child.from as usize].geom.area,
-            };
-            sum += child.l * a;
+            let a = self.node_weight(split, c);
+            sum += self.nodes[c as usize].l * a;
             weight += a;
         }
         self.nodes[n as usize].l = sum / weight.max(f32::MIN_POSITIVE);

@@ -11,15 +11,19 @@
 
 mod assemble;
 pub mod estimate;
+mod expand;
 mod gather;
 mod gather_cluster;
+mod interactions;
 pub mod links;
 mod params;
 pub mod refine;
 mod weights;
 
-pub use assemble::{Hierarchy, Node, Patch, Target};
+pub use assemble::{Hierarchy, Patch};
 pub use estimate::{canonical_split, Side, Weights};
+pub use expand::DETAIL_SPREAD;
+pub use interactions::{Node, Target};
 pub use links::{ClusterLink, DiffuseLink, End, PriorRadiance, TripleLink};
 pub use params::{Quality, SolverParams};
 pub use refine::RefineContext;

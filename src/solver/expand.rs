@@ -1,0 +1,191 @@
+//! The diffuse links expanded to the elements under their receivers (see
+//! [`Hierarchy::expand_to_leaves`]), and the detail links the image re-evaluates per pixel.
+
+use super::assemble::{row_starts, DLink, Hierarchy, NONE};
+use super::estimate::Side;
+use super::interactions::Target;
+use super::SolverParams;
+use crate::geometry::Tracer;
+
+/// Rays that re-check, per element, a link its coarser pair judged fully visible.
+const VISIBILITY_PROBE_RAYS: u32 = 8;
+
+/// The re-check runs when `visibility_rays` is at least this (`normal` and `high`).
+const PROBE_FROM_RAYS: u32 = 32;
+
+/// Relative spread of a form factor across an element above which the image re-evaluates the
+/// link at every pixel rather than take the element's value. At 0.1 the lamp's light on the
+/// Cornell box's back wall showed its elements (`high` 3.0% against 2.7% at 0.03, for 10% more
+/// image time; 0.01 buys nothing more: README, Accuracy).
+pub const DETAIL_SPREAD: f32 = 0.03;
+
+/// Points an element's exposed part is found from (`estimate::exposed_points`).
+const EXPOSURE_POINTS: u32 = 36;
+
+impl Hierarchy {
+    /// How many links [`Hierarchy::expand_to_leaves`] would make: for every element, the
+    /// links into it and its ancestors.
+    pub(super) fn expanded_link_count(&self) -> usize {
+        let mut chain = vec![0usize; self.patches.len()];
+        let mut total = 0usize;
+        // Parents precede their children in the arena, so one pass down accumulates chains.
+        for p in 0..self.patches.len() {
+            let own = (self.dlink_start[p + 1] - self.dlink_start[p]) as usize;
+            let parent = self.patches[p].parent;
+            chain[p] = own + if parent == NONE { 0 } else { chain[parent as usize] };
+            if self.patches[p].is_leaf() {
+                total = total.saturating_add(chain[p]);
+            }
+        }
+        total
+    }
+
+    /// The pieces of glossy patch `src` whose radiance toward element `e` the interaction tree
+    /// tells apart, each with its interaction: `src` itself unless the tree splits it below
+    /// (`src`, `e`), then its children, recursively. A coarse link from a glossy source reads
+    /// the radiance toward its own element this way, not an average over the source (or over a
+    /// coarser receiver) that dilutes a sharp reflection (a slab mirroring the lamp onto the
+    /// floor at its foot lost nine tenths of it).
+    fn glossy_pieces(&self, src: u32, e: u32, out: &mut Vec<(u32, u32)>) {
+        let Some(n) = self.find_node(src, Target::Patch(e)) else {
+            out.push((src, NONE));
+            return;
+        };
+        let node = &self.nodes[n as usize];
+        if node.from == src && node.split == Side::From && node.children[0] != NONE {
+            for c in self.patches[src as usize].children {
+                self.glossy_pieces(c, e, out);
+            }
+        } else {
+            out.push((src, n));
+        }
+    }
+
+    /// Expand every diffuse link to the elements under its receiver, recomputing `F` from each
+    /// element. Pushing a coarse link's gathered radiance down unchanged (section 3.4) gives
+    /// every element the receiver's *average* form factor; near a corner or a contact the
+    /// elements' true form factors differ from that average, and the sum over an element's
+    /// links then misses what it really sees (a closed box came out wrong in its corners).
+    /// Evaluated per element, the sources of the links along an element's ancestor chain
+    /// partition what it sees, so the sum is right however coarse the links: refinement still
+    /// chooses the sources, the elements receive.
+    ///
+    /// A partly visible link gets its visible fraction re-estimated from each element, so
+    /// shadows are resolved to the elements without noise in the image.
+    pub(super) fn expand_to_leaves(&mut self, tracer: &Tracer, params: &SolverParams) {
+        use rayon::prelude::*;
+        let leaves: Vec<u32> =
+            (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
+        let per_leaf: Vec<(Vec<DLink>, Vec<DLink>)> = leaves
+            .par_iter()
+            .map(|&e| {
+                let eg = &self.patches[e as usize].geom;
+                let mut out = Vec::new();
+                let mut detail = Vec::new();
+                let mut pieces = Vec::new();
+                // The element's exposed points, found when a partial visibility first needs them
+                // (`None` while not, or when the whole element is exposed).
+                let mut exposed: Option<Option<Vec<glam::Vec3>>> = None;
+                let mut q = e;
+                loop {
+                    let (s, t) =
+                        (self.dlink_start[q as usize] as usize, self.dlink_start[q as usize + 1] as usize);
+                    for l in &self.dlinks[s..t] {
+                        pieces.clear();
+                        if l.src_node == NONE {
+                            pieces.push((l.src, NONE));
+                        } else {
+                            self.glossy_pieces(l.src, e, &mut pieces);
+                        }
+                        for &(piece, node) in &pieces {
+                            let src = &self.patches[piece as usize].geom;
+                            let (f, spread) = super::estimate::patch_form_factor(eg, src);
+                            let estimate = || {
+                                super::estimate::visibility(
+                                    tracer,
+                                    eg,
+                                    src,
+                                    params.visibility_rays,
+                                    params.seed,
+                                )
+                            };
+                            let vis = if l.vis < 1.0 && (q != e || piece != l.src) {
+                                estimate()
+                            } else if l.vis >= 1.0 && params.visibility_rays >= PROBE_FROM_RAYS {
+                                // "Fully visible" may be a coarser pair's verdict, inherited
+                                // (section 4.3), and miss an occluder only this element sees (the
+                                // floor at a box's foot): a few probe rays check it, a full
+                                // estimate if they hit. It darkened whatever stood on a floor
+                                // while an element's visibility counted its part under the box
+                                // as shadow (README, Accuracy); from the exposed part, it does
+                                // not, and `normal` probes too.
+                                let probe = super::estimate::visibility(
+                                    tracer,
+                                    eg,
+                                    src,
+                                    VISIBILITY_PROBE_RAYS,
+                                    params.seed ^ 0x9E0B,
+                                );
+                                if probe >= 1.0 {
+                                    1.0
+                                } else {
+                                    estimate()
+                                }
+                            } else {
+                                l.vis
+                            };
+                            // That visibility is the whole element's. Where back faces enclose
+                            // part of it, what is seen of the element is its exposed part, which
+                            // gathers all of it: its visibility is taken from there.
+                            let seen = if vis < 1.0 {
+                                let points = exposed.get_or_insert_with(|| {
+                                    super::estimate::exposed_points(tracer, eg, EXPOSURE_POINTS, params.seed)
+                                });
+                                match points {
+                                    Some(points) => super::estimate::visibility_from_points(
+                                        tracer,
+                                        eg,
+                                        points,
+                                        src,
+                                        params.visibility_rays,
+                                        params.seed,
+                                    ),
+                                    None => vis,
+                                }
+                            } else {
+                                vis
+                            };
+                            let ff = f * seen;
+                            if ff > 0.0 {
+                                let link = DLink { src: piece, src_node: node, dst: e, ff, vis: seen };
+                                out.push(link);
+                                // A partial visibility found here (by a probe) varies across
+                                // the element as much as one inherited: the pixels resolve it.
+                                if vis < 1.0 || spread > DETAIL_SPREAD * f {
+                                    detail.push(link);
+                                }
+                            }
+                        }
+                    }
+                    q = self.patches[q as usize].parent;
+                    if q == NONE {
+                        break;
+                    }
+                }
+                (out, detail)
+            })
+            .collect();
+        let (links, detail): (Vec<Vec<DLink>>, Vec<Vec<DLink>>) = per_leaf.into_iter().unzip();
+        // Leaves were visited in index order, so the rows come out sorted by element.
+        self.leaf_links = links.into_iter().flatten().collect();
+        let mut gw = vec![0.0f32; self.patches.len()];
+        for l in &self.leaf_links {
+            gw[l.dst as usize] +=
+                l.ff * self.input_weights[self.patches[l.src as usize].geom.key.input as usize];
+        }
+        self.gather_weight = gw;
+        self.detail_links = detail.into_iter().flatten().collect();
+        self.leaf_start = row_starts(self.leaf_links.iter().map(|l| l.dst), self.patches.len());
+        self.detail_start = row_starts(self.detail_links.iter().map(|l| l.dst), self.patches.len());
+    }
+}
