@@ -14,8 +14,23 @@ use std::f32::consts::{FRAC_PI_2, PI};
 use glam::{Vec2, Vec3};
 
 use super::cone::Cone;
-use super::patch::PatchGeom;
-use crate::scene::Scene;
+use crate::scene::{Polygon, Scene};
+
+/// The point at parameter `uv` of a polygon, as [`PatchGeom::point`](super::PatchGeom::point) places it on the
+/// polygon's root patch (folded square on a triangle, bilinear on a quad).
+pub fn polygon_point(poly: &Polygon, uv: Vec2) -> Vec3 {
+    let [a, b, c, d] = poly.vertices;
+    if poly.is_triangle() {
+        let (mut u, mut v) = (uv.x, uv.y);
+        if u + v > 1.0 {
+            u = 1.0 - u;
+            v = 1.0 - v;
+        }
+        a + (b - a) * u + (c - a) * v
+    } else {
+        a.lerp(b, uv.x).lerp(d.lerp(c, uv.x), uv.y)
+    }
+}
 
 /// "No cluster".
 pub const NO_CLUSTER: u32 = u32::MAX;
@@ -321,8 +336,7 @@ impl ClusterTree {
         // The first member whose running sum passes the target.
         let at = a + self.area_before[a + 1..=b].partition_point(|&s| s <= target).min(b - a - 1);
         let p = self.order[at];
-        let poly = &scene.polygons[p as usize];
-        (p, PatchGeom::root(p, poly).point(uv))
+        (p, polygon_point(&scene.polygons[p as usize], uv))
     }
 
     /// `Σ A_m max(0, n_m · d)` over the members of `node` (unit `d`): its projected area seen
@@ -442,6 +456,19 @@ mod tests {
         for p in 0..37u32 {
             assert!(tree.holds(tree.holder[p as usize], p));
             assert_eq!(tree.child_toward_input(tree.holder[p as usize], p), Child::Input(p));
+        }
+    }
+
+    #[test]
+    fn a_polygon_point_is_its_root_patch_point() {
+        let scene = row(3);
+        let tri =
+            Polygon::new(&scene.polygons[0].vertices[..3], MaterialId(0), Rgb::BLACK, String::new()).unwrap();
+        for poly in [&scene.polygons[1], &tri] {
+            let root = crate::geometry::PatchGeom::root(0, poly);
+            for uv in [Vec2::new(0.1, 0.7), Vec2::new(0.8, 0.6), Vec2::new(0.5, 0.5)] {
+                assert!((polygon_point(poly, uv) - root.point(uv)).length() < 1e-6);
+            }
         }
     }
 

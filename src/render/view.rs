@@ -17,12 +17,20 @@ use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Camera, Scene};
-use crate::solver::{Hierarchy, Phase, Progress, RefineContext, SolveError, SolverParams, Target};
+use crate::solver::{End, Hierarchy, Phase, Progress, RefineContext, SolveError, SolverParams, Target};
+
+/// The source of an eye link: a patch, or a cluster read along one direction (an entry of
+/// [`View::cluster_sources`]).
+#[derive(Clone, Copy, Debug)]
+enum EyeSource {
+    Patch(PatchGeom),
+    Cluster(u32),
+}
 
 /// A triple link toward the eye, resolved against a solved hierarchy.
 #[derive(Clone, Debug)]
 struct EyeLink {
-    src: PatchGeom,
+    src: EyeSource,
     /// The hierarchy's patch holding the source's radiance, and its glossy interaction toward
     /// the reflector (or NONE).
     src_idx: u32,
@@ -38,6 +46,8 @@ pub struct View {
     by_patch: HashMap<PatchKey, (u32, u32)>,
     /// Every patch of the eye refinement and its ancestors (for the per-pixel walk).
     eye_patches: HashMap<PatchKey, ()>,
+    /// The clusters eye links read, each with the direction toward its reflector.
+    cluster_sources: Vec<(u32, Vec3)>,
     /// Number of triples toward the eye.
     pub triples: usize,
 }
@@ -58,18 +68,32 @@ impl View {
         let mut links = Vec::with_capacity(raw.len());
         let mut by_patch: HashMap<PatchKey, (u32, u32)> = HashMap::new();
         let mut eye_patches = HashMap::new();
+        let mut cluster_sources = Vec::new();
         for t in &raw {
-            let src_idx = h.find_patch(t.src);
             let j_idx = h.find_patch(t.j);
-            let node = h.find_node(src_idx, Target::Patch(j_idx));
-            let poly = &scene.polygons[t.src.input as usize];
             let start = links.len() as u32;
-            links.push(EyeLink {
-                src: PatchGeom::of_key(t.src, poly),
-                src_idx,
-                src_node: node.unwrap_or(u32::MAX),
-                vis: t.vis,
-            });
+            let link = match t.src {
+                End::Patch(key) => {
+                    let src_idx = h.find_patch(key);
+                    let node = h.find_node(src_idx, Target::Patch(j_idx));
+                    EyeLink {
+                        src: EyeSource::Patch(PatchGeom::of_key(key, &scene.polygons[key.input as usize])),
+                        src_idx,
+                        src_node: node.unwrap_or(u32::MAX),
+                        vis: t.vis,
+                    }
+                }
+                End::Cluster(c) => {
+                    cluster_sources.push((c, t.dir));
+                    EyeLink {
+                        src: EyeSource::Cluster((cluster_sources.len() - 1) as u32),
+                        src_idx: c,
+                        src_node: u32::MAX,
+                        vis: t.vis,
+                    }
+                }
+            };
+            links.push(link);
             let e = by_patch.entry(t.j).or_insert((start, start));
             e.1 = start + 1;
             let mut k = t.j;
@@ -81,7 +105,14 @@ impl View {
                 }
             }
         }
-        Ok(View { camera: camera.clone(), triples: links.len(), links, by_patch, eye_patches })
+        Ok(View {
+            camera: camera.clone(),
+            triples: links.len(),
+            links,
+            by_patch,
+            eye_patches,
+            cluster_sources,
+        })
     }
 
     /// Patches and elements of the hierarchy and the eye refinement together (a split makes
@@ -108,6 +139,7 @@ impl View {
         self.links.capacity() * size_of::<EyeLink>()
             + self.by_patch.capacity() * (size_of::<PatchKey>() + 8 + 8)
             + self.eye_patches.capacity() * (size_of::<PatchKey>() + 8)
+            + self.cluster_sources.capacity() * size_of::<(u32, Vec3)>()
     }
 }
 
@@ -186,6 +218,30 @@ impl<'h> GlossyPoint<'h> {
         }
     }
 
+    /// The glossy transport toward the eye from cluster source `slot` of `sources` (a cluster
+    /// and the direction its intensity is read along), per unit of that intensity: the lobe
+    /// toward its centroid, band limited to its angular size, times `cos θx v / r²`. A cluster
+    /// link is far by construction (its error bound held at the cluster's extent), so its
+    /// centroid stands for it.
+    fn cluster(&self, sources: &[(u32, Vec3)], slot: u32, vis: f32) -> Option<f32> {
+        let c = &self.h.clusters.nodes[sources[slot as usize].0 as usize];
+        let d = c.centroid - self.x;
+        let r2 = d.length_squared();
+        if r2 <= 0.0 {
+            return None;
+        }
+        let dist = r2.sqrt();
+        let wi = d / dist;
+        let cos = self.n.dot(wi);
+        if cos <= 0.0 {
+            return None;
+        }
+        let size = (c.radius / dist).min(1.0).asin();
+        let alpha = band_limited_exponent(self.alpha, 0.5 * size);
+        let t = glossy_lobe(self.n, wi, self.wr, alpha, self.theta_bound) * cos * vis / r2;
+        (t > 0.0).then_some(t)
+    }
+
     /// Report `(patch, transport, point)` for the pieces of `src` (patch `idx` of the hierarchy when
     /// `in_h`, else a piece of it). A source far off the mirror direction contributes nothing.
     /// Where the lobe resolves the source, or the source straddles the tangent plane, the
@@ -252,27 +308,45 @@ impl<'h> GlossyPoint<'h> {
     }
 }
 
+/// What a term weighs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum TermKind {
+    /// The radiance of patch `src` toward a reflector (its glossy interaction `node`, or
+    /// `u32::MAX`).
+    Radiance,
+    /// The emission of input polygon `src`.
+    Emission,
+    /// The intensity of cluster source `src` of the view (an index into its cluster sources).
+    Cluster,
+}
+
 /// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
 /// terms, linear in the solution, so a view computed once can be re-lit by re-weighing.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Term {
-    /// A patch index, or an input polygon index when `emission` is set.
+    /// A patch index, an input polygon index or a cluster source's, as `kind` says.
     pub src: u32,
     /// The patch's glossy interaction toward the point's reflector, or `u32::MAX`.
     pub node: u32,
-    /// True for the emission of input polygon `src`.
-    pub emission: bool,
+    /// What `src` names.
+    pub kind: TermKind,
     /// The weight, per channel.
     pub w: Rgb,
 }
 
 impl Term {
-    /// The term's radiance under the hierarchy's current solution.
-    pub fn value(&self, h: &Hierarchy) -> Rgb {
-        let radiance = if self.emission {
-            h.emission[self.src as usize]
-        } else {
-            h.source_radiance(self.src, self.node)
+    /// A weight on patch `src`'s radiance through interaction `node`.
+    fn radiance(src: u32, node: u32, w: Rgb) -> Term {
+        Term { src, node, kind: TermKind::Radiance, w }
+    }
+
+    /// The term's radiance under the hierarchy's current solution; `clusters` holds the
+    /// intensities of the view's cluster sources under it.
+    pub fn value(&self, h: &Hierarchy, clusters: &[Rgb]) -> Rgb {
+        let radiance = match self.kind {
+            TermKind::Emission => h.emission[self.src as usize],
+            TermKind::Radiance => h.source_radiance(self.src, self.node),
+            TermKind::Cluster => clusters[self.src as usize],
         };
         radiance * self.w
     }
@@ -290,17 +364,20 @@ pub struct ViewTransport {
     pub start: Vec<u32>,
     /// The terms, merged within each pixel.
     pub terms: Vec<Term>,
+    /// The clusters whose intensity terms read, each with its direction.
+    pub cluster_sources: Vec<(u32, Vec3)>,
 }
 
 impl ViewTransport {
     /// The image under the hierarchy's current solution.
     pub fn image(&self, h: &Hierarchy) -> Image {
+        let clusters = h.cluster_intensities(&self.cluster_sources);
         let pixels = (0..self.start.len() - 1)
             .into_par_iter()
             .with_min_len(256)
             .map(|p| {
                 let (s, e) = (self.start[p] as usize, self.start[p + 1] as usize);
-                non_negative(self.terms[s..e].iter().map(|t| t.value(h)).sum())
+                non_negative(self.terms[s..e].iter().map(|t| t.value(h, &clusters)).sum())
             })
             .collect();
         Image { width: self.width, height: self.height, pixels }
@@ -449,7 +526,7 @@ fn pixel_terms(
             match groups.iter_mut().find(|g| g.element == *p) {
                 Some(g) => {
                     // The element's radiance includes its emission.
-                    terms.push(Term { src: *p, node: u32::MAX, emission: false, w: Rgb::splat(1.0) });
+                    terms.push(Term::radiance(*p, u32::MAX, Rgb::splat(1.0)));
                     for (k, f, fv) in &mut g.links {
                         let l = &h.detail_links[*k as usize];
                         let v = if l.vis < 1.0 && *f > 0.0 {
@@ -460,9 +537,12 @@ fn pixel_terms(
                         *fv += *f * v;
                     }
                 }
-                None => {
-                    terms.push(Term { src: sp.input, node: u32::MAX, emission: true, w: Rgb::splat(1.0) })
-                }
+                None => terms.push(Term {
+                    src: sp.input,
+                    node: u32::MAX,
+                    kind: TermKind::Emission,
+                    w: Rgb::splat(1.0),
+                }),
             }
             glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
         }
@@ -471,7 +551,7 @@ fn pixel_terms(
             for &(k, _, fv) in &g.links {
                 let l = &h.detail_links[k as usize];
                 let w = rho_d * (fv - g.count as f32 * l.ff);
-                terms.push(Term { src: l.src, node: l.src_node, emission: false, w });
+                terms.push(Term::radiance(l.src, l.src_node, w));
             }
         }
         for t in terms.iter_mut() {
@@ -550,8 +630,9 @@ pub fn render_image(
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<Image, SolveError> {
+    let clusters = h.cluster_intensities(&view.cluster_sources);
     let pixels = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
-        non_negative(terms.iter().map(|t| t.value(h)).sum())
+        non_negative(terms.iter().map(|t| t.value(h, &clusters)).sum())
     })?;
     Ok(Image { width, height, pixels })
 }
@@ -573,9 +654,9 @@ pub fn render_transport(
 ) -> Result<ViewTransport, SolveError> {
     let per_pixel = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
         let mut merged: Vec<Term> = terms.to_vec();
-        merged.sort_by_key(|t| (t.emission, t.src, t.node));
+        merged.sort_by_key(|t| (t.kind, t.src, t.node));
         merged.dedup_by(|b, a| {
-            let same = (a.emission, a.src, a.node) == (b.emission, b.src, b.node);
+            let same = (a.kind, a.src, a.node) == (b.kind, b.src, b.node);
             if same {
                 a.w += b.w;
             }
@@ -590,7 +671,7 @@ pub fn render_transport(
         terms.extend(p);
         start.push(terms.len() as u32);
     }
-    Ok(ViewTransport { width, height, start, terms })
+    Ok(ViewTransport { width, height, start, terms, cluster_sources: view.cluster_sources.clone() })
 }
 
 fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
@@ -664,8 +745,7 @@ fn element_terms(
     scale: Rgb,
     terms: &mut Vec<Term>,
 ) {
-    let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
-    terms.push(source(p, u32::MAX, scale));
+    terms.push(Term::radiance(p, u32::MAX, scale));
     let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * scale;
     for k in pixel_detail_links(h, p, detail_share) {
         let l = &h.detail_links[k];
@@ -674,7 +754,7 @@ fn element_terms(
         if l.vis < 1.0 && f > 0.0 {
             f *= shadow.visible_fraction(tracer, x, n, src);
         }
-        terms.push(source(l.src, l.src_node, rho_d * (f - l.ff)));
+        terms.push(Term::radiance(l.src, l.src_node, rho_d * (f - l.ff)));
     }
 }
 
@@ -729,7 +809,6 @@ fn glossy_terms(
 ) {
     let eps = tracer.epsilon();
     let x = sp.point + sp.normal * eps;
-    let source = |src: u32, node: u32, w: Rgb| Term { src, node, emission: false, w };
     // Glossy part: the eye triples into the reflector's patches along the path to the point.
     // Each is evaluated with this pixel's own eye direction and the material's exponent: band
     // limiting (section 4.3) stands in for a lobe the mesh cannot resolve, which the view,
@@ -744,13 +823,28 @@ fn glossy_terms(
         loop {
             if let Some(&(s, e)) = view.by_patch.get(&key) {
                 for l in &view.links[s as usize..e as usize] {
+                    let src = match l.src {
+                        EyeSource::Patch(g) => g,
+                        EyeSource::Cluster(slot) => {
+                            if let Some(t) = gp.cluster(&view.cluster_sources, slot, l.vis) {
+                                terms.push(Term {
+                                    src: slot,
+                                    node: u32::MAX,
+                                    kind: TermKind::Cluster,
+                                    w: mat.specular * t,
+                                });
+                            }
+                            continue;
+                        }
+                    };
+                    let src = &src;
                     // A glossy source's radiance toward this reflector is its interaction's, which
                     // its finer patches do not hold: only a Lambertian source is descended.
-                    let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == l.src.key;
+                    let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == src.key;
                     let first = terms.len();
                     // Pieces of a cut element, by element: their transport and its centroid.
                     let mut exact: Vec<(u32, f32, Vec3)> = Vec::new();
-                    gp.pieces(&l.src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
+                    gp.pieces(src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
                         if t > 0.0 {
                             match point {
                                 Some(y) => match exact.iter_mut().find(|e| e.0 == idx) {
@@ -760,7 +854,7 @@ fn glossy_terms(
                                     }
                                     None => exact.push((idx, t, y * t)),
                                 },
-                                None => terms.push(source(idx, l.src_node, mat.specular * t)),
+                                None => terms.push(Term::radiance(idx, l.src_node, mat.specular * t)),
                             }
                         }
                     });
@@ -773,7 +867,7 @@ fn glossy_terms(
                         element_terms(h, tracer, idx, (y, ny), shadow, detail_share, w, terms);
                     }
                     if terms.len() > first && l.vis < 1.0 {
-                        let v = shadow.visible_fraction(tracer, x, sp.normal, &l.src);
+                        let v = shadow.visible_fraction(tracer, x, sp.normal, src);
                         if v <= 0.0 {
                             terms.truncate(first);
                         } else {

@@ -72,6 +72,20 @@ pub struct TLink {
     pub vis: f32,
 }
 
+/// A triple link from a cluster source in index form: interaction `dst` gathers `r` times the
+/// cluster's intensity toward `dir`.
+#[derive(Clone, Copy, Debug)]
+pub struct CTLink {
+    /// The source cluster.
+    pub src: u32,
+    /// Unit direction from the cluster's centroid to the reflector.
+    pub dir: Vec3,
+    /// Receiving interaction.
+    pub dst: u32,
+    /// `ρs S cos θj v / r²` per channel.
+    pub r: Rgb,
+}
+
 /// One end of a cluster link in index form.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Member {
@@ -86,6 +100,8 @@ pub enum Member {
 pub struct CLink {
     /// The sending end.
     pub src: Member,
+    /// A glossy source patch's interaction toward the receiver, or [`NONE`].
+    pub src_node: u32,
     /// The receiving end.
     pub dst: Member,
     /// Unit direction from the source's centroid to the receiver's.
@@ -99,6 +115,8 @@ pub struct CLink {
 pub struct NLink {
     /// The sending end.
     pub src: Member,
+    /// A glossy source patch's interaction toward the receiver, or [`NONE`].
+    pub src_node: u32,
     /// The receiving end.
     pub dst: Member,
     /// Mean direction of the light, source to receiver.
@@ -142,6 +160,10 @@ pub struct Hierarchy {
     pub clinks: Vec<CLink>,
     /// Near links, ordered as `clinks`.
     pub nlinks: Vec<NLink>,
+    /// Triple links from cluster sources, sorted by receiving interaction.
+    pub ctlinks: Vec<CTLink>,
+    /// `ctlinks[ctlink_start[n]..ctlink_start[n + 1]]` are those into interaction `n`.
+    pub ctlink_start: Vec<u32>,
     /// Triple links sorted by receiving interaction.
     pub tlinks: Vec<TLink>,
     /// `tlinks[tlink_start[n]..tlink_start[n + 1]]` are the links into interaction `n`.
@@ -186,6 +208,8 @@ impl Hierarchy {
             clusters,
             clinks: Vec::new(),
             nlinks: Vec::new(),
+            ctlinks: Vec::new(),
+            ctlink_start: Vec::new(),
             tlinks: Vec::new(),
             tlink_start: Vec::new(),
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
@@ -205,21 +229,31 @@ impl Hierarchy {
             });
         }
         // Receivers of triples first: they define the interaction trees.
-        let mut tl: Vec<TLink> = Vec::with_capacity(triples.len());
+        let mut tl: Vec<(TLink, u32)> = Vec::with_capacity(triples.len());
+        let mut ctl: Vec<CTLink> = Vec::new();
         for t in triples {
             let j = h.ensure_patch(t.j);
             let to = match t.k {
-                Some(k) => Target::Patch(h.ensure_patch(k)),
+                Some(End::Patch(k)) => Target::Patch(h.ensure_patch(k)),
+                Some(End::Cluster(c)) => Target::Cluster(c),
                 None => Target::Eye,
             };
             let dst = h.ensure_node(j, to);
-            let src = h.ensure_patch(t.src);
-            tl.push(TLink { src, src_node: NONE, dst, r: t.r, alpha: t.alpha, vis: t.vis });
+            match t.src {
+                End::Patch(key) => {
+                    let src = h.ensure_patch(key);
+                    tl.push((TLink { src, src_node: NONE, dst, r: t.r, alpha: t.alpha, vis: t.vis }, j));
+                }
+                End::Cluster(c) => ctl.push(CTLink { src: c, dir: t.dir, dst, r: t.r }),
+            }
         }
-        for (link, t) in tl.iter_mut().zip(triples) {
-            let j = h.find_patch(t.j);
-            link.src_node = h.find_node(link.src, Target::Patch(j)).unwrap_or(NONE);
-        }
+        let mut tl: Vec<TLink> = tl
+            .into_iter()
+            .map(|(mut link, j)| {
+                link.src_node = h.find_node(link.src, Target::Patch(j)).unwrap_or(NONE);
+                link
+            })
+            .collect();
         let mut dl: Vec<DLink> = Vec::with_capacity(diffuse.len());
         for d in diffuse {
             let dst = h.ensure_patch(d.dst);
@@ -237,22 +271,33 @@ impl Hierarchy {
             Member::Patch(p) => (0, p),
             Member::Cluster(c) => (1, c),
         };
+        // A glossy patch sends toward a receiver what its interaction toward it holds too.
+        let source_node = |h: &Hierarchy, src: Member, dst: Member| match (src, dst) {
+            (Member::Patch(s), Member::Patch(d)) => h.find_node(s, Target::Patch(d)).unwrap_or(NONE),
+            (Member::Patch(s), Member::Cluster(c)) => h.find_node(s, Target::Cluster(c)).unwrap_or(NONE),
+            (Member::Cluster(_), _) => NONE,
+        };
         let mut cl: Vec<CLink> = Vec::with_capacity(refined.cluster.len());
         for c in &refined.cluster {
             let (src, dst) = (member(&mut h, c.src), member(&mut h, c.dst));
-            cl.push(CLink { src, dst, dir: c.dir, g: c.g });
+            let src_node = source_node(&h, src, dst);
+            cl.push(CLink { src, src_node, dst, dir: c.dir, g: c.g });
         }
         cl.sort_by_key(|l| receiver_order(&l.dst));
         h.clinks = cl;
         let mut nl: Vec<NLink> = Vec::with_capacity(refined.near.len());
         for c in &refined.near {
             let (src, dst) = (member(&mut h, c.src), member(&mut h, c.dst));
-            nl.push(NLink { src, dst, dir: c.dir, g: c.g, f: c.f });
+            let src_node = source_node(&h, src, dst);
+            nl.push(NLink { src, src_node, dst, dir: c.dir, g: c.g, f: c.f });
         }
         nl.sort_by_key(|l| receiver_order(&l.dst));
         h.nlinks = nl;
         dl.sort_by_key(|l| l.dst);
         tl.sort_by_key(|l| l.dst);
+        ctl.sort_by_key(|l| l.dst);
+        h.ctlink_start = row_starts(ctl.iter().map(|l| l.dst), h.nodes.len());
+        h.ctlinks = ctl;
         h.dlink_start = row_starts(dl.iter().map(|l| l.dst), h.patches.len());
         h.tlink_start = row_starts(tl.iter().map(|l| l.dst), h.nodes.len());
         h.dlinks = dl;
@@ -354,6 +399,8 @@ impl Hierarchy {
             + self.tlinks.capacity() * size_of::<TLink>()
             + self.clinks.capacity() * size_of::<CLink>()
             + self.nlinks.capacity() * size_of::<NLink>()
+            + self.ctlinks.capacity() * size_of::<CTLink>()
+            + self.ctlink_start.capacity() * 4
             + self.clusters.bytes()
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)

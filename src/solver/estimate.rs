@@ -119,29 +119,59 @@ pub fn triple_estimate(
 ) -> Option<TripleEstimate> {
     let n = j.normal;
     let fd_ji = form_factor_disk(j.center, n, i.center, i.normal, i.area);
-    let (kc, kr) = k.sphere();
     let fd_jk = match k {
         Far::Patch(p) => form_factor_disk(j.center, n, p.center, p.normal, p.area),
         Far::Eye(_) => 0.0,
     };
-    let ci = sphere_cone(j.center, j.radius, i.center, i.radius);
+    // ΔF from the larger of the two disk estimates: a coarse j near a small i is coarse too.
+    let df = form_factor_error(fd_ji.max(form_factor_disk(i.center, i.normal, j.center, n, j.area)), vis_ij);
+    let lobe = Lobe { rho_s, alpha, theta_bound };
+    lobe_bounds(j, (i.center, i.radius), k.sphere(), (fd_ji, df), lobe).map(|mut e| {
+        e.fd_jk = fd_jk;
+        e
+    })
+}
+
+/// A glossy reflector's lobe: `ρs` (max channel), exponent and horizon bound.
+#[derive(Clone, Copy, Debug)]
+pub struct Lobe {
+    /// Glossy reflectance, max channel.
+    pub rho_s: f32,
+    /// Exponent α.
+    pub alpha: f32,
+    /// Horizon bound of the self-shadowing term.
+    pub theta_bound: f32,
+}
+
+/// The appendix's estimates for a triple through reflector `j` whose source and receiver lie in
+/// the spheres `i` and `k` (centre, radius; radius 0 for the eye), given the form factor `F_ji`
+/// (or a bound on it) and its error `ΔF`: the bounding cones from `j`'s sphere to both, the
+/// `cos^α θm`, `sec θi` and `sec θr` intervals over them. `None` when the cones lie past the
+/// horizon bound. (`fd_jk` is left 0 for the caller.)
+pub fn lobe_bounds(
+    j: &PatchGeom,
+    (ic, ir): (Vec3, f32),
+    (kc, kr): (Vec3, f32),
+    (fd_ji, df): (f32, f32),
+    lobe: Lobe,
+) -> Option<TripleEstimate> {
+    let n = j.normal;
+    let ci = sphere_cone(j.center, j.radius, ic, ir);
     let cr = sphere_cone(j.center, j.radius, kc, kr);
     let (ti_lo, ti_hi) = angle_range(n, &ci);
     let (tr_lo, tr_hi) = angle_range(n, &cr);
-    let sec_i = secant_range(ti_lo, ti_hi, theta_bound)?;
-    let sec_r = secant_range(tr_lo, tr_hi, theta_bound)?;
+    let sec_i = secant_range(ti_lo, ti_hi, lobe.theta_bound)?;
+    let sec_r = secant_range(tr_lo, tr_hi, lobe.theta_bound)?;
     let wm = (ci.axis + cr.axis).normalize_or(n);
     let theta_m = n.dot(wm).clamp(-1.0, 1.0).acos();
     let gamma_m = half_vector_cone(ci.half_angle, cr.half_angle, ci.axis.dot(wm));
-    let cos_m = facet_range(theta_m - gamma_m, theta_m + gamma_m, alpha);
-    let c = rho_s * (alpha + 2.0) / 8.0;
-    // ΔF from the larger of the two disk estimates: a coarse j near a small i is coarse too.
-    let df = form_factor_error(fd_ji.max(form_factor_disk(i.center, i.normal, j.center, n, j.area)), vis_ij);
+    let cos_m = facet_range(theta_m - gamma_m, theta_m + gamma_m, lobe.alpha);
+    let c = lobe.rho_s * (lobe.alpha + 2.0) / 8.0;
     let geometric = c * df * cos_m.max * sec_i.max * sec_r.max;
     let reflection = c * fd_ji * cos_m.half_width() * sec_i.max * sec_r.max;
     let secant =
         c * fd_ji * (sec_i.half_width() * cos_m.max * sec_r.max + sec_r.half_width() * cos_m.max * sec_i.max);
-    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk })
+    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk: 0.0 })
 }
 
 /// True when some corner of `p` lies strictly in front of the plane of `q`.

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, NONE};
+use super::assemble::{Hierarchy, Member, NONE};
 use super::{Phase, Progress, SolveError};
 use crate::rgb::Rgb;
 
@@ -59,15 +59,27 @@ impl Hierarchy {
                 sum * self.rho_d[self.patches[p].geom.key.input as usize]
             })
             .collect();
+        let flux = if self.clinks.is_empty() && self.nlinks.is_empty() && self.ctlinks.is_empty() {
+            Vec::new()
+        } else {
+            self.cluster_flux()
+        };
         let lg: Vec<Rgb> = (0..self.nodes.len())
             .into_par_iter()
             .with_min_len(256)
             .map(|n| {
                 let (s, e) = (self.tlink_start[n] as usize, self.tlink_start[n + 1] as usize);
-                self.tlinks[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.r).sum()
+                let from_patches: Rgb =
+                    self.tlinks[s..e].iter().map(|l| self.source_radiance(l.src, l.src_node) * l.r).sum();
+                let (s, e) = (self.ctlink_start[n] as usize, self.ctlink_start[n + 1] as usize);
+                let from_clusters: Rgb = self.ctlinks[s..e]
+                    .iter()
+                    .map(|l| self.intensity(&flux, Member::Cluster(l.src), NONE, l.dir) * l.r)
+                    .sum();
+                from_patches + from_clusters
             })
             .collect();
-        let from_clusters = self.gather_clusters();
+        let from_clusters = self.gather_clusters(&flux);
         for ((p, g), c) in self.patches.iter_mut().zip(bg).zip(from_clusters) {
             p.bg = g + c;
         }

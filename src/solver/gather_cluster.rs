@@ -12,7 +12,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, Member};
+use super::assemble::{Hierarchy, Member, NONE};
 use super::links::{normal_bin, NORMAL_BINS};
 use crate::geometry::cluster::{Child, Facing};
 use crate::rgb::Rgb;
@@ -75,7 +75,11 @@ impl Hierarchy {
                     Child::Input(p) => {
                         let patch = &self.patches[self.roots[p as usize] as usize];
                         let n = patch.geom.normal;
-                        sum.0[normal_bin(n)].add(&ColourVector::along(patch.b * patch.geom.area, n));
+                        // A glossy member sends its mean glossy radiance over its receivers too:
+                        // which way it goes is resolved only by links of its own.
+                        let glossy = self.glossy_root(p).map_or(Rgb::BLACK, |r| self.nodes[r as usize].l);
+                        sum.0[normal_bin(n)]
+                            .add(&ColourVector::along((patch.b + glossy) * patch.geom.area, n));
                     }
                 }
             }
@@ -84,15 +88,27 @@ impl Hierarchy {
         v
     }
 
-    /// Radiant intensity of `src` toward `d` (unit), from its direction-independent radiance.
-    pub(super) fn intensity(&self, flux: &[BinnedFlux], src: Member, d: Vec3) -> Rgb {
+    /// Radiant intensity of `src` toward `d` (unit): a patch's radiance toward the receiver
+    /// (with its interaction `node`'s glossy part, when it has one) times its projected area; a
+    /// cluster's from its members' direction-independent radiance.
+    pub(super) fn intensity(&self, flux: &[BinnedFlux], src: Member, node: u32, d: Vec3) -> Rgb {
         match src {
             Member::Patch(p) => {
                 let g = &self.patches[p as usize].geom;
-                self.patches[p as usize].b * (g.area * g.normal.dot(d).max(0.0))
+                self.source_radiance(p, node) * (g.area * g.normal.dot(d).max(0.0))
             }
             Member::Cluster(c) => self.cluster_intensity(flux, Child::Cluster(c), d),
         }
+    }
+
+    /// The intensities of clusters toward directions, `(cluster, unit direction)` each, under
+    /// the current radiances.
+    pub fn cluster_intensities(&self, sources: &[(u32, Vec3)]) -> Vec<Rgb> {
+        if sources.is_empty() {
+            return Vec::new();
+        }
+        let flux = self.cluster_flux();
+        sources.iter().map(|&(c, d)| self.intensity(&flux, Member::Cluster(c), NONE, d)).collect()
     }
 
     /// Exact in the members' cosines where the normal cones place them (wholly in front of `d`
@@ -101,7 +117,7 @@ impl Hierarchy {
     /// vector (exact for every bin whose members all face `d` or all face away).
     fn cluster_intensity(&self, flux: &[BinnedFlux], node: Child, d: Vec3) -> Rgb {
         match node {
-            Child::Input(p) => self.intensity(flux, Member::Patch(self.roots[p as usize]), d),
+            Child::Input(p) => self.intensity(flux, Member::Patch(self.roots[p as usize]), NONE, d),
             Child::Cluster(c) => {
                 let n = &self.clusters.nodes[c as usize];
                 match n.normals.facing(d) {
@@ -118,24 +134,23 @@ impl Hierarchy {
 
     /// One gather over the cluster and near links: the radiance each patch receives through
     /// them (`ρ_d E / π`), indexed like the patch arena; zero where none arrives.
-    pub(super) fn gather_clusters(&self) -> Vec<Rgb> {
+    pub(super) fn gather_clusters(&self, flux: &[BinnedFlux]) -> Vec<Rgb> {
         let mut out = vec![Rgb::BLACK; self.patches.len()];
         if self.clinks.is_empty() && self.nlinks.is_empty() {
             return out;
         }
-        let flux = self.cluster_flux();
         // What each link carries: K = g I(d).
         let far: Vec<Rgb> = self
             .clinks
             .par_iter()
             .with_min_len(64)
-            .map(|l| self.intensity(&flux, l.src, l.dir) * l.g)
+            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir) * l.g)
             .collect();
         let near: Vec<Rgb> = self
             .nlinks
             .par_iter()
             .with_min_len(64)
-            .map(|l| self.intensity(&flux, l.src, l.dir) * l.g)
+            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir) * l.g)
             .collect();
         let reflect = |out: &mut [Rgb], p: usize, e: Rgb| {
             let input = self.patches[p].geom.key.input as usize;

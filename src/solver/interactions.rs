@@ -55,6 +55,12 @@ const TOWARD_RECEIVERS: u32 = u32::MAX - 1;
 const TOWARD_EYE: u32 = u32::MAX;
 
 impl Hierarchy {
+    /// The root of input `p`'s interactions toward every receiver, if it is a glossy reflector
+    /// with any: its glossy radiance is the mean over the receivers.
+    pub fn glossy_root(&self, p: u32) -> Option<u32> {
+        self.node_roots.get(&(p, TOWARD_RECEIVERS)).copied()
+    }
+
     /// The target a cluster's child names.
     fn child_target(&self, c: Child) -> Target {
         match c {

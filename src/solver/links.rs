@@ -85,16 +85,21 @@ pub struct NearLink {
 }
 
 /// A linked triple `(ij, jk)` through glossy reflector `j`: interaction `jk` gathers
-/// `R_kji = π F_ji S_kji` (glossy lobe only) times the radiance of `i` toward `j`.
+/// `R_kji = π F_ji S_kji` (glossy lobe only) times the radiance of `i` toward `j`, or from a
+/// cluster `i`, `ρs S_kji cos θj v / r²` times its intensity toward `j`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TripleLink {
-    /// Source patch `i`.
-    pub src: PatchKey,
+    /// Source `i`: a patch, or a cluster.
+    pub src: End,
     /// Reflector patch `j`.
     pub j: PatchKey,
-    /// Receiving patch `k`; `None` is the eye.
-    pub k: Option<PatchKey>,
-    /// Area reflectance `R_kji` per channel.
+    /// Receiver `k`, a patch or a cluster; `None` is the eye.
+    pub k: Option<End>,
+    /// Unit direction from the source's centroid to the reflector's centre, along which a
+    /// cluster source's intensity is read.
+    pub dir: Vec3,
+    /// Area reflectance `R_kji` per channel; from a cluster source, the factor of its
+    /// intensity toward `dir` instead (`ρs S cos θj v / r²`).
     pub r: Rgb,
     /// Exponent after band limiting (section 4.3).
     pub alpha: f32,

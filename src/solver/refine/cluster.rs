@@ -31,30 +31,15 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
+use super::ends::{box_corners, can_face, child_end, cosine_direction, ClusterInfo, EndView};
 use super::{RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::geometry::cluster::{Child, ClusterTree};
 use crate::geometry::cone::{sphere_cone, Cone};
-use crate::geometry::patch::{locate_child, polygon_uv};
-use crate::geometry::{PatchGeom, PatchKey};
+use crate::geometry::PatchKey;
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{in_front_of, splittable, visibility};
 use crate::solver::links::{normal_bin, ClusterLink, DiffuseLink, End, NearLink, NORMAL_BINS};
 use crate::solver::{Phase, Progress, SolveError};
-
-/// What the cluster bounds read of each cluster, over its members.
-#[derive(Clone, Copy, Debug, Default)]
-pub(super) struct ClusterInfo {
-    /// Some member emits or reflects.
-    pub sends: bool,
-    /// Largest Lambertian reflectance (max channel) of a member.
-    pub rho_d: f32,
-    /// Largest estimated outgoing radiance of a member (the refinement's source weight).
-    pub weight: f32,
-    /// Smallest estimated outgoing radiance of a member.
-    pub weight_lo: f32,
-    /// Some member is glossy.
-    pub glossy: bool,
-}
 
 /// The links refinement makes for Lambertian receivers.
 #[derive(Debug, Default)]
@@ -92,96 +77,14 @@ const NEAR_REACH: f32 = 0.5;
 /// Fewest member pairs a near link is sampled over.
 const NEAR_SAMPLES: u32 = 16;
 
-/// Geometry and bounds of one end, as the cluster bounds read them.
-struct EndView {
-    center: Vec3,
-    radius: f32,
-    centroid: Vec3,
-    area: f32,
-    normals: Cone,
-    lo: Vec3,
-    hi: Vec3,
-    sends: bool,
-    rho_d: f32,
-    weight: f32,
-    spread: f32,
-    /// The patch's plane, when the end is a patch.
-    plane: Option<(Vec3, Vec3)>,
-}
-
-/// The eight corners of a box.
-fn box_corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
-    std::array::from_fn(|i| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    })
-}
-
-/// A cosine-distributed unit direction about `n` from two uniform numbers.
-fn cosine_direction(n: Vec3, u1: f32, u2: f32) -> Vec3 {
-    let (t, b) = n.any_orthonormal_pair();
-    let r = u1.sqrt();
-    let phi = 2.0 * PI * u2;
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize_or(n)
-}
-
-/// The ends a cluster's child names.
-pub(super) fn child_end(c: Child) -> End {
-    match c {
-        Child::Cluster(d) => End::Cluster(d),
-        Child::Input(p) => End::Patch(PatchKey::root(p)),
-    }
-}
-
-/// True when some normal of `normals` has a positive dot product with some direction of `dirs`.
-fn can_face(normals: &Cone, dirs: &Cone) -> bool {
-    if normals.half_angle >= PI || dirs.half_angle >= PI {
-        return true;
-    }
-    let a = normals.axis.dot(dirs.axis).clamp(-1.0, 1.0).acos();
-    a < 0.5 * PI + normals.half_angle + dirs.half_angle
-}
-
 impl RefineContext<'_> {
-    /// Per cluster, children before parents, what the bounds read of its members.
-    pub(super) fn cluster_infos(&self) -> Vec<ClusterInfo> {
-        let tree = self.tree;
-        let mut out = vec![ClusterInfo::default(); tree.nodes.len()];
-        for c in (0..tree.nodes.len()).rev() {
-            let mut info =
-                ClusterInfo { weight_lo: f32::INFINITY, weight: f32::NEG_INFINITY, ..ClusterInfo::default() };
-            for ch in tree.nodes[c].children {
-                let part = match ch {
-                    Child::Cluster(d) => out[d as usize],
-                    Child::Input(p) => {
-                        let w = self.source_estimate(PatchKey::root(p)).0;
-                        let i = &self.inputs[p as usize];
-                        ClusterInfo {
-                            sends: self.can_send(p as usize),
-                            rho_d: i.rho_d.max_channel(),
-                            weight: w,
-                            weight_lo: w,
-                            glossy: i.rho_s.max_channel() > 0.0,
-                        }
-                    }
-                };
-                info.sends |= part.sends;
-                info.rho_d = info.rho_d.max(part.rho_d);
-                info.weight = info.weight.max(part.weight);
-                info.weight_lo = info.weight_lo.min(part.weight_lo);
-                info.glossy |= part.glossy;
-            }
-            out[c] = info;
-        }
-        out
-    }
-
     /// Refine the links of every Lambertian receiver, from the root cluster's link with itself.
-    pub(super) fn refine_links(&self, progress: &dyn Progress) -> Result<DiffuseOut, SolveError> {
-        let walk = Walk { ctx: self, tree: self.tree, clusters: self.cluster_infos() };
+    pub(super) fn refine_links(
+        &self,
+        clusters: &[ClusterInfo],
+        progress: &dyn Progress,
+    ) -> Result<DiffuseOut, SolveError> {
+        let walk = Walk { ctx: self, tree: self.tree, clusters };
         let k = self.inputs.len();
         let mut slots = if k <= ALL_PAIRS_INPUTS {
             // Few inputs: every pair is cheap, and linked by the patch refinement alone, with no
@@ -260,7 +163,7 @@ impl RefineContext<'_> {
 struct Walk<'c, 'a> {
     ctx: &'c RefineContext<'a>,
     tree: &'c ClusterTree,
-    clusters: Vec<ClusterInfo>,
+    clusters: &'c [ClusterInfo],
 }
 
 impl Walk<'_, '_> {
@@ -270,63 +173,6 @@ impl Walk<'_, '_> {
         }
         for sub in self.step(task, out) {
             self.run(sub, out, progress);
-        }
-    }
-
-    fn patch_geom(&self, key: PatchKey) -> PatchGeom {
-        let root = &self.ctx.inputs[key.input as usize].root;
-        if key.depth == 0 {
-            *root
-        } else {
-            PatchGeom::of_key(key, &self.ctx.scene.polygons[key.input as usize])
-        }
-    }
-
-    fn view(&self, end: End) -> EndView {
-        match end {
-            End::Cluster(c) => {
-                let n = &self.tree.nodes[c as usize];
-                let info = &self.clusters[c as usize];
-                EndView {
-                    center: n.center,
-                    radius: n.radius,
-                    centroid: n.centroid,
-                    area: n.area,
-                    normals: n.normals.cone(),
-                    lo: n.lo,
-                    hi: n.hi,
-                    sends: info.sends,
-                    rho_d: info.rho_d,
-                    weight: info.weight,
-                    spread: if self.ctx.prior.is_some() { info.weight - info.weight_lo } else { 0.0 },
-                    plane: None,
-                }
-            }
-            End::Patch(key) => {
-                let g = self.patch_geom(key);
-                let (lo, hi) = g
-                    .vertices()
-                    .iter()
-                    .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), v| {
-                        (lo.min(*v), hi.max(*v))
-                    });
-                let input = key.input as usize;
-                let (weight, spread) = self.ctx.source_estimate(key);
-                EndView {
-                    center: g.center,
-                    radius: g.radius,
-                    centroid: g.center,
-                    area: g.area,
-                    normals: Cone { axis: g.normal, half_angle: 0.0 },
-                    lo,
-                    hi,
-                    sends: self.ctx.can_send(input),
-                    rho_d: self.ctx.inputs[input].rho_d.max_channel(),
-                    weight,
-                    spread,
-                    plane: Some((g.center, g.normal)),
-                }
-            }
         }
     }
 
@@ -363,7 +209,7 @@ impl Walk<'_, '_> {
         if rho_d <= 0.0 {
             return;
         }
-        let (pi, pj) = (self.patch_geom(i), self.patch_geom(j));
+        let (pi, pj) = (self.ctx.patch_geom(i), self.ctx.patch_geom(j));
         if !(in_front_of(&pj, &pi, ctx.eps()) && in_front_of(&pi, &pj, ctx.eps())) {
             return;
         }
@@ -377,7 +223,7 @@ impl Walk<'_, '_> {
     /// A pair with a cluster at one end or both: cull, link, or split (module docs).
     fn cluster_pair(&self, s: End, r: End, out: &mut DiffuseOut) -> Vec<Task> {
         let ctx = self.ctx;
-        let (a, b) = (self.view(s), self.view(r));
+        let (a, b) = (self.ctx.end_view(self.clusters, s), self.ctx.end_view(self.clusters, r));
         if !a.sends || b.rho_d <= 0.0 {
             return Vec::new();
         }
@@ -426,7 +272,7 @@ impl Walk<'_, '_> {
             return Vec::new();
         }
         let rays = ctx.params.visibility_rays;
-        let (v, uncertain) = self.visibility(s, r, rays);
+        let (v, uncertain) = self.ctx.end_visibility(s, r, rays);
         let doubt = if uncertain { 0.5 } else { v.min(1.0 - v) };
         if err + t * doubt < ctx.params.feps || !can_split {
             let d = b.centroid - a.centroid;
@@ -454,7 +300,7 @@ impl Walk<'_, '_> {
                 self.tree.nodes[c as usize].area > self.ctx.aeps_abs
                     || matches!(other, End::Patch(k) if self.ctx.inputs[k.input as usize].emits)
             }
-            End::Patch(key) => splittable(&self.patch_geom(key), self.ctx.aeps_abs),
+            End::Patch(key) => splittable(&self.ctx.patch_geom(key), self.ctx.aeps_abs),
         }
     }
 
@@ -470,18 +316,18 @@ impl Walk<'_, '_> {
     fn near_link(&self, s: End, r: End, out: &mut Vec<NearLink>) {
         let ctx = self.ctx;
         let n = ctx.params.visibility_rays.max(NEAR_SAMPLES);
-        let ([s0, s1], [r0, r1]) = (self.words(s), self.words(r));
+        let ([s0, s1], [r0, r1]) = (self.ctx.words(s), self.ctx.words(r));
         let mut rng = Rng::new(hash_words(&[ctx.params.seed, 0x4EA2, s0, s1, r0, r1]));
         let eps = ctx.eps();
         let (mut rays, mut hits, mut dir) = ([0u32; NORMAL_BINS], [0u32; NORMAL_BINS], Vec3::ZERO);
         for i in 0..n {
             let u = (i as f32 + rng.next_f32()) / n as f32;
-            let (y, ny) = self.sample(r, u, Vec2::new(rng.next_f32(), rng.next_f32()));
+            let (y, ny) = self.ctx.sample(r, u, Vec2::new(rng.next_f32(), rng.next_f32()));
             let bin = normal_bin(ny);
             rays[bin] += 1;
             let w = cosine_direction(ny, rng.next_f32(), rng.next_f32());
             let Some(hit) = ctx.tracer.intersect(y + ny * eps, w, eps) else { continue };
-            if hit.front && self.holds(s, hit.polygon, hit.point) {
+            if hit.front && self.ctx.holds(s, hit.polygon, hit.point) {
                 hits[bin] += 1;
                 dir -= w;
             }
@@ -490,48 +336,10 @@ impl Walk<'_, '_> {
         if d == Vec3::ZERO {
             return;
         }
-        let ps = self.projected_area(s, d);
+        let ps = self.ctx.projected_area(s, d);
         if ps > 0.0 && ctx.count_link() {
             let f = std::array::from_fn(|b| if rays[b] == 0 { 0.0 } else { hits[b] as f32 / rays[b] as f32 });
             out.push(NearLink { src: s, dst: r, dir: d, g: PI / ps, f });
-        }
-    }
-
-    /// True when the point `x` of input polygon `p` belongs to end `e`.
-    fn holds(&self, e: End, p: u32, x: Vec3) -> bool {
-        match e {
-            End::Cluster(c) => self.tree.holds(c, p),
-            End::Patch(key) if key.input == p => {
-                let poly = &self.ctx.scene.polygons[p as usize];
-                let mut uv = polygon_uv(poly, x);
-                (1..=key.depth).all(|level| {
-                    let (c, local) = locate_child(poly.is_triangle(), uv);
-                    uv = local;
-                    c == key.child_at(level)
-                })
-            }
-            End::Patch(_) => false,
-        }
-    }
-
-    /// `Σ A max(0, n · d)` over an end's members.
-    fn projected_area(&self, e: End, d: Vec3) -> f32 {
-        match e {
-            End::Cluster(c) => self.tree.projected_area(self.ctx.scene, Child::Cluster(c), d),
-            End::Patch(key) => {
-                let g = self.patch_geom(key);
-                g.area * g.normal.dot(d).max(0.0)
-            }
-        }
-    }
-
-    fn words(&self, e: End) -> [u64; 2] {
-        match e {
-            End::Cluster(c) => [0xC105_7E40, u64::from(c)],
-            End::Patch(k) => {
-                let [a, b] = k.words();
-                [a, b ^ (a << 32)]
-            }
         }
     }
 
@@ -539,58 +347,11 @@ impl Walk<'_, '_> {
     fn split(&self, s: End, r: End, a: &EndView, b: &EndView) -> Vec<Task> {
         let split_source = self.may_split(s, r) && (!self.may_split(r, s) || a.radius >= b.radius);
         if split_source {
-            self.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
+            self.ctx.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
         } else if self.may_split(r, s) {
-            self.children(r).into_iter().map(|c| Task::Pair(s, c)).collect()
+            self.ctx.children(r).into_iter().map(|c| Task::Pair(s, c)).collect()
         } else {
             Vec::new()
         }
-    }
-
-    fn children(&self, e: End) -> Vec<End> {
-        match e {
-            End::Cluster(c) => self.tree.nodes[c as usize].children.map(child_end).to_vec(),
-            End::Patch(key) => (0..4).map(|c| End::Patch(key.child(c))).collect(),
-        }
-    }
-
-    /// A point and its normal at stratum `(u, uv)` of an end: area-weighted over a cluster's
-    /// members, bilinear on a patch.
-    fn sample(&self, e: End, u: f32, uv: Vec2) -> (Vec3, Vec3) {
-        let scene = self.ctx.scene;
-        match e {
-            End::Cluster(c) => {
-                let (p, x) = self.tree.sample(scene, c, u, uv);
-                (x, scene.polygons[p as usize].normal)
-            }
-            End::Patch(key) => {
-                let g = self.patch_geom(key);
-                (g.point(Vec2::new(u, uv.y)), g.normal)
-            }
-        }
-    }
-
-    /// The visible fraction between two ends over `rays` jittered segments whose ends face each
-    /// other, and whether too few did face each other for the fraction to mean much.
-    fn visibility(&self, s: End, r: End, rays: u32) -> (f32, bool) {
-        let ([s0, s1], [r0, r1]) = (self.words(s), self.words(r));
-        let mut rng = Rng::new(hash_words(&[self.ctx.params.seed, 0xC1, s0, s1, r0, r1]));
-        let eps = self.ctx.eps();
-        let (mut seen, mut facing) = (0u32, 0u32);
-        for n in 0..rays {
-            let u = (n as f32 + rng.next_f32()) / rays as f32;
-            let (x, nx) = self.sample(s, u, Vec2::new(rng.next_f32(), rng.next_f32()));
-            let (y, ny) = self.sample(r, rng.next_f32(), Vec2::new(rng.next_f32(), rng.next_f32()));
-            let d = y - x;
-            if nx.dot(d) <= 0.0 || ny.dot(d) >= 0.0 {
-                continue;
-            }
-            facing += 1;
-            if self.ctx.tracer.visible(x + nx * eps, y + ny * eps) {
-                seen += 1;
-            }
-        }
-        let v = if facing == 0 { 0.0 } else { seen as f32 / facing as f32 };
-        (v, 4 * facing < rays)
     }
 }

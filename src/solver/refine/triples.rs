@@ -1,0 +1,395 @@
+//! Refinement of triples through glossy reflectors (section 3.2, `Refine(ij, jk)`): the
+//! appendix's error estimates from the bounding cones, `SubdivS` / `SubdivG` choosing the patch
+//! to split, and `Link(ij, jk)` recording the area reflectance `R_kji`.
+
+use std::f32::consts::PI;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::{InputInfo, RefineContext, ROOT_VISIBILITY_RAYS};
+use crate::brdf::{band_limited_exponent, glossy_lobe};
+use crate::geometry::form_factor::form_factor_disk;
+use crate::geometry::{PatchGeom, PatchKey};
+use crate::sampling::{hash_words, Rng};
+use crate::solver::estimate::{
+    canonical_split, in_front_of, patch_form_factor, splittable, triple_estimate, visibility,
+    visibility_to_point, Far, Side,
+};
+use crate::solver::links::{End, TripleLink};
+
+impl RefineContext<'_> {
+    fn child_visibility_far(&self, parent: f32, j: &PatchGeom, k: FarGeom) -> f32 {
+        if parent <= 0.0 || parent >= 1.0 {
+            return parent;
+        }
+        match k {
+            FarGeom::Patch(p) => {
+                visibility(self.tracer, j, &p, self.params.visibility_rays, self.params.seed)
+            }
+            FarGeom::Eye(e) => {
+                visibility_to_point(self.tracer, j, e, self.params.visibility_rays, self.params.seed)
+            }
+        }
+    }
+
+    /// Refine all triples `(I, J, K)` for reflector input `j` toward input `k` (or the eye).
+    pub(super) fn refine_triples_toward(
+        &self,
+        j: usize,
+        k: Option<usize>,
+        eye: Option<Vec3>,
+    ) -> Vec<TripleLink> {
+        let pj = self.inputs[j].root;
+        let far = match (k, eye) {
+            (Some(k), _) => FarGeom::Patch(self.inputs[k].root),
+            (None, Some(e)) => FarGeom::Eye(e),
+            (None, None) => return Vec::new(),
+        };
+        let rays = ROOT_VISIBILITY_RAYS.max(self.params.visibility_rays);
+        let vis_jk = match far {
+            FarGeom::Patch(p) => visibility(self.tracer, &pj, &p, rays, self.params.seed),
+            FarGeom::Eye(e) => visibility_to_point(self.tracer, &pj, e, rays, self.params.seed),
+        };
+        let mut out = Vec::new();
+        if vis_jk <= 0.0 {
+            return out;
+        }
+        let importance = match far {
+            FarGeom::Patch(_) => {
+                let info = &self.inputs[k.unwrap_or(0)];
+                (info.rho_d + info.rho_s).max_channel().min(1.0)
+            }
+            FarGeom::Eye(_) => 1.0,
+        };
+        for i in 0..self.inputs.len() {
+            if i == j || Some(i) == k || !self.can_send(i) || !self.faces(i, j) {
+                continue;
+            }
+            let pi = self.inputs[i].root;
+            let vis_ij = visibility(self.tracer, &pi, &pj, rays, self.params.seed);
+            if vis_ij <= 0.0 {
+                continue;
+            }
+            let scale = importance / self.weights.reference;
+            self.refine_triple(&pi, &pj, far, vis_ij, vis_jk, scale, &mut out);
+        }
+        out
+    }
+
+    /// `Refine(ij, jk, Feps, Seps, Aeps)` of section 3.2; `scale` times the source's radiance
+    /// weighs the errors.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn refine_triple(
+        &self,
+        i: &PatchGeom,
+        j: &PatchGeom,
+        k: FarGeom,
+        vis_ij: f32,
+        vis_jk: f32,
+        scale: f32,
+        out: &mut Vec<TripleLink>,
+    ) {
+        if self.stopped() {
+            return;
+        }
+        let w = scale * self.source_estimate(i.key).0;
+        let info = &self.inputs[j.key.input as usize];
+        let far = k.as_far();
+        let Some(est) =
+            triple_estimate(i, j, far, info.rho_s.max_channel(), info.alpha, info.theta_bound, vis_ij)
+        else {
+            return;
+        };
+        // An error in L_jk reaches a receiving patch k only through its form factor to j
+        // (ΔB_k = ρ_k F_kj ΔL_jk); the eye sees L_jk directly.
+        // Taken at the largest of k's centre and corners: from the centre alone a receiver whose
+        // centre lies behind the reflector's plane (the floor round a slab standing on it) reads
+        // zero, and every error of the triple with it, so it was never refined.
+        let reach = match k {
+            FarGeom::Patch(pk) => std::iter::once(pk.center)
+                .chain(pk.vertices().iter().map(|&c| pk.center + 0.999 * (c - pk.center)))
+                .map(|x| form_factor_disk(x, pk.normal, j.center, j.normal, j.area))
+                .fold(1e-6f32, f32::max),
+            FarGeom::Eye(_) => 1.0,
+        };
+        let (mut eg, es, ec) =
+            (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
+        // A source straddling the reflector's plane (or the reflector the source's) is only
+        // partly in front: the centre-based estimates can read zero while half of it shines.
+        // Split it until it is clear of the plane, as the Lambertian refinement does.
+        // Along the line where they cross the pieces keep straddling, so this stops 16 Aeps
+        // short of the finest level: a few pieces' worth of light rather than a line of them.
+        // The same holds for a receiver straddling the reflector's plane (the floor a glossy
+        // slab stands on): with its centre behind the slab the triple reads zero, and the light
+        // the slab throws on the floor in front of it was lost.
+        let coarse = 16.0 * self.aeps_abs;
+        let k_straddles = match k {
+            FarGeom::Patch(pk) => pk.area > coarse && self.straddles(&pk, j),
+            FarGeom::Eye(_) => false,
+        };
+        if (i.area > coarse && self.straddles(i, j))
+            || (j.area > coarse && self.straddles(j, i))
+            || k_straddles
+        {
+            eg = eg.max(self.params.feps);
+        }
+        if eg < self.params.feps && es < self.params.seps && ec < self.params.ceps {
+            // Toward a patch the stored S stands for the lobe's average over the triple's cones:
+            // band limit it to the half-vector cone so a lobe narrower than the receiver is not
+            // read as zero between the centres (toward the eye the view integrates per pixel).
+            let alpha = match k {
+                FarGeom::Patch(_) => band_limited_exponent(info.alpha, est.gamma_m),
+                FarGeom::Eye(_) => info.alpha,
+            };
+            self.link_triple(i, j, k, vis_ij, alpha, out);
+            return;
+        }
+        // The secant errors are errors of reflection too: SubdivS handles both.
+        let reflection_limited = es >= self.params.seps || ec >= self.params.ceps;
+        let k_geom = k.patch();
+        let ij_node = self.is_glossy(i.key.input);
+        let cij = canonical_split(i, Some(j), self.aeps_abs);
+        let cjk = canonical_split(j, k_geom.as_ref(), self.aeps_abs);
+        let can_i = if ij_node { cij == Side::From } else { splittable(i, self.aeps_abs) };
+        let can_j = cjk == Side::From && (!ij_node || cij == Side::To);
+        let can_k = cjk == Side::To;
+        let k_area = k_geom.map_or(0.0, |p| p.area);
+        let choice = if can_j && (!can_i || j.area >= i.area) && (!can_k || j.area >= k_area) {
+            Split::J
+        } else if can_i && can_k {
+            // SubdivS: the outside patch of larger form factor relative to j; SubdivG prefers i,
+            // as k has no direct effect on geometric accuracy.
+            if !reflection_limited || est.fd_ji >= est.fd_jk {
+                Split::I
+            } else {
+                Split::K
+            }
+        } else if can_i {
+            Split::I
+        } else if can_k {
+            Split::K
+        } else if can_j {
+            Split::J
+        } else {
+            Split::None
+        };
+        match choice {
+            Split::None => {
+                // Subdivision stopped by Aeps: band limit the lobe to the cone it must cover.
+                let alpha = if reflection_limited {
+                    band_limited_exponent(info.alpha, est.gamma_m)
+                } else {
+                    info.alpha
+                };
+                self.link_triple(i, j, k, vis_ij, alpha, out);
+            }
+            Split::I => {
+                let tasks: Vec<TripleTask> = i
+                    .children()
+                    .into_iter()
+                    .filter(|ci| in_front_of(ci, j, self.eps()))
+                    .map(|ci| (ci, *j, k, self.child_visibility(vis_ij, &ci, j), vis_jk))
+                    .collect();
+                self.run_triples(tasks, scale, out);
+            }
+            Split::K => {
+                let FarGeom::Patch(pk) = k else { return };
+                let tasks: Vec<TripleTask> = pk
+                    .children()
+                    .into_iter()
+                    .filter(|ck| in_front_of(ck, j, self.eps()))
+                    .map(|ck| {
+                        (
+                            *i,
+                            *j,
+                            FarGeom::Patch(ck),
+                            vis_ij,
+                            self.child_visibility_far(vis_jk, j, FarGeom::Patch(ck)),
+                        )
+                    })
+                    .collect();
+                self.run_triples(tasks, scale, out);
+            }
+            Split::J => {
+                let tasks: Vec<TripleTask> = j
+                    .children()
+                    .into_iter()
+                    .filter(|cj| in_front_of(i, cj, self.eps()))
+                    .map(|cj| {
+                        let vij = self.child_visibility(vis_ij, i, &cj);
+                        let vjk = if vij > 0.0 { self.child_visibility_far(vis_jk, &cj, k) } else { 0.0 };
+                        (*i, cj, k, vij, vjk)
+                    })
+                    .collect();
+                self.run_triples(tasks, scale, out);
+            }
+        }
+    }
+
+    /// Refine the children of a split: in parallel near the top of the recursion (a single
+    /// input triple, such as a lamp over a glossy square, would otherwise run on one core),
+    /// appending their links in child order so the result does not depend on the thread count.
+    fn run_triples(&self, tasks: Vec<TripleTask>, scale: f32, out: &mut Vec<TripleLink>) {
+        let tasks: Vec<TripleTask> = tasks.into_iter().filter(|t| t.3 > 0.0 && t.4 > 0.0).collect();
+        let shallow = tasks.first().is_some_and(|t| {
+            let kd = match t.2 {
+                FarGeom::Patch(p) => p.key.depth,
+                FarGeom::Eye(_) => 0,
+            };
+            u32::from(t.0.key.depth) + u32::from(t.1.key.depth) + u32::from(kd) <= PARALLEL_DEPTH
+        });
+        if shallow {
+            let parts: Vec<Vec<TripleLink>> = tasks
+                .par_iter()
+                .map(|(ci, cj, ck, vij, vjk)| {
+                    let mut part = Vec::new();
+                    self.refine_triple(ci, cj, *ck, *vij, *vjk, scale, &mut part);
+                    part
+                })
+                .collect();
+            out.extend(parts.into_iter().flatten());
+        } else {
+            for (ci, cj, ck, vij, vjk) in tasks {
+                self.refine_triple(&ci, &cj, ck, vij, vjk, scale, out);
+            }
+        }
+    }
+
+    /// `Link(ij, jk)`: record `R_kji = π F_ji S_kji` with `S` the glossy lobe at the patch
+    /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
+    fn link_triple(
+        &self,
+        i: &PatchGeom,
+        j: &PatchGeom,
+        k: FarGeom,
+        vis: f32,
+        alpha: f32,
+        out: &mut Vec<TripleLink>,
+    ) {
+        let info = &self.inputs[j.key.input as usize];
+        // Toward the eye the view re-evaluates every link per pixel, so the cheap disk estimate
+        // suffices for the stored value; toward a patch the gather uses it as it is.
+        let f = match k {
+            FarGeom::Patch(_) => patch_form_factor(j, i).0,
+            FarGeom::Eye(_) => match form_factor_disk(j.center, j.normal, i.center, i.normal, i.area) {
+                // The centres do not face each other (a pair stopped by Aeps while straddling):
+                // the clipped polygon form factor says whether any part does.
+                fd if fd > 0.0 => fd,
+                _ => patch_form_factor(j, i).0,
+            },
+        } * vis;
+        let (kc, _) = k.as_far().sphere();
+        let wi = (i.center - j.center).normalize_or_zero();
+        let wr = (kc - j.center).normalize_or_zero();
+        let mut s = match k {
+            FarGeom::Patch(pk) if alpha < info.alpha => mean_lobe(i, j, &pk, info, self.params.seed),
+            _ => glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound),
+        };
+        if let FarGeom::Patch(pk) = k {
+            // Energy (section 2.2, property 1): the light j reflects into any one receiver is at
+            // most its albedo, π F_jk ρs·S̄ ≤ 1 - ρd, and by reciprocity the same holds summed over
+            // the sources. Where the patches are too coarse for the lobe the centre value S can
+            // break that by orders of magnitude and make the iteration diverge: bound it.
+            let f_jk = form_factor_disk(j.center, j.normal, pk.center, pk.normal, pk.area);
+            let f_ji = form_factor_disk(j.center, j.normal, i.center, i.normal, i.area);
+            let room = (1.0 - info.rho_d.max_channel()).max(0.0);
+            let cap = room / (PI * f_jk.max(f_ji).max(1e-12) * info.rho_s.max_channel().max(1e-12));
+            s = s.min(cap);
+        }
+        let r = info.rho_s * (PI * f * s);
+        // Toward the eye the lobe at the centres says little (the view integrates it per pixel
+        // over the source), so a link that carries any form factor is kept.
+        let carries = match k {
+            FarGeom::Patch(_) => r.max_channel() > 0.0,
+            FarGeom::Eye(_) => f > 0.0,
+        };
+        if carries && r.is_finite() && self.count_link() {
+            let dir = (j.center - i.center).normalize_or_zero();
+            out.push(TripleLink {
+                src: End::Patch(i.key),
+                j: j.key,
+                k: k.key().map(End::Patch),
+                dir,
+                r,
+                alpha,
+                vis,
+            });
+        }
+    }
+}
+
+/// Points per side of the quadrature of [`mean_lobe`] on the reflector and on the receiver.
+const LOBE_QUADRATURE_SIDE: u32 = 2;
+
+/// The lobe `S_kji` of a triple toward a patch whose lobe the pair cannot resolve, as its mean
+/// over stratified points of `j` and of `k` (with `i` at its centre), blurred only by the
+/// source's angular size and the quadrature's spacing. Band limiting the lobe to the whole
+/// half-vector cone instead, as section 4.3 does, spreads a sharp lobe over every receiver the
+/// cone holds when the pair is near (a glossy slab and the floor it stands on: α = 500 becomes
+/// about 10) and throws the light beyond them; the mean keeps it where the mirror sends it.
+fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
+    let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
+    let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
+    let side = LOBE_QUADRATURE_SIDE;
+    let angle = |r: f32, d: f32| (r / d.max(1e-12)).min(1.0).asin();
+    let source = angle(i.radius, (i.center - j.center).length());
+    let spacing = angle((j.radius + k.radius) / side as f32, (k.center - j.center).length());
+    let alpha = band_limited_exponent(info.alpha, 0.5 * source.max(spacing));
+    let strata = |rng: &mut Rng, s: u32| {
+        Vec2::new(
+            ((s % side) as f32 + rng.next_f32()) / side as f32,
+            ((s / side) as f32 + rng.next_f32()) / side as f32,
+        )
+    };
+    let n = side * side;
+    let mut sum = 0.0;
+    for a in 0..n {
+        let y = j.point(strata(&mut rng, a));
+        let wi = (i.center - y).normalize_or_zero();
+        for b in 0..n {
+            let z = k.point(strata(&mut rng, b));
+            sum += glossy_lobe(j.normal, wi, (z - y).normalize_or_zero(), alpha, info.theta_bound);
+        }
+    }
+    sum / (n * n) as f32
+}
+
+/// One recursive call of the triple refinement: `(i, j, k, vis_ij, vis_jk)`.
+type TripleTask = (PatchGeom, PatchGeom, FarGeom, f32, f32);
+
+/// Summed quadtree depth of a triple down to which its children are refined in parallel.
+const PARALLEL_DEPTH: u32 = 4;
+
+#[derive(Clone, Copy, Debug)]
+enum Split {
+    I,
+    J,
+    K,
+    None,
+}
+
+/// The far end of a triple, owned.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum FarGeom {
+    Patch(PatchGeom),
+    Eye(Vec3),
+}
+
+impl FarGeom {
+    fn as_far(&self) -> Far<'_> {
+        match self {
+            FarGeom::Patch(p) => Far::Patch(p),
+            FarGeom::Eye(e) => Far::Eye(*e),
+        }
+    }
+    fn patch(&self) -> Option<PatchGeom> {
+        match self {
+            FarGeom::Patch(p) => Some(*p),
+            FarGeom::Eye(_) => None,
+        }
+    }
+    fn key(&self) -> Option<PatchKey> {
+        self.patch().map(|p| p.key)
+    }
+}
