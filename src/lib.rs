@@ -6,6 +6,7 @@
 
 pub mod brdf;
 pub mod geometry;
+pub mod memory;
 pub mod reference;
 pub mod render;
 pub mod rgb;

@@ -57,6 +57,12 @@ struct ServeArgs {
     #[arg(long, env = "TRIRAD_MAX_JOB_MEMORY_MB", default_value_t = 4096,
           value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     max_job_memory_mb: u64,
+    /// Most megabytes of heap the whole service may hold (renders, cache, finished images)
+    /// [default: three quarters of the machine's memory]; each render may take at most its
+    /// share beside the cache, (this - cache) / workers, and a render that finds the process
+    /// past this fails naming it.
+    #[arg(long, env = "TRIRAD_MAX_MEMORY_MB", value_parser = clap::value_parser!(u64).range(64..=100_000_000))]
+    max_memory_mb: Option<u64>,
     /// Most seconds one render may run; then it fails naming this limit.
     #[arg(long, env = "TRIRAD_JOB_TIMEOUT_S", default_value_t = 600.0, value_parser = positive_seconds)]
     job_timeout_s: f64,
@@ -245,6 +251,10 @@ struct RenderArgs {
     #[arg(long)]
     progress: bool,
 }
+
+/// Counts the heap, so that renders can check the process against its memory budget.
+#[global_allocator]
+static ALLOCATOR: trirad::memory::CountingAlloc = trirad::memory::CountingAlloc;
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -593,6 +603,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         max_elements: size(a.max_elements),
         max_triples: size(a.max_triples),
         max_job_memory_mb: size(a.max_job_memory_mb),
+        max_memory_mb: a.max_memory_mb.map_or_else(trirad::service::default_memory_mb, size),
         max_queue: size(a.max_queue),
         max_dimension: a.max_image_side,
         job_timeout: Duration::from_secs_f64(a.job_timeout_s),

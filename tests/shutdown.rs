@@ -4,131 +4,16 @@
 
 #![cfg(unix)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc::{channel, Receiver};
-use std::thread::JoinHandle;
+mod common;
+
 use std::time::{Duration, Instant};
 
-use reqwest::blocking::Client;
-use serde_json::{json, Value};
-
-/// A `trirad serve` child on an ephemeral port, with its log lines.
-struct Server {
-    child: Child,
-    base: String,
-    log: Receiver<String>,
-}
-
-impl Server {
-    fn start(grace_s: &str) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_trirad"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1", "--shutdown-grace-s", grace_s])
-            .env("RUST_LOG", "info")
-            .env("NO_COLOR", "1")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let (tx, log) = channel();
-        for out in [
-            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
-            Box::new(child.stderr.take().unwrap()),
-        ] {
-            let tx = tx.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    let _ = tx.send(line);
-                }
-            });
-        }
-        let t0 = Instant::now();
-        let base = loop {
-            let line = log.recv_timeout(Duration::from_secs(30)).expect("the server logs its address");
-            if let Some(at) = line.find("listening on http://") {
-                let url: String = line[at + "listening on ".len()..]
-                    .chars()
-                    .take_while(|c| !c.is_whitespace() && *c != '\u{1b}')
-                    .collect();
-                break url;
-            }
-            assert!(t0.elapsed() < Duration::from_secs(30), "no address logged");
-        };
-        Server { child, base, log }
-    }
-
-    fn sigterm(&self) {
-        let ok = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status().unwrap();
-        assert!(ok.success());
-    }
-
-    /// Wait for the process to exit, at most `limit`.
-    fn wait_exit(&mut self, limit: Duration) -> (ExitStatus, Duration) {
-        let t0 = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return (status, t0.elapsed());
-            }
-            if t0.elapsed() > limit {
-                let _ = self.child.kill();
-                panic!("trirad serve still running {limit:?} after SIGTERM");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    fn log_lines(&self) -> Vec<String> {
-        self.log.try_iter().collect()
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn client() -> Client {
-    Client::builder().timeout(Duration::from_secs(60)).build().unwrap()
-}
-
-fn submit(c: &Client, base: &str, body: &Value) -> String {
-    let r = c.post(format!("{base}/v1/renders")).json(body).send().unwrap();
-    assert_eq!(r.status(), reqwest::StatusCode::ACCEPTED);
-    r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string()
-}
-
-fn status(c: &Client, base: &str, id: &str) -> Value {
-    c.get(format!("{base}/v1/renders/{id}")).send().unwrap().json().unwrap()
-}
-
-fn wait_running(c: &Client, base: &str, id: &str) {
-    let t0 = Instant::now();
-    while status(c, base, id)["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "job {id} never ran");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-/// Follow a job's event stream to its end in a thread; yields the last status event's data.
-fn follow(base: &str, id: &str) -> JoinHandle<Value> {
-    let url = format!("{base}/v1/renders/{id}/events");
-    let (ready_tx, ready_rx) = channel();
-    let handle = std::thread::spawn(move || {
-        let r = client().get(url).send().unwrap();
-        ready_tx.send(()).unwrap();
-        let text = r.text().unwrap();
-        let last = text.lines().rev().find_map(|l| l.strip_prefix("data:")).unwrap().trim().to_string();
-        serde_json::from_str(&last).unwrap()
-    });
-    ready_rx.recv_timeout(Duration::from_secs(10)).unwrap();
-    handle
-}
+use common::server::{client, follow, status, submit, wait_running, Server};
+use serde_json::json;
 
 #[test]
 fn sigterm_cancels_jobs_past_the_grace_and_exits_with_success() {
-    let mut server = Server::start("0.5");
+    let mut server = Server::start(&["--workers", "1", "--shutdown-grace-s", "0.5"]);
     let (c, base) = (client(), server.base.clone());
     let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
     let running = submit(&c, &base, &slow);
@@ -155,7 +40,7 @@ fn sigterm_cancels_jobs_past_the_grace_and_exits_with_success() {
 
 #[test]
 fn sigterm_lets_a_running_job_finish_within_the_grace_and_refuses_new_ones() {
-    let mut server = Server::start("60");
+    let mut server = Server::start(&["--workers", "1", "--shutdown-grace-s", "60"]);
     let (c, base) = (client(), server.base.clone());
     // About a second or two on two cores: long enough to be running when the signal comes.
     let job =

@@ -5,6 +5,7 @@
 
 use std::collections::HashMap;
 use std::f32::consts::PI;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -616,6 +617,29 @@ fn for_pixels<T: Send>(
     Ok(out)
 }
 
+/// A [`Progress`] that also stops the pixels when their terms pass the room the job's memory
+/// bound leaves, or the process its budget.
+struct TermBudget<'p> {
+    inner: &'p dyn Progress,
+    used: &'p AtomicUsize,
+    room: usize,
+}
+
+impl TermBudget<'_> {
+    fn over(&self) -> bool {
+        self.used.load(Ordering::Relaxed) > self.room || crate::memory::over_budget().is_some()
+    }
+}
+
+impl Progress for TermBudget<'_> {
+    fn report(&self, phase: Phase, fraction: f32) {
+        self.inner.report(phase, fraction);
+    }
+    fn cancelled(&self) -> bool {
+        self.inner.cancelled() || self.over()
+    }
+}
+
 /// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
 /// pixel, box filtered, and more (see `pixel_terms`) where the pixel straddles an edge between
 /// surfaces.
@@ -652,7 +676,15 @@ pub fn render_transport(
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<ViewTransport, SolveError> {
-    let per_pixel = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
+    // The terms are held twice (per pixel, then joined), with the pixels' own vectors: they
+    // must fit in what the job's memory bound leaves beside the hierarchy and the view.
+    let per_term = 2 * std::mem::size_of::<Term>();
+    let room = params.max_memory_mb.saturating_mul(1_000_000).saturating_sub(h.bytes() + view.bytes());
+    let used = AtomicUsize::new(
+        (width as usize * height as usize).saturating_mul(std::mem::size_of::<Vec<Term>>() + 4),
+    );
+    let watch = TermBudget { inner: progress, used: &used, room };
+    let per_pixel = for_pixels(scene, tracer, h, view, (width, height), params, &watch, |terms| {
         let mut merged: Vec<Term> = terms.to_vec();
         merged.sort_by_key(|t| (t.kind, t.src, t.node));
         merged.dedup_by(|b, a| {
@@ -662,10 +694,21 @@ pub fn render_transport(
             }
             same
         });
+        used.fetch_add(merged.len() * per_term, Ordering::Relaxed);
         merged
-    })?;
+    });
+    let per_pixel = match per_pixel {
+        Err(SolveError::Cancelled) if watch.over() => {
+            crate::solver::check_process_memory()?;
+            return Err(SolveError::Limit {
+                what: "MB of memory (the image's terms)",
+                limit: params.max_memory_mb,
+            });
+        }
+        other => other?,
+    };
     let mut start = Vec::with_capacity(per_pixel.len() + 1);
-    let mut terms = Vec::new();
+    let mut terms = Vec::with_capacity(per_pixel.iter().map(Vec::len).sum());
     start.push(0u32);
     for p in per_pixel {
         terms.extend(p);

@@ -3,6 +3,7 @@
 //! Everything downstream (geometry, solver, render, reference) reads only these types; the glTF
 //! specifics live in [`gltf_import`]. Conventions are those of `DESIGN.md` ("Scene conventions").
 
+pub mod export;
 pub mod gltf_import;
 pub mod samples;
 

@@ -15,8 +15,11 @@ pub struct Limits {
     pub max_elements: usize,
     /// Most linked triples one job's refinement may create.
     pub max_triples: usize,
-    /// Most megabytes the links of one job's refinement may take.
+    /// Most megabytes one job may hold (its links, hierarchy and image terms).
     pub max_job_memory_mb: usize,
+    /// Most megabytes of heap the whole service may hold; each job gets at most its share
+    /// beside the cache ([`Config::job_memory_mb`]).
+    pub max_memory_mb: usize,
     /// Most jobs waiting for a worker; more get `429`.
     pub max_queue: usize,
     /// Largest image width and height (at most 4096, the bound `openapi.yaml` states).
@@ -42,6 +45,7 @@ impl Default for Limits {
             max_elements: 2_000_000,
             max_triples: 20_000_000,
             max_job_memory_mb: 4096,
+            max_memory_mb: default_memory_mb(),
             max_queue: 64,
             max_dimension: MAX_IMAGE_SIDE,
             job_timeout: Duration::from_secs(600),
@@ -61,6 +65,7 @@ impl Limits {
             ("the element limit", self.max_elements as u64),
             ("the triple limit", self.max_triples as u64),
             ("the memory limit per job", self.max_job_memory_mb as u64),
+            ("the service's memory budget", self.max_memory_mb as u64),
             ("the queue length limit", self.max_queue as u64),
             ("the finished-job count bound", self.max_finished as u64),
             ("the finished-job byte bound", self.finished_bytes),
@@ -98,6 +103,11 @@ pub struct Config {
     pub limits: Limits,
 }
 
+/// Three quarters of the machine's memory, in MB (16384 when it cannot be read).
+pub fn default_memory_mb() -> usize {
+    crate::memory::machine_memory().map_or(16_384, |b| b / 1_000_000 / 4 * 3)
+}
+
 /// One worker on two cores or fewer (the solver is parallel itself), else half the cores.
 pub fn default_workers() -> usize {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -105,6 +115,26 @@ pub fn default_workers() -> usize {
         1
     } else {
         cores / 2
+    }
+}
+
+impl Config {
+    /// What one job may hold: the per-job limit, or its share of the service's budget beside
+    /// the cache and the finished images, whichever is less. `Err` when the budget leaves the jobs nothing.
+    pub fn job_memory_mb(&self) -> Result<usize, String> {
+        let cache = usize::try_from(self.cache_mb).unwrap_or(usize::MAX);
+        let finished = usize::try_from(self.limits.finished_bytes / 1_000_000).unwrap_or(usize::MAX);
+        let left = self.limits.max_memory_mb.saturating_sub(cache).saturating_sub(finished);
+        let share = left / self.workers.max(1);
+        if share < 16 {
+            return Err(format!(
+                "the service's memory budget ({} MB, --max-memory-mb) leaves {share} MB a render beside the \
+                 {cache} MB cache, {finished} MB of finished images and {} workers: raise it, or lower \
+                 --cache-mb, --finished-mb or --workers",
+                self.limits.max_memory_mb, self.workers
+            ));
+        }
+        Ok(self.limits.max_job_memory_mb.min(share))
     }
 }
 

@@ -424,11 +424,15 @@ fn failure(e: &RenderError) -> String {
             let flag = if *what == "elements" {
                 "--max-elements, TRIRAD_MAX_ELEMENTS"
             } else if what.contains("memory") {
-                "--max-job-memory-mb, TRIRAD_MAX_JOB_MEMORY_MB"
+                "--max-job-memory-mb, or the share of --max-memory-mb beside --cache-mb and \
+                 --finished-mb a worker gets"
             } else {
                 "--max-triples, TRIRAD_MAX_TRIPLES"
             };
             format!("{e} (the service's limit per job: {flag})")
+        }
+        RenderError::Solve(SolveError::ProcessMemory { .. }) => {
+            format!("{e} (the service's budget: --max-memory-mb, TRIRAD_MAX_MEMORY_MB)")
         }
         e => e.to_string(),
     }

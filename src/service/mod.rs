@@ -29,7 +29,7 @@ use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
-pub use config::{default_workers, Config, Limits, MAX_IMAGE_SIDE};
+pub use config::{default_memory_mb, default_workers, Config, Limits, MAX_IMAGE_SIDE};
 pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
 
@@ -70,11 +70,21 @@ impl Deref for AppState {
 
 impl AppState {
     /// Register the sample scenes and start the worker threads.
-    pub fn new(config: Config) -> Result<AppState, String> {
+    pub fn new(mut config: Config) -> Result<AppState, String> {
         if config.workers == 0 || config.workers > 1024 {
             return Err(format!("workers must be in 1..=1024, got {}", config.workers));
         }
         config.limits.validate()?;
+        let per_job = config.job_memory_mb()?;
+        tracing::info!(
+            service_mb = config.limits.max_memory_mb,
+            per_render_mb = per_job,
+            cache_mb = config.cache_mb,
+            workers = config.workers,
+            "memory budget"
+        );
+        config.limits.max_job_memory_mb = per_job;
+        crate::memory::set_process_budget(Some(config.limits.max_memory_mb.saturating_mul(1_000_000)));
         let metrics = Arc::new(Metrics::default());
         let cache = Arc::new(HierarchyCache::new(config.cache_mb.saturating_mul(1 << 20), metrics.clone()));
         let queue = Arc::new(Queue::new(config.limits.max_queue));

@@ -308,11 +308,14 @@ impl Hierarchy {
         if expanded > params.max_triples {
             return Err(SolveError::Limit { what: "element links", limit: params.max_triples });
         }
-        // The expanded links, and at most as many detail links, come on top of what is there.
+        // The expanded links, and at most as many detail links, come on top of what is there,
+        // and so do the gather's buffers.
         let expanded_bytes = 2 * expanded.saturating_mul(std::mem::size_of::<DLink>());
-        if h.bytes().saturating_add(expanded_bytes) > params.max_memory_mb.saturating_mul(1_000_000) {
+        let total = h.bytes().saturating_add(expanded_bytes).saturating_add(h.gather_bytes());
+        if total > params.max_memory_mb.saturating_mul(1_000_000) {
             return Err(SolveError::Limit { what: "MB of link memory", limit: params.max_memory_mb });
         }
+        super::check_process_memory()?;
         if h.element_count() > params.max_elements {
             return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
         }
@@ -385,6 +388,17 @@ impl Hierarchy {
     /// Elements: leaf patches.
     pub fn element_count(&self) -> usize {
         self.patches.iter().filter(|p| p.is_leaf()).count()
+    }
+
+    /// Bytes one gather allocates for its own buffers: gathered radiance per patch and per
+    /// interaction, flux and near-link irradiance per cluster, irradiance per input polygon.
+    pub fn gather_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let per_cluster = size_of::<super::gather_cluster::BinnedFlux>() + NORMAL_BINS * size_of::<Rgb>() + 4;
+        (self.patches.len() * 2 + self.nodes.len()) * size_of::<Rgb>()
+            + self.clusters.nodes.len() * per_cluster
+            + self.roots.len() * size_of::<Rgb>()
+            + (self.clinks.len() + self.nlinks.len()) * (size_of::<Rgb>() + size_of::<(Rgb, Vec3)>())
     }
 
     /// Bytes held by the hierarchy's arenas.

@@ -179,6 +179,7 @@ impl Hierarchy {
             if progress.cancelled() {
                 return Err(SolveError::Cancelled);
             }
+            super::check_process_memory()?;
             residual = self.gather_once();
             iterations += 1;
             progress.report(Phase::Gather, iterations as f32 / max_iterations as f32);

@@ -74,9 +74,26 @@ pub enum SolveError {
         /// The limit.
         limit: usize,
     },
+    /// The whole process's heap passed its budget (other renders share it).
+    #[error(
+        "the process passed its memory budget of {limit} MB while this render ran (renders at once share it): \
+         retry later, or ask for less (a coarser quality, a smaller image)"
+    )]
+    ProcessMemory {
+        /// The budget in MB.
+        limit: usize,
+    },
     /// Parameters out of range.
     #[error("invalid solver parameter: {0}")]
     Invalid(String),
+}
+
+/// The heap checked against the process budget (see [`crate::memory`]).
+pub fn check_process_memory() -> Result<(), SolveError> {
+    match crate::memory::over_budget() {
+        Some(limit) => Err(SolveError::ProcessMemory { limit }),
+        None => Ok(()),
+    }
 }
 
 pub use gather::IterationReport;

@@ -1,6 +1,9 @@
 //! Scenes built in code for the tests: exact answers are known for these.
 #![allow(dead_code)]
 
+#[cfg(unix)]
+pub mod server;
+
 use glam::Vec3;
 use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
 use trirad::Rgb;

@@ -15,7 +15,7 @@ use super::estimate::{
     canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, visibility,
     Side, Weights,
 };
-use super::links::{DiffuseLink, PriorRadiance, Refined, TripleLink};
+use super::links::{ClusterLink, DiffuseLink, NearLink, PriorRadiance, Refined, TripleLink};
 use super::weights::radiance_weights;
 use super::{Phase, Progress, SolveError, SolverParams};
 use crate::geometry::cluster::ClusterTree;
@@ -58,7 +58,11 @@ pub struct RefineContext<'a> {
     inputs: Vec<InputInfo>,
     links: AtomicUsize,
     over_limit: AtomicBool,
+    over_process: AtomicBool,
 }
+
+/// Links between checks of the process's heap against its budget.
+const PROCESS_CHECK_LINKS: usize = 4096;
 
 /// Rays for the first visibility estimate of an input pair: more than deeper down, where a
 /// fully visible or fully hidden parent passes its verdict on.
@@ -100,6 +104,7 @@ impl<'a> RefineContext<'a> {
             inputs,
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
+            over_process: AtomicBool::new(false),
         }
     }
 
@@ -149,6 +154,12 @@ impl<'a> RefineContext<'a> {
             self.over_limit.store(true, Ordering::Relaxed);
             return false;
         }
+        // The whole process, every few thousand links: other renders may hold the rest.
+        if n.is_multiple_of(PROCESS_CHECK_LINKS) && crate::memory::over_budget().is_some() {
+            self.over_process.store(true, Ordering::Relaxed);
+            self.over_limit.store(true, Ordering::Relaxed);
+            return false;
+        }
         true
     }
 
@@ -159,13 +170,20 @@ impl<'a> RefineContext<'a> {
     /// Most links that fit in `max_memory_mb`: each is held once as it is made and once more
     /// when the per-pair lists are joined, so count it twice at the larger link size.
     fn memory_links(&self) -> usize {
-        let per_link = 2 * std::mem::size_of::<TripleLink>().max(std::mem::size_of::<DiffuseLink>());
-        self.params.max_memory_mb.saturating_mul(1_000_000) / per_link
+        use std::mem::size_of;
+        let largest = size_of::<TripleLink>()
+            .max(size_of::<DiffuseLink>())
+            .max(size_of::<ClusterLink>())
+            .max(size_of::<NearLink>());
+        self.params.max_memory_mb.saturating_mul(1_000_000) / (2 * largest)
     }
 
-    /// The limit that stopped refinement: the triple count or the memory bound.
+    /// The limit that stopped refinement: the process budget, the triple count or the memory
+    /// bound.
     fn limit_error(&self) -> SolveError {
-        if self.params.max_triples <= self.memory_links() {
+        if self.over_process.load(Ordering::Relaxed) {
+            SolveError::ProcessMemory { limit: crate::memory::process_budget().unwrap_or(0) / 1_000_000 }
+        } else if self.params.max_triples <= self.memory_links() {
             SolveError::Limit { what: "triples", limit: self.params.max_triples }
         } else {
             SolveError::Limit { what: "MB of link memory", limit: self.params.max_memory_mb }
