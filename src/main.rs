@@ -129,6 +129,8 @@ enum Command {
     ///
     /// `trade` sweeps Feps = Seps, Aeps and the presets on sample scenes against a converged
     /// path-traced reference and writes DIR/trade.csv, pathtracer.csv, trade.png, growth.png.
+    /// `scale` renders the scale-N rooms (1k to 256k triangles by default) and prints their
+    /// links, times and memory, with DIR/scale.csv and scale.png given --out.
     Bench(BenchArgs),
     /// Path-trace a converged Monte Carlo reference (same camera and pixel filter as render).
     Reference(ReferenceArgs),
@@ -156,18 +158,19 @@ enum Command {
 
 #[derive(clap::Args)]
 struct BenchArgs {
-    /// Which measurement: growth, solve or trade.
+    /// Which measurement: growth, solve, trade or scale.
     what: String,
     /// Worker threads.
     #[arg(long)]
     threads: Option<usize>,
-    /// trade: output folder (references are cached there).
+    /// trade: output folder (references are cached there); scale: where scale.csv and
+    /// scale.png go.
     #[arg(long)]
     out: Option<PathBuf>,
     /// trade: comma-separated scene names or paths (default cornell,fig9-alpha100,cube-slabs).
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
-    /// trade: image width and height (default 128; 32 with --quick).
+    /// trade, scale: image width and height (default 128; 32 with --quick).
     #[arg(long)]
     size: Option<u32>,
     /// trade: samples per pixel of the converged reference (default 1024, also with --quick).
@@ -176,6 +179,12 @@ struct BenchArgs {
     /// trade: tiny images, a small reference and a reduced sweep (for tests).
     #[arg(long)]
     quick: bool,
+    /// scale: triangle counts of the rooms (default 1k,4k,16k,64k,256k).
+    #[arg(long, value_delimiter = ',')]
+    sizes: Vec<String>,
+    /// scale: the preset (default draft).
+    #[arg(long)]
+    quality: Option<Quality>,
 }
 
 #[derive(clap::Args)]
@@ -589,7 +598,63 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
             print!("{}", trade::trade_csv(&result.rows));
             Ok(())
         }
-        other => Err(format!("unknown benchmark {other:?}: expected growth, solve or trade")),
+        "scale" => {
+            use trirad::bench::{plot, scale};
+            let sizes: Vec<usize> = if args.sizes.is_empty() {
+                vec![1_000, 4_000, 16_000, 64_000, 256_000]
+            } else {
+                args.sizes
+                    .iter()
+                    .map(|s| {
+                        parse_size(s)
+                            .ok_or_else(|| format!("--sizes {s:?}: expected a count like 16k or 2000"))
+                    })
+                    .collect::<Result<_, _>>()?
+            };
+            let quality = args.quality.unwrap_or(Quality::Draft);
+            let settings = RenderSettings {
+                width: args.size.unwrap_or(128),
+                height: args.size.unwrap_or(128),
+                params: quality.params(),
+                ..RenderSettings::default()
+            };
+            eprintln!(
+                "scale: the room of scale-N at {} triangles, {quality:?}, {}x{}",
+                sizes.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "),
+                settings.width,
+                settings.height
+            );
+            let points = scale::run(&sizes, &settings, &|p| {
+                eprintln!(
+                    "{} triangles: {} links, {} triples, {:.1} s, {:.0} MB hierarchy, {} MB heap peak",
+                    p.triangles,
+                    p.links,
+                    p.triples,
+                    p.seconds(),
+                    p.hierarchy_mb,
+                    p.heap_peak_mb.map_or("?".into(), |m| format!("{m:.0}"))
+                )
+            })
+            .map_err(|e| e.to_string())?;
+            if points.len() >= 3 {
+                let heap = |p: &scale::ScalePoint| p.heap_peak_mb.unwrap_or(p.hierarchy_mb);
+                eprintln!(
+                    "log-log slopes over the largest three sizes: seconds {:.2}, links + triples {:.2}, heap peak {:.2}",
+                    scale::slope(&points, 3, scale::ScalePoint::seconds),
+                    scale::slope(&points, 3, |p| p.all_links() as f64),
+                    scale::slope(&points, 3, heap)
+                );
+            }
+            if let Some(dir) = &args.out {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                std::fs::write(dir.join("scale.csv"), scale::csv(&points))
+                    .map_err(|e| format!("{}: {e}", dir.display()))?;
+                plot::scale_plot(&dir.join("scale.png"), &points)?;
+            }
+            print!("{}", scale::csv(&points));
+            Ok(())
+        }
+        other => Err(format!("unknown benchmark {other:?}: expected growth, solve, trade or scale")),
     }
 }
 

@@ -77,6 +77,11 @@ pub fn heap_peak() -> Option<usize> {
     INSTALLED.load(Ordering::Relaxed).then(|| PEAK.load(Ordering::Relaxed))
 }
 
+/// Start a new high-water mark at the heap in use now (for measuring one piece of work).
+pub fn reset_peak() {
+    PEAK.store(IN_USE.load(Ordering::Relaxed), Ordering::Relaxed);
+}
+
 /// Set the process budget (`None`: no budget) that [`over_budget`] checks.
 pub fn set_process_budget(bytes: Option<usize>) {
     BUDGET.store(bytes.unwrap_or(0), Ordering::Relaxed);

@@ -280,10 +280,15 @@ pub fn view_scene_keeping(
         input_patches: scene.polygons.len(),
         patches,
         elements,
-        triples: h.dlinks.len() + h.clinks.len() + h.nlinks.len() + h.tlinks.len() + view.triples,
+        triples: h.dlinks.len()
+            + h.clinks.len()
+            + h.nlinks.len()
+            + h.tlinks.len()
+            + h.ctlinks.len()
+            + view.triples,
         potential_triples: potential_triples(scene, h.aeps_abs),
         links_by_kind: LinksByKind {
-            glossy: h.tlinks.len() + view.triples,
+            glossy: h.tlinks.len() + h.ctlinks.len() + view.triples,
             lambertian: h.dlinks.len() + h.clinks.len() + h.nlinks.len(),
         },
         eye_triples: view.triples,

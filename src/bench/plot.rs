@@ -10,6 +10,7 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::scale::ScalePoint;
 use super::trade::{pareto_front, TradeResult};
 use super::GrowthPoint;
 
@@ -317,6 +318,46 @@ fn draw_growth(
     Ok(())
 }
 
+/// `scale.png`: seconds (refine, gather and image) and links (Lambertian links and glossy
+/// triples) against triangles on log axes, with the slope-1 guide through the first point.
+pub fn scale_plot(path: &Path, points: &[ScalePoint]) -> Result<(), String> {
+    plot_png(path, (900, 650), |root, text| draw_scale(root, points, text))
+}
+
+fn draw_scale(
+    root: &DrawingArea<BitMapBackend, Shift>,
+    points: &[ScalePoint],
+    text: bool,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(err)?;
+    let (left, right) = root.split_horizontally(450);
+    type Measure = fn(&ScalePoint) -> f64;
+    let seconds: Measure = |p| p.seconds();
+    let links: Measure = |p| p.all_links() as f64;
+    let panels = [
+        (&left, "seconds against triangles", "seconds", seconds),
+        (&right, "links and triples against triangles", "links + triples", links),
+    ];
+    for (k, (area, caption, y, f)) in panels.into_iter().enumerate() {
+        let xr = log_range(points.iter().map(|p| p.triangles as f64));
+        let yr = log_range(points.iter().map(f));
+        let axes = Axes { caption, x: "triangles", y, y_area: 70 };
+        let mut chart = log_log_chart(area, xr.clone(), yr.clone(), &axes, text)?;
+        if let Some(p0) = points.first() {
+            let (x0, y0) = (p0.triangles as f64, f(p0));
+            let x1 = xr.end.min(x0 * yr.end / y0);
+            chart
+                .draw_series(LineSeries::new(vec![(x0, y0), (x1, y0 * x1 / x0)], RGBColor(170, 170, 170)))
+                .map_err(err)?;
+        }
+        let color = COLORS[k];
+        let line: Vec<(f64, f64)> = points.iter().map(|p| (p.triangles as f64, f(p))).collect();
+        chart.draw_series(LineSeries::new(line.clone(), color.stroke_width(2))).map_err(err)?;
+        chart.draw_series(line.into_iter().map(|p| Circle::new(p, 4, color.filled()))).map_err(err)?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,6 +371,7 @@ mod tests {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
             draw_trade(&root, &result, false).unwrap();
             draw_growth(&root, &[], false).unwrap();
+            draw_scale(&root, &[], false).unwrap();
             root.present().unwrap();
         }
     }

@@ -6,9 +6,12 @@
 use std::f32::consts::{PI, TAU};
 
 use glam::Vec3;
+use serde::Serialize;
 
+use crate::pipeline::{render_scene, RenderError, RenderSettings};
 use crate::rgb::Rgb;
 use crate::scene::{Camera, Material, MaterialId, Polygon, Scene};
+use crate::solver::Silent;
 
 /// Room extent in x and z; its height is 4.
 const ROOM: f32 = 10.0;
@@ -203,6 +206,115 @@ pub fn scale_scene(triangles: usize) -> Scene {
     }
 }
 
+/// One size of the scale benchmark.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScalePoint {
+    /// Triangles of the scene (a quad counts two).
+    pub triangles: usize,
+    /// Input patches (quads and triangles).
+    pub input_patches: usize,
+    /// Clusters over them.
+    pub clusters: usize,
+    /// Links into Lambertian receivers (between patches, and with a cluster end).
+    pub links: usize,
+    /// Triples through glossy reflectors (toward the eye included).
+    pub triples: usize,
+    /// Elements (leaf patches).
+    pub elements: usize,
+    /// Seconds of refinement (the hierarchy and the eye).
+    pub refine_s: f64,
+    /// Seconds of gathering.
+    pub gather_s: f64,
+    /// Seconds of the image.
+    pub image_s: f64,
+    /// MB the hierarchy and the view hold.
+    pub hierarchy_mb: f64,
+    /// Peak MB of the process's heap during the render, when the heap is counted.
+    pub heap_peak_mb: Option<f64>,
+}
+
+impl ScalePoint {
+    /// Links and triples together.
+    pub fn all_links(&self) -> usize {
+        self.links + self.triples
+    }
+
+    /// Refinement, gathering and image.
+    pub fn seconds(&self) -> f64 {
+        self.refine_s + self.gather_s + self.image_s
+    }
+}
+
+/// Render the family at each size in `triangles` with `settings`, reporting each point.
+pub fn run(
+    triangles: &[usize],
+    settings: &RenderSettings,
+    report: &dyn Fn(&ScalePoint),
+) -> Result<Vec<ScalePoint>, RenderError> {
+    let mut out = Vec::new();
+    for &n in triangles {
+        let scene = scale_scene(n);
+        crate::memory::reset_peak();
+        let r = render_scene(&scene, settings, &Silent)?;
+        let s = &r.stats;
+        let p = ScalePoint {
+            triangles: triangle_count(&scene),
+            input_patches: s.input_patches,
+            clusters: s.clusters,
+            links: s.links_by_kind.lambertian,
+            triples: s.links_by_kind.glossy,
+            elements: s.elements,
+            refine_s: s.timings_s.refine,
+            gather_s: s.timings_s.gather,
+            image_s: s.timings_s.image,
+            hierarchy_mb: s.peak_mb,
+            heap_peak_mb: crate::memory::heap_peak().map(|b| b as f64 / 1e6),
+        };
+        report(&p);
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// Least-squares slope of `log f` against `log triangles` over the last `last` points.
+pub fn slope(points: &[ScalePoint], last: usize, f: impl Fn(&ScalePoint) -> f64) -> f64 {
+    let pts: Vec<(f64, f64)> =
+        points.iter().rev().take(last).map(|p| ((p.triangles as f64).ln(), f(p).max(1e-12).ln())).collect();
+    let m = pts.len() as f64;
+    let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / m, a.1 + p.1 / m));
+    let num: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let den: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// The CSV of the points.
+pub fn csv(points: &[ScalePoint]) -> String {
+    let mut s = String::from(
+        "triangles,input_patches,clusters,links,triples,elements,refine_s,gather_s,image_s,hierarchy_mb,heap_peak_mb\n",
+    );
+    for p in points {
+        let heap = p.heap_peak_mb.map_or(String::new(), |m| format!("{m:.1}"));
+        s += &format!(
+            "{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.1},{heap}\n",
+            p.triangles,
+            p.input_patches,
+            p.clusters,
+            p.links,
+            p.triples,
+            p.elements,
+            p.refine_s,
+            p.gather_s,
+            p.image_s,
+            p.hierarchy_mb
+        );
+    }
+    s
+}
+
 /// Triangles of a scene, quads counted as two.
 pub fn triangle_count(scene: &Scene) -> usize {
     scene.polygons.iter().map(|p| p.corner_count as usize - 2).sum()
@@ -211,6 +323,29 @@ pub fn triangle_count(scene: &Scene) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn point(triangles: usize, seconds: f64) -> ScalePoint {
+        ScalePoint {
+            triangles,
+            input_patches: 0,
+            clusters: 0,
+            links: 0,
+            triples: 0,
+            elements: 0,
+            refine_s: seconds,
+            gather_s: 0.0,
+            image_s: 0.0,
+            hierarchy_mb: 0.0,
+            heap_peak_mb: None,
+        }
+    }
+
+    #[test]
+    fn the_slope_of_a_power_law_is_its_exponent() {
+        let pts: Vec<ScalePoint> =
+            [1e3, 4e3, 16e3, 64e3].iter().map(|&n: &f64| point(n as usize, 2.0 * n.powf(1.3))).collect();
+        assert!((slope(&pts, 3, ScalePoint::seconds) - 1.3).abs() < 1e-6);
+    }
 
     #[test]
     fn the_family_hits_its_triangle_counts_within_a_fifth() {

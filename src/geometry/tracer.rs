@@ -65,10 +65,15 @@ impl Tracer {
 
     /// The nearest hit along `dir` (unit) from `origin`, beyond `tmin`.
     pub fn intersect(&self, origin: Vec3, dir: Vec3, tmin: f32) -> Option<Hit> {
-        if self.triangles.is_empty() {
+        self.intersect_between(origin, dir, tmin, f32::INFINITY)
+    }
+
+    /// The nearest hit along `dir` (unit) from `origin` between `tmin` and `tmax`.
+    pub fn intersect_between(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        if self.triangles.is_empty() || tmax.partial_cmp(&tmin) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
-        let ray = Ray::new(origin.into(), dir.into(), tmin, f32::INFINITY);
+        let ray = Ray::new(origin.into(), dir.into(), tmin, tmax);
         let mut hit = RayHit::none();
         if self.bvh.ray_traverse(ray, &mut hit, |r, id| self.triangles[id].intersect(r)) {
             let polygon = self.owner[hit.primitive_id as usize];

@@ -7,9 +7,10 @@
 //!
 //! For source `s` and receiver `r` with bounding spheres `(c_s, ρ_s)`, `(c_r, ρ_r)` at gap
 //! `d = |c_r - c_s| - ρ_s - ρ_r > 0`, the form factor from any point of `r` to `s` is at most
-//! `F_max = min(1, A_s / (π d²))` (every member at distance `d` or more, both cosines at most
-//! 1). The link carries at most `T = w_s ρ_r F_max / L_ref` (the radiance weights of the patch
-//! refinement: `w_s` the largest estimated radiance of a member of `s`, `ρ_r` the largest
+//! `F_max = min(1, A_s / (π d²), ρ_s² / (|c_r - c_s| - ρ_r)²)`: every member at distance `d` or
+//! more with both cosines at most 1, and nothing inside a sphere covers more of a point's
+//! hemisphere than the sphere does. The link carries at most `T = w_s ρ_r F_max / L_ref` (the
+//! radiance weights of the patch refinement: `w_s` the largest estimated radiance of a member of `s`, `ρ_r` the largest
 //! Lambertian reflectance of a member of `r`). The cluster link evaluates the member cosines
 //! exactly but distance and direction between the centroids, and one visible fraction for all
 //! member pairs, so its error is bounded by
@@ -24,6 +25,25 @@
 //! neither emits nor reflects, a receiver with no Lambertian reflectance, normal cones that face
 //! away from the cone of directions between the spheres, a box wholly behind a patch's plane,
 //! or a visible fraction of zero whose rays leave at most Feps unaccounted.
+//!
+//! # Resolution: Aeps, and below it
+//!
+//! A cluster of Aeps or less is, like a patch of Aeps or less, as fine as the solution resolves
+//! its interreflection: it is not split, and its members share its links, each with its own
+//! cosine. Two exceptions: against an emitting input larger than Aeps (a lamp) a cluster is split
+//! down to its members, so that direct light and its shadows fall on each one; and a pair of
+//! clusters below Aeps is split further while what it could carry, `T` with `F ≤ 1` where the
+//! spheres meet, times the receiver's share of an Aeps element, `min(1, A_r / Aeps)`, passes
+//! [`FINE_TOLERANCE`] Feps (the power a coarse element would misplace, so the extra links stay
+//! bounded by the scene's area over Aeps, not by its polygons).
+//!
+//! # Near links
+//!
+//! Ends that cannot be split and whose spheres meet, or lie nearer than [`NEAR_REACH`], are not
+//! linked between centroids: the receiver's mean form factor to the source is sampled by
+//! cosine-distributed rays from its members, per normal bin of the receiving member
+//! ([`NearLink`]), bounded by 1 and with visibility included. Each receiving member then gathers
+//! `π L F` of its bin, `L` the source's mean radiance toward the light's mean direction.
 
 use std::f32::consts::PI;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -31,7 +51,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::ends::{box_corners, can_face, child_end, cosine_direction, ClusterInfo, EndView};
+use super::ends::{
+    box_corners, can_face, child_end, cosine_direction, sphere_form_factor_bound, ClusterInfo, EndView,
+};
 use super::{RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::geometry::cluster::{Child, ClusterTree};
 use crate::geometry::cone::{sphere_cone, Cone};
@@ -40,6 +62,20 @@ use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{in_front_of, splittable, visibility};
 use crate::solver::links::{normal_bin, ClusterLink, DiffuseLink, End, NearLink, NORMAL_BINS};
 use crate::solver::{Phase, Progress, SolveError};
+
+/// The distance along the ray from `o` in unit direction `w` at which it leaves the sphere
+/// `(c, radius)`; `None` when it never meets it ahead.
+fn ray_sphere_exit(o: Vec3, w: Vec3, c: Vec3, radius: f32) -> Option<f32> {
+    let oc = c - o;
+    let along = oc.dot(w);
+    let d2 = oc.length_squared() - along * along;
+    let r2 = radius * radius;
+    if d2 > r2 {
+        return None;
+    }
+    let t1 = along + (r2 - d2).sqrt();
+    (t1 > 0.0).then_some(t1)
+}
 
 /// The links refinement makes for Lambertian receivers.
 #[derive(Debug, Default)]
@@ -73,6 +109,14 @@ const PARALLEL_TASKS: usize = 512;
 /// rather than taken between centroids: at 0.5 the inverse square law changes across the pair
 /// by a factor of 9.
 const NEAR_REACH: f32 = 0.5;
+
+/// How much more than Feps a link between clusters below Aeps may carry, in proportion to its
+/// receiver's share of an Aeps element, before they are split. At 10 the lit 2CylinderEngine at
+/// `normal` went from 0.24 to 0.14 relative RMSE (its fins, the Aeps-sized clusters averaging
+/// the light in their grooves) for 1.4 times the time; on scale-4k and scale-16k, held out,
+/// from 0.122 to 0.087 and 0.131 to 0.103 at the same time (README, Accuracy). At 1: 0.11 for
+/// 8 times the time.
+const FINE_TOLERANCE: f32 = 10.0;
 
 /// Fewest member pairs a near link is sampled over.
 const NEAR_SAMPLES: u32 = 16;
@@ -250,15 +294,25 @@ impl Walk<'_, '_> {
         }
         let straddles = sa.is_some_and(|(f, back)| f && back) || sb.is_some_and(|(f, back)| f && back);
         let can_split = self.may_split(s, r) || self.may_split(r, s);
+        let scale = b.rho_d / ctx.weights.reference;
+        // Below Aeps, what a link could carry counts in proportion to the receiver's share of an
+        // Aeps element (the power a coarse element would misplace), and the clusters of a pair
+        // that could carry more than FINE_TOLERANCE Feps so are split further.
+        if !can_split && (matches!(s, End::Cluster(_)) || matches!(r, End::Cluster(_))) {
+            let f = if gap <= 0.0 { 1.0 } else { sphere_form_factor_bound(a.area, a.radius, gap) };
+            let share = (b.area / ctx.aeps_abs).min(1.0);
+            if a.weight * scale * f * share >= FINE_TOLERANCE * ctx.params.feps {
+                return self.split_fine(s, r, &a, &b);
+            }
+        }
         if gap <= 0.0 {
             if can_split {
                 return self.split(s, r, &a, &b);
             }
-            self.near_link(s, r, &mut out.near);
+            self.near_link(s, r, &a, &mut out.near);
             return Vec::new();
         }
-        let scale = b.rho_d / ctx.weights.reference;
-        let f_max = (a.area / (PI * gap * gap)).min(1.0);
+        let f_max = sphere_form_factor_bound(a.area, a.radius, gap);
         let t = a.weight * scale * f_max;
         let reach = (a.radius + b.radius) / dist;
         let geometric = if straddles { 1.0 } else { (2.0 * reach).min(1.0) };
@@ -268,7 +322,7 @@ impl Walk<'_, '_> {
         }
         if reach >= NEAR_REACH {
             // Unsplittable and near: the centroids say too little, so sample.
-            self.near_link(s, r, &mut out.near);
+            self.near_link(s, r, &a, &mut out.near);
             return Vec::new();
         }
         let rays = ctx.params.visibility_rays;
@@ -313,7 +367,7 @@ impl Walk<'_, '_> {
     /// direction. Each member then receives `π L F` of its bin, at most the source's radiance
     /// times π, so no member gathers more than it can see, as the far form's single direction
     /// would make the members facing it do.
-    fn near_link(&self, s: End, r: End, out: &mut Vec<NearLink>) {
+    fn near_link(&self, s: End, r: End, a: &EndView, out: &mut Vec<NearLink>) {
         let ctx = self.ctx;
         let n = ctx.params.visibility_rays.max(NEAR_SAMPLES);
         let ([s0, s1], [r0, r1]) = (self.ctx.words(s), self.ctx.words(r));
@@ -326,7 +380,10 @@ impl Walk<'_, '_> {
             let bin = normal_bin(ny);
             rays[bin] += 1;
             let w = cosine_direction(ny, rng.next_f32(), rng.next_f32());
-            let Some(hit) = ctx.tracer.intersect(y + ny * eps, w, eps) else { continue };
+            // Only as far as the source's sphere reaches along the ray (what lies beyond it is
+            // not the source), and not at all if the ray misses it.
+            let Some(t1) = ray_sphere_exit(y, w, a.center, a.radius) else { continue };
+            let Some(hit) = ctx.tracer.intersect_between(y + ny * eps, w, eps, t1 + eps) else { continue };
             if hit.front && self.ctx.holds(s, hit.polygon, hit.point) {
                 hits[bin] += 1;
                 dir -= w;
@@ -340,6 +397,16 @@ impl Walk<'_, '_> {
         if ps > 0.0 && ctx.count_link() {
             let f = std::array::from_fn(|b| if rays[b] == 0 { 0.0 } else { hits[b] as f32 / rays[b] as f32 });
             out.push(NearLink { src: s, dst: r, dir: d, g: PI / ps, f });
+        }
+    }
+
+    /// Split the larger cluster end, below Aeps (see [`FINE_TOLERANCE`]).
+    fn split_fine(&self, s: End, r: End, a: &EndView, b: &EndView) -> Vec<Task> {
+        let (sc, rc) = (matches!(s, End::Cluster(_)), matches!(r, End::Cluster(_)));
+        if sc && (!rc || a.radius >= b.radius) {
+            self.ctx.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
+        } else {
+            self.ctx.children(r).into_iter().map(|c| Task::Pair(s, c)).collect()
         }
     }
 

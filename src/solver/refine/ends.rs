@@ -73,6 +73,17 @@ pub(super) fn child_end(c: Child) -> End {
     }
 }
 
+/// An upper bound on the form factor from any point at `gap` or more from the bounding sphere
+/// (radius `radius`) of a source of area `area`: its members summed as if each faced the point
+/// from the sphere's surface, `A / (π gap²)`, and the sphere itself, whose form factor from a
+/// point at distance `x` from its centre is at most `(radius / x)²` (nothing inside it covers
+/// more of the point's hemisphere); never over 1.
+pub(super) fn sphere_form_factor_bound(area: f32, radius: f32, gap: f32) -> f32 {
+    let nearest = (gap + radius).max(f32::MIN_POSITIVE);
+    let by_area = area / (PI * gap.max(0.0).powi(2)).max(f32::MIN_POSITIVE);
+    by_area.min((radius / nearest).powi(2)).min(1.0)
+}
+
 /// True when some normal of `normals` has a positive dot product with some direction of `dirs`.
 pub(super) fn can_face(normals: &Cone, dirs: &Cone) -> bool {
     if normals.half_angle >= PI || dirs.half_angle >= PI {

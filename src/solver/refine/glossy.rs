@@ -10,7 +10,8 @@
 //!
 //! The cones of the appendix are taken from `j`'s bounding sphere to the cluster's bounding
 //! sphere, so the `cos^α θm`, `sec θi` and `sec θr` intervals cover every member. For a source
-//! cluster at gap `d` from `j`'s sphere, `F_ji ≤ A_i / (π d²)` stands for the disk estimate and
+//! cluster at gap `d` from `j`'s sphere, `F_ji ≤ min(A_i / (π d²), (ρ_i / (d + ρ_i))²)` (its
+//! members summed, and the sphere holding them) stands for the disk estimate and
 //! its error `ΔF` is that times `min(1, 2 (ρ_i + ρ_j) / |c_i - c_j|)`, as for a Lambertian
 //! cluster link; an error of `L_jk` reaches a receiving cluster through at most
 //! `A_j / (π d_k²)`. A cluster triple reads its source's intensity toward `j` along the
@@ -22,7 +23,7 @@ use std::f32::consts::PI;
 
 use glam::Vec3;
 
-use super::ends::{box_corners, can_face, child_end, ClusterInfo, EndView};
+use super::ends::{box_corners, can_face, child_end, sphere_form_factor_bound, ClusterInfo, EndView};
 use super::triples::FarGeom;
 use super::{RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
@@ -30,7 +31,8 @@ use crate::geometry::cone::sphere_cone;
 use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::solver::estimate::{
-    form_factor_error, in_front_of, lobe_bounds, patch_form_factor, visibility, visibility_to_point, Lobe,
+    form_factor_error, in_front_of, lobe_bounds, patch_form_factor, splittable, visibility,
+    visibility_to_point, Lobe,
 };
 use crate::solver::links::{End, TripleLink};
 
@@ -52,7 +54,12 @@ struct GlossyWalk<'c, 'a> {
     /// Visibility between `j` and each source and receiving end a cluster triple names, found
     /// once (the same end recurs with many ends at the other side).
     vis_end: HashMap<(bool, End), f32>,
+    /// Whether each small cluster has a member facing `j` ([`GlossyWalk::sees_j`]).
+    seen: HashMap<u32, bool>,
 }
+
+/// Clusters of at most this many members are tested member by member for one facing `j`.
+const MEMBER_TEST: u32 = 64;
 
 impl RefineContext<'_> {
     /// Every triple through glossy input `j` toward every receiver, or toward `eye`, through the
@@ -74,6 +81,7 @@ impl RefineContext<'_> {
             j: self.inputs[j].root,
             vis_jk: HashMap::new(),
             vis_end: HashMap::new(),
+            seen: HashMap::new(),
         };
         let mut out = Vec::new();
         walk.run(root, toward, &mut out);
@@ -98,12 +106,30 @@ impl GlossyWalk<'_, '_> {
     }
 
     /// True when end `e` (viewed as `v`) may hold light for or from `j`: a member in front of
-    /// `j`'s plane, with a normal that can face it, and not `j` itself.
-    fn sees_j(&self, e: End, v: &EndView) -> bool {
+    /// `j`'s plane, with a normal that can face it, and not `j` itself. A cluster of at most
+    /// [`MEMBER_TEST`] members is tested member by member (the rest of `j`'s own convex object
+    /// lies behind its plane, though the box of it does not).
+    fn sees_j(&mut self, e: End, v: &EndView) -> bool {
         if matches!(e, End::Patch(key) if key.input == self.j.key.input) || !self.in_front(v.lo, v.hi) {
             return false;
         }
-        can_face(&v.normals, &sphere_cone(v.center, v.radius, self.j.center, self.j.radius))
+        if !can_face(&v.normals, &sphere_cone(v.center, v.radius, self.j.center, self.j.radius)) {
+            return false;
+        }
+        let End::Cluster(c) = e else { return true };
+        if self.ctx.tree.nodes[c as usize].count > MEMBER_TEST {
+            return true;
+        }
+        if let Some(&seen) = self.seen.get(&c) {
+            return seen;
+        }
+        let (ctx, j, eps) = (self.ctx, &self.j, self.ctx.eps());
+        let seen = ctx.tree.members(c).iter().any(|&m| {
+            let pm = &ctx.inputs[m as usize].root;
+            m != j.key.input && in_front_of(pm, j, eps) && in_front_of(j, pm, eps)
+        });
+        self.seen.insert(c, seen);
+        seen
     }
 
     fn step(&mut self, i: End, k: Toward, out: &mut Vec<TripleLink>) -> Vec<(End, Toward)> {
@@ -152,7 +178,7 @@ impl GlossyWalk<'_, '_> {
     ) {
         let ctx = self.ctx;
         let pj = self.j;
-        let pi = ctx.inputs[i.input as usize].root;
+        let pi = ctx.patch_geom(i);
         let eps = ctx.eps();
         if !(in_front_of(&pi, &pj, eps) && in_front_of(&pj, &pi, eps)) {
             return;
@@ -197,7 +223,12 @@ impl GlossyWalk<'_, '_> {
         let j = self.j;
         let info = &ctx.inputs[j.key.input as usize];
         let lobe = Lobe { rho_s: info.rho_s.max_channel(), alpha: info.alpha, theta_bound: info.theta_bound };
-        let may = |e: End| matches!(e, End::Cluster(c) if ctx.tree.nodes[c as usize].area > ctx.aeps_abs);
+        // A cluster may be split above Aeps; a patch source too (nothing else reads its
+        // subdivision); a receiving patch only by the patch refinement.
+        let may = |e: End| match e {
+            End::Cluster(c) => ctx.tree.nodes[c as usize].area > ctx.aeps_abs,
+            End::Patch(key) => splittable(&ctx.patch_geom(key), ctx.aeps_abs),
+        };
         let dist_i = (a.center - j.center).length();
         let gap_i = dist_i - a.radius - j.radius;
         let (kc, kr) = match (k, b) {
@@ -209,37 +240,38 @@ impl GlossyWalk<'_, '_> {
         let gap_k = dist_k - kr - j.radius;
         let split_i = may(i).then_some(a.radius / dist_i.max(f32::MIN_POSITIVE));
         let split_k = match k {
-            Toward::End(e) if may(e) => Some(kr / dist_k.max(f32::MIN_POSITIVE)),
+            Toward::End(e @ End::Cluster(_)) if may(e) => Some(kr / dist_k.max(f32::MIN_POSITIVE)),
             _ => None,
         };
-        let split_larger = || -> Vec<(End, Toward)> {
+        let split_source = || ctx.children(i).into_iter().map(|ci| (ci, k)).collect::<Vec<_>>();
+        let split_receiver = || match k {
+            Toward::End(e) => ctx.children(e).into_iter().map(|ck| (i, Toward::End(ck))).collect(),
+            Toward::Eye(_) => Vec::new(),
+        };
+        // SubdivS: the end of larger angular size; SubdivG prefers the source, the receiver
+        // having no direct effect on geometric accuracy.
+        let split_larger = |geometric_only: bool| -> Vec<(End, Toward)> {
             match (split_i, split_k) {
-                (Some(si), Some(sk)) if sk > si => {
-                    let Toward::End(e) = k else { return Vec::new() };
-                    ctx.children(e).into_iter().map(|ck| (i, Toward::End(ck))).collect()
-                }
-                (Some(_), _) => ctx.children(i).into_iter().map(|ci| (ci, k)).collect(),
-                (None, Some(_)) => {
-                    let Toward::End(e) = k else { return Vec::new() };
-                    ctx.children(e).into_iter().map(|ck| (i, Toward::End(ck))).collect()
-                }
+                (Some(si), Some(sk)) if sk > si && !geometric_only => split_receiver(),
+                (Some(_), _) => split_source(),
+                (None, Some(_)) => split_receiver(),
                 (None, None) => Vec::new(),
             }
         };
         let can_split = split_i.is_some() || split_k.is_some();
         let overlaps = (gap_i <= 0.0 && matches!(i, End::Cluster(_))) || (gap_k <= 0.0 && b.is_some());
         if overlaps && can_split {
-            return split_larger();
+            return split_larger(false);
         }
         let (fd_ji, df) = match i {
             End::Patch(key) => {
-                let pi = ctx.inputs[key.input as usize].root;
+                let pi = ctx.patch_geom(key);
                 let fd = form_factor_disk(j.center, j.normal, pi.center, pi.normal, pi.area);
                 let back = form_factor_disk(pi.center, pi.normal, j.center, j.normal, j.area);
                 (fd, form_factor_error(fd.max(back), 1.0))
             }
             End::Cluster(_) => {
-                let fd = (a.area / (PI * gap_i.max(0.0).powi(2))).min(1.0);
+                let fd = sphere_form_factor_bound(a.area, a.radius, gap_i);
                 (fd, fd * (2.0 * (a.radius + j.radius) / dist_i.max(f32::MIN_POSITIVE)).min(1.0))
             }
         };
@@ -254,8 +286,9 @@ impl GlossyWalk<'_, '_> {
         };
         let (eg, es, ec) = (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
         let p = &ctx.params;
-        if (eg >= p.feps || es >= p.seps || ec >= p.ceps) && can_split {
-            return split_larger();
+        let reflection_limited = es >= p.seps || ec >= p.ceps;
+        if (eg >= p.feps || reflection_limited) && can_split {
+            return split_larger(!reflection_limited);
         }
         self.link(i, k, a, b, (fd_ji, est.gamma_m), out);
         Vec::new()
@@ -279,9 +312,7 @@ impl GlossyWalk<'_, '_> {
         let info = &ctx.inputs[j.key.input as usize];
         let rays = ctx.params.visibility_rays;
         let vis_ij = *self.vis_end.entry((true, i)).or_insert_with(|| match i {
-            End::Patch(key) => {
-                visibility(ctx.tracer, &ctx.inputs[key.input as usize].root, &j, rays, ctx.params.seed)
-            }
+            End::Patch(key) => visibility(ctx.tracer, &ctx.patch_geom(key), &j, rays, ctx.params.seed),
             End::Cluster(_) => ctx.end_visibility(i, End::Patch(j.key), rays).0,
         });
         if vis_ij <= 0.0 {
@@ -328,7 +359,7 @@ impl GlossyWalk<'_, '_> {
         let r = match i {
             End::Cluster(_) => info.rho_s * (s * j.normal.dot(wi).max(0.0) * vis_ij / r2),
             End::Patch(key) => {
-                let pi = ctx.inputs[key.input as usize].root;
+                let pi = ctx.patch_geom(key);
                 info.rho_s * (PI * patch_form_factor(&j, &pi).0 * vis_ij * s)
             }
         };
