@@ -612,10 +612,17 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
                     .collect::<Result<_, _>>()?
             };
             let quality = args.quality.unwrap_or(Quality::Draft);
+            // A measurement, not a service: the bounds are the preset's, the limits the machine's.
+            let params = trirad::solver::SolverParams {
+                max_triples: 500_000_000,
+                max_elements: 100_000_000,
+                max_memory_mb: trirad::memory::machine_memory().map_or(16_000, |b| b / 1_000_000 * 3 / 4),
+                ..quality.params()
+            };
             let settings = RenderSettings {
                 width: args.size.unwrap_or(128),
                 height: args.size.unwrap_or(128),
-                params: quality.params(),
+                params,
                 ..RenderSettings::default()
             };
             eprintln!(

@@ -273,7 +273,7 @@ pub fn view_scene_keeping(
     let (patches, elements) = view.patch_counts(h);
     progress.report(Phase::Image, 1.0);
     let mut warnings = scene.warnings.clone();
-    if !scene.has_emitter() {
+    if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
         warnings.push("no emitter: the image is black".to_string());
     }
     let stats = Stats {

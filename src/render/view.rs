@@ -589,6 +589,10 @@ fn for_pixels<T: Send>(
     progress: &dyn Progress,
     f: impl Fn(&[Term]) -> T + Sync,
 ) -> Result<Vec<T>, SolveError> {
+    if !scene.has_emitter() {
+        // Nothing emits, so every pixel is black: no rays to cast.
+        return Ok((0..width as usize * height as usize).map(|_| f(&[])).collect());
+    }
     let hints = edge_hints(scene, tracer, &view.camera, (width, height));
     let rows: Vec<Option<Vec<T>>> = (0..height)
         .into_par_iter()

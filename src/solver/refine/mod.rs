@@ -253,6 +253,9 @@ impl<'a> RefineContext<'a> {
 
     /// Refine the triples through every glossy reflector toward the eye at `eye`.
     pub fn refine_eye(&self, eye: Vec3, progress: &dyn Progress) -> Result<Vec<TripleLink>, SolveError> {
+        if !self.inputs.iter().any(|i| i.emits) {
+            return Ok(Vec::new());
+        }
         let reflectors: Vec<usize> = (0..self.inputs.len())
             .filter(|&j| {
                 self.is_glossy(j as u32)

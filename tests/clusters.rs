@@ -1,0 +1,140 @@
+//! Clustering (issue 11) against independent truths: a clustered furnace renders its closed
+//! form, a scene without an emitter gets no links however large, a clustered hierarchy re-lit
+//! equals a fresh solve, the output does not depend on the thread count, links grow no faster
+//! than the polygons, and a clustered room agrees with the path tracer.
+
+use trirad::bench::scale::scale_scene;
+use trirad::geometry::Tracer;
+use trirad::pipeline::{relight, render_scene, solve_scene, view_scene_keeping, RenderSettings};
+use trirad::reference::{render_reference, ReferenceParams};
+use trirad::render::{relative_rmse, Image};
+use trirad::scene::Scene;
+use trirad::solver::{Quality, Silent};
+use trirad::Rgb;
+
+fn settings(size: u32, quality: Quality) -> RenderSettings {
+    RenderSettings { width: size, height: size, params: quality.params(), ..RenderSettings::default() }
+}
+
+/// The scale room at about `triangles` triangles with every material Lambertian of reflectance
+/// `rho` (glossy ones too), and every polygon emitting `e` when given.
+fn lambertian_room(triangles: usize, rho: Option<f32>, e: Option<f32>) -> Scene {
+    let mut s = scale_scene(triangles);
+    for m in &mut s.materials {
+        if let Some(rho) = rho {
+            m.diffuse = Rgb::splat(rho);
+        } else if m.is_glossy() {
+            m.diffuse = Rgb::splat(0.6);
+        }
+        m.specular = Rgb::BLACK;
+    }
+    if let Some(e) = e {
+        for p in &mut s.polygons {
+            p.emission = Rgb::splat(e);
+        }
+    }
+    s
+}
+
+fn mean(img: &Image) -> f32 {
+    img.pixels.iter().map(|p| p.mean()).sum::<f32>() / img.pixels.len() as f32
+}
+
+#[test]
+fn a_clustered_furnace_renders_emission_over_one_minus_reflectance() {
+    // A closed room of 800-odd triangles, past the all-pairs size: every link through clusters.
+    // Every surface emits 1 and reflects 0.5, so the radiance is 2 everywhere.
+    let scene = lambertian_room(1_000, Some(0.5), Some(1.0));
+    assert!(scene.polygons.len() > 128, "{} inputs: clustered", scene.polygons.len());
+    let out = render_scene(&scene, &settings(48, Quality::Normal), &Silent).expect("furnace");
+    assert!(out.stats.cluster_links > 1_000, "{} cluster links", out.stats.cluster_links);
+    let m = mean(&out.image);
+    let within = out.image.pixels.iter().filter(|p| (p.mean() - 2.0).abs() < 0.06).count() as f32
+        / out.image.pixels.len() as f32;
+    eprintln!("clustered furnace: mean {m:.4}, {:.1}% of pixels within 3%", 100.0 * within);
+    // Cluster links conserve the energy they carry (the mean); their distribution among members
+    // is an approximation, bounded by the refinement: 90% of pixels within 3%.
+    assert!((m - 2.0).abs() < 0.02, "mean radiance {m}, expected 2");
+    assert!(within > 0.9, "only {:.1}% of pixels within 3% of 2", 100.0 * within);
+}
+
+#[test]
+fn a_large_scene_without_an_emitter_gets_no_links_and_renders_black() {
+    let mut scene = scale_scene(16_000);
+    for p in &mut scene.polygons {
+        p.emission = Rgb::BLACK;
+    }
+    let out = render_scene(&scene, &settings(32, Quality::Normal), &Silent).expect("unlit");
+    assert_eq!(out.stats.triples, 0, "no light to carry, no links");
+    assert!(out.image.pixels.iter().all(|p| p.is_black()));
+    assert!(out.stats.warnings.iter().any(|w| w.contains("no emitter")), "{:?}", out.stats.warnings);
+}
+
+#[test]
+fn a_clustered_hierarchy_relit_equals_a_fresh_solve_with_the_new_light() {
+    let scene = scale_scene(1_000);
+    assert!(scene.polygons.len() > 128);
+    let tracer = Tracer::new(&scene);
+    let st = settings(48, Quality::Draft);
+    let solved = solve_scene(&scene, &tracer, &st.params, &Silent).expect("solve");
+    assert!(!solved.hierarchy.clinks.is_empty() && !solved.hierarchy.ctlinks.is_empty());
+    let (first, kept) = view_scene_keeping(&scene, &tracer, &solved, &st, &Silent).expect("view");
+    let lights = [("lamp".to_string(), Rgb::new(3.0, 6.0, 9.0))].into_iter().collect();
+    let mut relit_scene = scene.clone();
+    assert!(relit_scene.override_lights(&lights).is_empty(), "the lamp is named lamp");
+    let relit = relight(&relit_scene, &solved, &st.params, &Silent).expect("relight");
+    let fast = kept.relit(&relit);
+    let fresh = render_scene(&relit_scene, &RenderSettings { lights, ..st.clone() }, &Silent).expect("fresh");
+    let d = relative_rmse(&fast.image, &fresh.image);
+    eprintln!("relit clustered view vs fresh render: {d:.2e}");
+    // Refinement sees emitters at unit radiance, so both solve over the same links and clusters;
+    // only the choice of links re-evaluated per pixel may differ, as for patches: 1%.
+    assert!(d < 0.01, "relit kept view vs fresh render: {d}");
+    assert!(relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
+}
+
+#[test]
+fn a_clustered_render_is_the_same_on_one_thread_and_two() {
+    let scene = scale_scene(1_000);
+    let st = settings(32, Quality::Draft);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| render_scene(&scene, &st, &Silent).expect("render"))
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.stats.triples, two.stats.triples);
+    assert!(one.image.pixels == two.image.pixels, "the image depends on the thread count");
+}
+
+#[test]
+fn lambertian_links_grow_slower_than_the_polygons() {
+    // Four times the polygons (the same room, finer tessellation) at fixed bounds: the links of
+    // an Aeps-bounded hierarchy grow with the scene's area over Aeps, not with its polygons.
+    let links = |n: usize| {
+        let out = render_scene(&lambertian_room(n, None, None), &settings(16, Quality::Draft), &Silent)
+            .expect("render");
+        (out.stats.input_patches, out.stats.links_by_kind.lambertian)
+    };
+    let ((k1, l1), (k4, l4)) = (links(4_000), links(16_000));
+    let growth = (l4 as f64 / l1 as f64).ln() / (k4 as f64 / k1 as f64).ln();
+    eprintln!("inputs {k1} -> {k4}, links {l1} -> {l4}: log-log slope {growth:.2}");
+    assert!(growth < 1.0, "links grew with slope {growth:.2} against the inputs");
+}
+
+#[test]
+fn a_clustered_room_agrees_with_the_path_tracer() {
+    let scene = lambertian_room(4_000, None, None);
+    let st = settings(64, Quality::Normal);
+    let ours = render_scene(&scene, &st, &Silent).expect("render");
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 64, height: 64, spp: 256, seed: 7, max_depth: 64 };
+    let reference = render_reference(&scene, &tracer, &params, &|| false).expect("reference");
+    let d = relative_rmse(&ours.image, &reference);
+    let ratio = mean(&ours.image) / mean(&reference);
+    eprintln!("clustered room at normal vs 256 spp: rel RMSE {d:.3}, mean ratio {ratio:.3}");
+    assert!(d < 0.12, "relative RMSE {d}");
+    assert!((ratio - 1.0).abs() < 0.05, "mean ratio {ratio}");
+}
