@@ -61,7 +61,11 @@ unsafe impl GlobalAlloc for CountingAlloc {
 #[inline]
 fn added(bytes: usize) {
     let now = IN_USE.fetch_add(bytes, Ordering::Relaxed) + bytes;
-    PEAK.fetch_max(now, Ordering::Relaxed);
+    // Read first: the peak rarely moves, and a write per allocation would bounce its cache line
+    // between the cores.
+    if now > PEAK.load(Ordering::Relaxed) {
+        PEAK.fetch_max(now, Ordering::Relaxed);
+    }
     if !INSTALLED.load(Ordering::Relaxed) {
         INSTALLED.store(true, Ordering::Relaxed);
     }

@@ -92,6 +92,12 @@ enum Task {
     Pair(End, End),
 }
 
+impl Task {
+    fn is_patch_pair(&self) -> bool {
+        matches!(self, Task::Pair(End::Patch(_), End::Patch(_)))
+    }
+}
+
 /// Slots of the top of the recursion, expanded breadth first so that they run in parallel.
 enum Slot {
     Done(DiffuseOut),
@@ -146,18 +152,20 @@ impl RefineContext<'_> {
                 _ => Vec::new(),
             }
         };
-        // Breadth first until there is enough to share among the threads.
-        while slots.len() < PARALLEL_TASKS && slots.iter().any(|s| matches!(s, Slot::Pending(_))) {
+        // Breadth first until there is enough to share among the threads. A pair of patches is
+        // the whole patch refinement of that pair: it stays for the parallel part.
+        let expandable = |s: &Slot| matches!(s, Slot::Pending(t) if !t.is_patch_pair());
+        while slots.len() < PARALLEL_TASKS && slots.iter().any(expandable) {
             let mut next = Vec::with_capacity(slots.len() * 4);
             for slot in slots {
                 match slot {
-                    Slot::Pending(task) => {
+                    Slot::Pending(task) if !task.is_patch_pair() => {
                         let mut out = DiffuseOut::default();
                         let subs = walk.step(task, &mut out);
                         next.push(Slot::Done(out));
                         next.extend(subs.into_iter().map(Slot::Pending));
                     }
-                    done => next.push(done),
+                    other => next.push(other),
                 }
             }
             slots = next;
