@@ -1,6 +1,9 @@
 //! The view: the eye as an object of the hierarchy, images and mesh pictures.
 
+mod eye;
+mod glossy_point;
 pub mod image;
+mod mesh;
 pub mod view;
 
 pub use image::{relative_rmse, Image};

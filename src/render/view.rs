@@ -1,312 +1,31 @@
-//! The eye as an object (section 3): triples through glossy reflectors toward the eye are
-//! refined with the view, and each pixel gathers over the links into the element it sees:
-//! form-factor links for the Lambertian part, eye triples for the glossy part, both evaluated
-//! at the pixel's own point so the image is smooth within elements.
+//! The image of a view: each pixel gathers over the links into the element it sees:
+//! form-factor links for the Lambertian part, eye triples (see `eye`) for the glossy part, both
+//! evaluated at the pixel's own point so the image is smooth within elements.
 
-use std::collections::HashMap;
-use std::f32::consts::PI;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::brdf::{band_limited_exponent, glossy_lobe};
-use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
+use super::glossy_point::{glossy_terms, point_form_factor};
 use crate::geometry::patch::{locate_child, polygon_uv};
-use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use crate::geometry::{PatchGeom, Tracer};
 use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Camera, Scene};
-use crate::solver::{End, Hierarchy, Phase, Progress, RefineContext, SolveError, SolverParams, Target};
+use crate::solver::{Hierarchy, Phase, Progress, SolveError, SolverParams};
 
-/// The source of an eye link: a patch, or a cluster read along one direction (an entry of
-/// [`View::cluster_sources`]).
-#[derive(Clone, Copy, Debug)]
-enum EyeSource {
-    Patch(PatchGeom),
-    Cluster(u32),
-}
-
-/// A triple link toward the eye, resolved against a solved hierarchy.
-#[derive(Clone, Debug)]
-struct EyeLink {
-    src: EyeSource,
-    /// The hierarchy's patch holding the source's radiance, and its glossy interaction toward
-    /// the reflector (or NONE).
-    src_idx: u32,
-    src_node: u32,
-    vis: f32,
-}
-
-/// The view: eye triples grouped by reflector patch.
-#[derive(Clone, Debug)]
-pub struct View {
-    camera: Camera,
-    links: Vec<EyeLink>,
-    by_patch: HashMap<PatchKey, (u32, u32)>,
-    /// Every patch of the eye refinement and its ancestors (for the per-pixel walk).
-    eye_patches: HashMap<PatchKey, ()>,
-    /// The clusters eye links read, each with the direction toward its reflector.
-    cluster_sources: Vec<(u32, Vec3)>,
-    /// Number of triples toward the eye.
-    pub triples: usize,
-}
-
-impl View {
-    /// Refine the eye triples of `camera` and resolve their source radiance in `h`.
-    pub fn build(
-        scene: &Scene,
-        tracer: &Tracer,
-        h: &Hierarchy,
-        camera: &Camera,
-        params: &SolverParams,
-        progress: &dyn Progress,
-    ) -> Result<View, SolveError> {
-        let ctx = RefineContext::new(scene, &h.clusters, tracer, params);
-        let mut raw = ctx.refine_eye(camera.position, progress)?;
-        raw.sort_by_key(|l| l.j);
-        let mut links = Vec::with_capacity(raw.len());
-        let mut by_patch: HashMap<PatchKey, (u32, u32)> = HashMap::new();
-        let mut eye_patches = HashMap::new();
-        let mut cluster_sources = Vec::new();
-        for t in &raw {
-            let j_idx = h.find_patch(t.j);
-            let start = links.len() as u32;
-            let link = match t.src {
-                End::Patch(key) => {
-                    let src_idx = h.find_patch(key);
-                    let node = h.find_node(src_idx, Target::Patch(j_idx));
-                    EyeLink {
-                        src: EyeSource::Patch(PatchGeom::of_key(key, &scene.polygons[key.input as usize])),
-                        src_idx,
-                        src_node: node.unwrap_or(u32::MAX),
-                        vis: t.vis,
-                    }
-                }
-                End::Cluster(c) => {
-                    cluster_sources.push((c, t.dir));
-                    EyeLink {
-                        src: EyeSource::Cluster((cluster_sources.len() - 1) as u32),
-                        src_idx: c,
-                        src_node: u32::MAX,
-                        vis: t.vis,
-                    }
-                }
-            };
-            links.push(link);
-            let e = by_patch.entry(t.j).or_insert((start, start));
-            e.1 = start + 1;
-            let mut k = t.j;
-            loop {
-                eye_patches.insert(k, ());
-                match k.parent() {
-                    Some(p) => k = p,
-                    None => break,
-                }
-            }
-        }
-        Ok(View {
-            camera: camera.clone(),
-            triples: links.len(),
-            links,
-            by_patch,
-            eye_patches,
-            cluster_sources,
-        })
-    }
-
-    /// Patches and elements of the hierarchy and the eye refinement together (a split makes
-    /// four children, so the siblings of every eye-refined patch count).
-    pub fn patch_counts(&self, h: &Hierarchy) -> (usize, usize) {
-        let mut keys: std::collections::HashSet<PatchKey> = h.patches.iter().map(|p| p.geom.key).collect();
-        for k in self.eye_patches.keys() {
-            if let Some(parent) = k.parent() {
-                for c in 0..4 {
-                    keys.insert(parent.child(c));
-                }
-            }
-        }
-        let elements = keys
-            .iter()
-            .filter(|k| k.depth >= crate::geometry::patch::MAX_DEPTH || !keys.contains(&k.child(0)))
-            .count();
-        (keys.len(), elements)
-    }
-
-    /// Bytes held by the view.
-    pub fn bytes(&self) -> usize {
-        use std::mem::size_of;
-        self.links.capacity() * size_of::<EyeLink>()
-            + self.by_patch.capacity() * (size_of::<PatchKey>() + 8 + 8)
-            + self.eye_patches.capacity() * (size_of::<PatchKey>() + 8)
-            + self.cluster_sources.capacity() * size_of::<(u32, Vec3)>()
-    }
-}
+// The view and the mesh picture live in their own modules; their paths here stay as they were.
+pub use super::eye::View;
+pub use super::mesh::render_mesh;
 
 /// What a pixel sample needs to know about the surface it sees.
-struct SurfacePoint {
-    input: u32,
-    uv: Vec2,
-    point: Vec3,
-    normal: Vec3,
-}
-
-/// Form factor from a differential area at `x` to patch `src`: the exact polygon formula where
-/// the patch is near, the disk estimate where it is far enough for the two to agree to 0.1%.
-fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
-    let d2 = (src.center - x).length_squared();
-    if src.radius * src.radius < 2e-3 * d2 {
-        form_factor_disk(x, n, src.center, src.normal, src.area)
-    } else {
-        form_factor_point_polygon(x, n, src.vertices(), src.normal)
-    }
-}
-
-/// The glossy transport toward the eye through one point `x` of a reflector with normal `n`,
-/// seen from direction `wr`: `π F(x, piece) fg(piece -> x -> eye)` over the pieces of an eye
-/// link's source, each reported with the hierarchy patch whose radiance it carries.
-struct GlossyPoint<'h> {
-    h: &'h Hierarchy,
-    x: Vec3,
-    n: Vec3,
-    wr: Vec3,
-    alpha: f32,
-    theta_bound: f32,
-    /// Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
-    lobe: f32,
-}
-
-/// Levels of the hierarchy below an eye link's source that a pixel descends to read the
-/// radiance of the part the lobe sees.
-const SOURCE_DESCENT: u32 = 4;
-
-/// Geometric splits of a source piece the lobe resolves, below the hierarchy's elements.
-const SOURCE_SPLITS: u32 = 3;
-
-/// A source piece wider (in bounding angle) than this share of the lobe is resolved by it: the
-/// pixel reads its finer elements, or splits it. At 1 the α = 500 cube top of cube-slabs showed
-/// stripes where the lobe swept across piece centres.
-const RESOLVED_FRACTION: f32 = 0.5;
-
-impl<'h> GlossyPoint<'h> {
-    fn new(h: &'h Hierarchy, x: Vec3, n: Vec3, wr: Vec3, alpha: f32, theta_bound: f32) -> GlossyPoint<'h> {
-        let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
-        GlossyPoint { h, x, n, wr, alpha, theta_bound, lobe }
-    }
-
-    /// True when `src` has corners on both sides of the reflector's tangent plane at `x`.
-    fn straddles(&self, src: &PatchGeom) -> bool {
-        let side = |c: &Vec3| self.n.dot(*c - self.x);
-        src.vertices().iter().any(|c| side(c) > 0.0) && src.vertices().iter().any(|c| side(c) < 0.0)
-    }
-
-    /// A point of `src` in front of the tangent plane at `x`: its centre, or else the mean of
-    /// its corners in front.
-    fn front_point(&self, src: &PatchGeom) -> Vec3 {
-        if self.n.dot(src.center - self.x) > 0.0 {
-            return src.center;
-        }
-        let (sum, count) = src
-            .vertices()
-            .iter()
-            .filter(|c| self.n.dot(**c - self.x) > 0.0)
-            .fold((Vec3::ZERO, 0u32), |(s, k), c| (s + *c, k + 1));
-        if count == 0 {
-            src.center
-        } else {
-            sum / count as f32
-        }
-    }
-
-    /// The glossy transport toward the eye from cluster source `slot` of `sources` (a cluster
-    /// and the direction its intensity is read along), per unit of that intensity: the lobe
-    /// toward its centroid, band limited to its angular size, times `cos θx v / r²`. A cluster
-    /// link is far by construction (its error bound held at the cluster's extent), so its
-    /// centroid stands for it.
-    fn cluster(&self, sources: &[(u32, Vec3)], slot: u32, vis: f32) -> Option<f32> {
-        let c = &self.h.clusters.nodes[sources[slot as usize].0 as usize];
-        let d = c.centroid - self.x;
-        let r2 = d.length_squared();
-        if r2 <= 0.0 {
-            return None;
-        }
-        let dist = r2.sqrt();
-        let wi = d / dist;
-        let cos = self.n.dot(wi);
-        if cos <= 0.0 {
-            return None;
-        }
-        let size = (c.radius / dist).min(1.0).asin();
-        let alpha = band_limited_exponent(self.alpha, 0.5 * size);
-        let t = glossy_lobe(self.n, wi, self.wr, alpha, self.theta_bound) * cos * vis / r2;
-        (t > 0.0).then_some(t)
-    }
-
-    /// Report `(patch, transport, point)` for the pieces of `src` (patch `idx` of the hierarchy when
-    /// `in_h`, else a piece of it). A source far off the mirror direction contributes nothing.
-    /// Where the lobe resolves the source, or the source straddles the tangent plane, the
-    /// pixel reads the radiance of the hierarchy's finer patches, so a reflection shows the
-    /// elements rather than their coarse average (which, straddling, includes a part the
-    /// point cannot see). A piece the lobe still resolves is split geometrically (three
-    /// levels at most) and, where still wider, the lobe is band limited to the piece's
-    /// angular size (section 4.3, renormalised by its own `(α+2)/8π`), so a coarse source
-    /// blurs the reflection rather than lose it between quadrature points. `point` is set on
-    /// the pieces of an element the tangent plane cuts: the caller evaluates the element there.
-    fn pieces(
-        &self,
-        src: &PatchGeom,
-        (idx, in_h, exact): (u32, bool, bool),
-        (descent, splits): (u32, u32),
-        out: &mut impl FnMut(u32, f32, Option<Vec3>),
-    ) {
-        let d = src.center - self.x;
-        let dist = d.length();
-        if dist <= 0.0 {
-            return;
-        }
-        let size = (src.radius / dist).min(1.0).asin();
-        let mirror = 2.0 * self.n.dot(self.wr) * self.n - self.wr;
-        let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
-        // A piece whose bounding sphere holds the point surrounds it: its centre's direction
-        // says nothing (the floor piece a slab stands in, seen from the slab's foot).
-        if src.radius < dist && off > size + 4.0 * self.lobe {
-            return;
-        }
-        let patch = &self.h.patches[idx as usize];
-        let straddles = self.straddles(src);
-        if in_h
-            && !patch.is_leaf()
-            && descent < SOURCE_DESCENT
-            && (size > RESOLVED_FRACTION * self.lobe || straddles)
-        {
-            for &c in &patch.children {
-                self.pieces(&self.h.patches[c as usize].geom, (c, true, false), (descent + 1, splits), out);
-            }
-            return;
-        }
-        // An element the reflector's plane cuts is mostly what the point cannot see (the floor
-        // under a slab standing on it, in the slab's shadow): its average radiance is not what
-        // the reflection shows. Its pieces in front are evaluated at their own points.
-        let exact = exact || (in_h && patch.is_leaf() && straddles);
-        if (size > RESOLVED_FRACTION * self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
-            for c in src.children() {
-                self.pieces(&c, (idx, false, exact), (descent, splits + 1), out);
-            }
-            return;
-        }
-        let f = point_form_factor(self.x, self.n, src);
-        if f <= 0.0 {
-            return;
-        }
-        let alpha = if size > RESOLVED_FRACTION * self.lobe {
-            band_limited_exponent(self.alpha, 0.5 * size)
-        } else {
-            self.alpha
-        };
-        let point = exact.then(|| self.front_point(src));
-        out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound), point);
-    }
+pub(super) struct SurfacePoint {
+    pub(super) input: u32,
+    pub(super) uv: Vec2,
+    pub(super) point: Vec3,
+    pub(super) normal: Vec3,
 }
 
 /// What a term weighs.
@@ -337,7 +56,7 @@ pub struct Term {
 
 impl Term {
     /// A weight on patch `src`'s radiance through interaction `node`.
-    fn radiance(src: u32, node: u32, w: Rgb) -> Term {
+    pub(super) fn radiance(src: u32, node: u32, w: Rgb) -> Term {
         Term { src, node, kind: TermKind::Radiance, w }
     }
 
@@ -721,7 +440,7 @@ pub fn render_transport(
     Ok(ViewTransport { width, height, start, terms, cluster_sources: view.cluster_sources.clone() })
 }
 
-fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
+pub(super) fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
     let hit = tracer.intersect(origin, dir, 0.0)?;
     if !hit.front {
         return None;
@@ -740,7 +459,7 @@ fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Opt
 /// samples of a pixel: sample `(sx, sy)`'s ray `(rx, ry)` takes stratum
 /// `(rx * spp_side + sx, ry * spp_side + sy)` of a `(ray_side * spp_side)²` grid, so each sample
 /// sees the whole source and the pixel covers every stratum once.
-struct ShadowSampler<'r> {
+pub(super) struct ShadowSampler<'r> {
     rng: &'r mut Rng,
     sample: (u32, u32),
     spp_side: u32,
@@ -748,7 +467,13 @@ struct ShadowSampler<'r> {
 }
 
 impl ShadowSampler<'_> {
-    fn visible_fraction(&mut self, tracer: &Tracer, x: Vec3, normal: Vec3, src: &PatchGeom) -> f32 {
+    pub(super) fn visible_fraction(
+        &mut self,
+        tracer: &Tracer,
+        x: Vec3,
+        normal: Vec3,
+        src: &PatchGeom,
+    ) -> f32 {
         let n = (self.ray_side * self.spp_side) as f32;
         let eps = tracer.epsilon();
         let (mut seen, mut facing) = (0u32, 0u32);
@@ -782,7 +507,7 @@ impl ShadowSampler<'_> {
 /// element's gathered radiance (emission included), corrected at the point for the links whose
 /// form factor or visibility varies across the element.
 #[allow(clippy::too_many_arguments)]
-fn element_terms(
+pub(super) fn element_terms(
     h: &Hierarchy,
     tracer: &Tracer,
     p: u32,
@@ -839,161 +564,4 @@ fn element_at(scene: &Scene, h: &Hierarchy, sp: &SurfacePoint) -> u32 {
         uv = local;
     }
     p
-}
-
-/// The glossy part of the radiance toward the eye at surface point `sp`, as terms.
-#[allow(clippy::too_many_arguments)]
-fn glossy_terms(
-    scene: &Scene,
-    tracer: &Tracer,
-    h: &Hierarchy,
-    view: &View,
-    eye: Vec3,
-    sp: &SurfacePoint,
-    shadow: &mut ShadowSampler<'_>,
-    detail_share: f32,
-    terms: &mut Vec<Term>,
-) {
-    let eps = tracer.epsilon();
-    let x = sp.point + sp.normal * eps;
-    // Glossy part: the eye triples into the reflector's patches along the path to the point.
-    // Each is evaluated with this pixel's own eye direction and the material's exponent: band
-    // limiting (section 4.3) stands in for a lobe the mesh cannot resolve, which the view,
-    // evaluated per pixel with the source split where near, does not need.
-    let mat = scene.material_of(&scene.polygons[sp.input as usize]);
-    if mat.is_glossy() && !view.by_patch.is_empty() {
-        let wr = (eye - sp.point).normalize_or_zero();
-        let gp = GlossyPoint::new(h, x, sp.normal, wr, mat.exponent, mat.theta_bound);
-        let tri = scene.polygons[sp.input as usize].is_triangle();
-        let mut key = PatchKey::root(sp.input);
-        let mut uv = sp.uv;
-        loop {
-            if let Some(&(s, e)) = view.by_patch.get(&key) {
-                for l in &view.links[s as usize..e as usize] {
-                    let src = match l.src {
-                        EyeSource::Patch(g) => g,
-                        EyeSource::Cluster(slot) => {
-                            if let Some(t) = gp.cluster(&view.cluster_sources, slot, l.vis) {
-                                terms.push(Term {
-                                    src: slot,
-                                    node: u32::MAX,
-                                    kind: TermKind::Cluster,
-                                    w: mat.specular * t,
-                                });
-                            }
-                            continue;
-                        }
-                    };
-                    let src = &src;
-                    // A glossy source's radiance toward this reflector is its interaction's, which
-                    // its finer patches do not hold: only a Lambertian source is descended.
-                    let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == src.key;
-                    let first = terms.len();
-                    // Pieces of a cut element, by element: their transport and its centroid.
-                    let mut exact: Vec<(u32, f32, Vec3)> = Vec::new();
-                    gp.pieces(src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
-                        if t > 0.0 {
-                            match point {
-                                Some(y) => match exact.iter_mut().find(|e| e.0 == idx) {
-                                    Some(e) => {
-                                        e.1 += t;
-                                        e.2 += y * t;
-                                    }
-                                    None => exact.push((idx, t, y * t)),
-                                },
-                                None => terms.push(Term::radiance(idx, l.src_node, mat.specular * t)),
-                            }
-                        }
-                    });
-                    // Each cut element is evaluated once, at the centroid of what the lobe sees of
-                    // it in front of the plane.
-                    for (idx, t, ty) in exact {
-                        let ny = h.patches[idx as usize].geom.normal;
-                        let y = ty / t + ny * eps;
-                        let w = mat.specular * t;
-                        element_terms(h, tracer, idx, (y, ny), shadow, detail_share, w, terms);
-                    }
-                    if terms.len() > first && l.vis < 1.0 {
-                        let v = shadow.visible_fraction(tracer, x, sp.normal, src);
-                        if v <= 0.0 {
-                            terms.truncate(first);
-                        } else {
-                            for t in &mut terms[first..] {
-                                t.w *= v;
-                            }
-                        }
-                    }
-                }
-            }
-            if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {
-                break;
-            }
-            let (c, local) = locate_child(tri, uv);
-            key = key.child(c);
-            uv = local;
-        }
-    }
-}
-
-/// The element mesh drawn over an image: leaf edges of the patch quadtrees (and of the eye
-/// refinement on glossy reflectors) in white, so the meshing of highlights shows.
-pub fn render_mesh(scene: &Scene, tracer: &Tracer, h: &Hierarchy, view: &View, base: &Image) -> Image {
-    let (width, height) = (base.width, base.height);
-    let aspect = width as f32 / height as f32;
-    let cam = &view.camera;
-    let pixel_angle = 2.0 * (0.5 * cam.yfov).tan() / height as f32;
-    let rows: Vec<Vec<Rgb>> = (0..height)
-        .into_par_iter()
-        .map(|y| {
-            (0..width)
-                .map(|x| {
-                    let base_px = base.get(x, y);
-                    let dir = cam.ray_direction(
-                        (x as f32 + 0.5) / width as f32,
-                        (y as f32 + 0.5) / height as f32,
-                        aspect,
-                    );
-                    let Some(sp) = surface_point(scene, tracer, cam.position, dir) else {
-                        return base_px;
-                    };
-                    let t = (sp.point - cam.position).length();
-                    let footprint = t * pixel_angle / dir.dot(-sp.normal).abs().max(0.2);
-                    let tri = scene.polygons[sp.input as usize].is_triangle();
-                    // Walk the deeper of the patch tree and the eye tree.
-                    let mut p = h.roots[sp.input as usize];
-                    let mut key = PatchKey::root(sp.input);
-                    let mut uv = sp.uv;
-                    let mut in_patch_tree = true;
-                    loop {
-                        let deeper_patch = in_patch_tree && !h.patches[p as usize].is_leaf();
-                        let deeper_eye = view.eye_patches.contains_key(&key.child(locate_child(tri, uv).0))
-                            && key.depth < crate::geometry::patch::MAX_DEPTH;
-                        if !deeper_patch && !deeper_eye {
-                            break;
-                        }
-                        let (c, local) = locate_child(tri, uv);
-                        if deeper_patch {
-                            p = h.patches[p as usize].children[c as usize];
-                        } else {
-                            in_patch_tree = false;
-                        }
-                        key = key.child(c);
-                        uv = local;
-                    }
-                    let edge_len = PatchGeom::of_key(key, &scene.polygons[sp.input as usize]).area.sqrt();
-                    let d = if tri {
-                        uv.x.min(uv.y).min(1.0 - uv.x - uv.y)
-                    } else {
-                        uv.x.min(uv.y).min(1.0 - uv.x).min(1.0 - uv.y)
-                    };
-                    if d * edge_len < 0.6 * footprint {
-                        Rgb::new(1.0, 1.0, 1.0)
-                    } else {
-                        base_px
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    Image { width, height, pixels: rows.into_iter().flatten().collect() }
 }
