@@ -206,6 +206,15 @@ struct ReferenceArgs {
     /// Longest path in bounces (1: direct light only).
     #[arg(long, default_value_t = 64)]
     max_depth: u32,
+    /// Emission override, NAME=R,G,B, as for render; repeatable.
+    #[arg(long = "light")]
+    lights: Vec<String>,
+    /// The sky, as for render.
+    #[arg(long)]
+    sky: Option<String>,
+    /// Exposure of PNG output in stops, as for render.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f32,
     /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -244,9 +253,18 @@ struct RenderArgs {
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
-    /// Emission override, NAME=R,G,B (material or node name); repeatable.
+    /// Emission override, NAME=R,G,B (material, node or light name; `sky` for the sky);
+    /// repeatable.
     #[arg(long = "light")]
     lights: Vec<String>,
+    /// An environment radiance seen by rays that leave the scene: R,G,B, or ZR,ZG,ZB:HR,HG,HB
+    /// for a zenith and a horizon colour (linear in height between).
+    #[arg(long)]
+    sky: Option<String>,
+    /// Exposure of PNG output in stops (the radiance times 2^STOPS before the clamp to 1);
+    /// EXR output stays linear.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f32,
     /// Write the statistics as JSON.
     #[arg(long)]
     stats: Option<PathBuf>,
@@ -420,6 +438,8 @@ fn render(a: RenderArgs) -> Result<(), String> {
         params,
         lights,
         camera: None,
+        sky: a.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
+        exposure: a.exposure,
         mesh: a.mesh.is_some(),
     };
     let progress = StderrProgress { on: a.progress };
@@ -430,7 +450,7 @@ fn render(a: RenderArgs) -> Result<(), String> {
     out.stats.timings_s.load = load_s;
     out.stats.timings_s.total += load_s;
     for path in &a.out {
-        out.image.save(path).map_err(|e| e.to_string())?;
+        out.image.save_exposed(path, settings.exposure).map_err(|e| e.to_string())?;
     }
     if let (Some(path), Some(mesh)) = (&a.mesh, &out.mesh) {
         mesh.save(path).map_err(|e| e.to_string())?;
@@ -450,7 +470,17 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     if !(1..=8192).contains(&a.width) || !(1..=8192).contains(&a.height) {
         return Err("--width and --height must be in 1..=8192".into());
     }
-    let scene = load_scene(&a.scene)?;
+    let mut scene = load_scene(&a.scene)?;
+    let settings = RenderSettings {
+        lights: a.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?,
+        sky: a.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
+        exposure: a.exposure,
+        ..RenderSettings::default()
+    };
+    trirad::pipeline::validate(&settings).map_err(|e| e.to_string())?;
+    for name in trirad::pipeline::apply_lights(&mut scene, &settings) {
+        eprintln!("warning: light override {name:?} matches no emitting material, node or light");
+    }
     let tracer = trirad::geometry::Tracer::new(&scene);
     let params = trirad::reference::ReferenceParams {
         width: a.width,
@@ -461,7 +491,7 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     };
     let img = trirad::reference::render_reference(&scene, &tracer, &params, &|| false).ok_or("cancelled")?;
     for path in &a.out {
-        img.save(path).map_err(|e| e.to_string())?;
+        img.save_exposed(path, a.exposure).map_err(|e| e.to_string())?;
     }
     Ok(())
 }

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::geometry::Tracer;
 use crate::render::{render_mesh, render_transport, Image, View, ViewTransport};
 use crate::rgb::Rgb;
-use crate::scene::{Camera, Scene};
+use crate::scene::{Camera, Scene, Sky};
 use crate::solver::{solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
 
 /// What to render.
@@ -25,6 +25,10 @@ pub struct RenderSettings {
     pub lights: BTreeMap<String, Rgb>,
     /// A camera replacing the scene's.
     pub camera: Option<Camera>,
+    /// An environment radiance (none by default).
+    pub sky: Option<Sky>,
+    /// Exposure of PNG output in stops (EXR stays linear).
+    pub exposure: f32,
     /// Also draw the element mesh over the image.
     pub mesh: bool,
 }
@@ -37,10 +41,15 @@ impl Default for RenderSettings {
             params: SolverParams::default(),
             lights: BTreeMap::new(),
             camera: None,
+            sky: None,
+            exposure: 0.0,
             mesh: false,
         }
     }
 }
+
+/// Largest exposure, in stops either way.
+pub const MAX_EXPOSURE: f32 = 40.0;
 
 /// Links counted by the kind of reflector they run through.
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
@@ -144,6 +153,12 @@ pub fn validate(settings: &RenderSettings) -> Result<(), RenderError> {
                 "light {name:?}: emission must be finite and non-negative"
             )));
         }
+    }
+    if !(settings.exposure.is_finite() && settings.exposure.abs() <= MAX_EXPOSURE) {
+        return Err(RenderError::Invalid(format!(
+            "exposure {} out of range: at most {MAX_EXPOSURE} stops either way",
+            settings.exposure
+        )));
     }
     settings.params.validate()?;
     Ok(())
@@ -321,7 +336,7 @@ pub fn render_scene(
     validate(settings)?;
     let t0 = Instant::now();
     let mut scene = scene.clone();
-    let unmatched = scene.override_lights(&settings.lights);
+    let unmatched = apply_lights(&mut scene, settings);
     let tracer = Tracer::new(&scene);
     let solved = solve_scene(&scene, &tracer, &settings.params, progress)?;
     let mut out = view_scene(&scene, &tracer, &solved, settings, progress)?;
@@ -330,6 +345,15 @@ pub fn render_scene(
     }
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     Ok(out)
+}
+
+/// The render's sky and light overrides applied to `scene` (a sky first, so `lights` may name
+/// it); returns the override names that matched nothing.
+pub fn apply_lights(scene: &mut Scene, settings: &RenderSettings) -> Vec<String> {
+    if let Some(sky) = settings.sky {
+        scene.set_sky(Some(sky.lights()));
+    }
+    scene.override_lights(&settings.lights)
 }
 
 /// Elements of each input polygon at the finest subdivision Aeps allows (every split while
@@ -398,6 +422,7 @@ pub fn relight(
     let t0 = Instant::now();
     let mut hierarchy = solved.hierarchy.clone();
     hierarchy.emission = scene.polygons.iter().map(|p| p.emission).collect();
+    hierarchy.set_light_colours(&scene.lights);
     hierarchy.reset_radiance();
     let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
     let report = SolveReport {

@@ -37,6 +37,7 @@ use crate::render::image::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Material, Polygon, Scene};
+use crate::solver::direct::punctual_irradiance;
 
 /// Bounces after which Russian roulette starts.
 const ROULETTE_DEPTH: u32 = 3;
@@ -192,7 +193,12 @@ impl<'a> Integrator<'a> {
         // ray, whose direct view of an emitter is the only estimate of that light.
         let mut bsdf_pdf: Option<f64> = None;
         let mut depth = 0u32;
-        while let Some(hit) = self.tracer.intersect(origin, dir, 0.0) {
+        loop {
+            let Some(hit) = self.tracer.intersect(origin, dir, 0.0) else {
+                // Leaving the scene: the sky, if there is one (reached by BRDF sampling alone).
+                radiance += throughput * self.sky(dir);
+                break;
+            };
             if !hit.front {
                 break;
             }
@@ -223,6 +229,7 @@ impl<'a> Integrator<'a> {
             let x_off = x + poly.normal * eps;
 
             radiance += throughput * self.next_event(&bsdf, x, x_off, n, wo, rng);
+            radiance += throughput * self.punctual(&bsdf, x, n, wo);
 
             if depth >= ROULETTE_DEPTH {
                 let q = throughput.max_channel().clamp(0.05, 0.95);
@@ -252,6 +259,33 @@ impl<'a> Integrator<'a> {
             depth += 1;
         }
         radiance
+    }
+
+    /// The sky's radiance along `dir`.
+    fn sky(&self, dir: Vec3) -> Rgb {
+        self.scene
+            .lights
+            .iter()
+            .filter(|l| l.shape.is_sky())
+            .map(|l| l.intensity * l.shape.sky_weight(dir))
+            .sum()
+    }
+
+    /// Light from every punctual light reflected at `x` towards `wo` (a point cannot be hit by
+    /// a BRDF sample, so this is its only estimate).
+    fn punctual(&self, bsdf: &Bsdf, x: Vec3, n: DVec3, wo: DVec3) -> Rgb {
+        let mut sum = Rgb::BLACK;
+        let n32 = n.as_vec3();
+        for light in self.scene.lights.iter().filter(|l| !l.shape.is_sky()) {
+            let e = punctual_irradiance(self.tracer, &light.shape, x, n32);
+            if e <= 0.0 {
+                continue;
+            }
+            let Some((wi, _, _)) = light.shape.toward(x) else { continue };
+            let (f, _) = bsdf.eval(n, wo, wi.as_dvec3());
+            sum += f * light.intensity * e;
+        }
+        sum
     }
 
     /// Light from one emitter sample reflected at `x` towards `wo`, MIS-weighted against

@@ -26,7 +26,7 @@ fn cornell() -> Scene {
 }
 
 fn scene(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
-    Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new() }
+    Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new(), lights: Vec::new() }
 }
 
 fn settings(size: u32, quality: Quality) -> RenderSettings {

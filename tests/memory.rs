@@ -43,6 +43,7 @@ fn lamp_over_glossy_floor() -> Scene {
         camera: Camera::look_at(Vec3::new(0.0, 0.5, 2.0), Vec3::new(0.0, 0.3, 0.0), Vec3::Y, 1.0),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 

@@ -51,6 +51,7 @@ fn closed_box(material: Material, emission: Rgb) -> Scene {
         camera: Camera::look_at(Vec3::new(0.1, -0.2, 0.3), Vec3::new(1.0, 0.4, -0.7), Vec3::Y, 1.6),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 
@@ -109,6 +110,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
         ),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 
@@ -208,6 +210,7 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
         camera: camera.clone(),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     };
     let tracer = Tracer::new(&scene);
     let (w, hgt) = (32u32, 32u32);

@@ -182,7 +182,15 @@ fn relight_and_new_camera_reuse_the_cached_hierarchy() {
     let mut params = Quality::Draft.params();
     params.seed = 7;
     let lights = BTreeMap::from([("light".to_string(), Rgb::new(20.0, 40.0, 60.0))]);
-    let settings = RenderSettings { width: 64, height: 64, params, lights, camera: None, mesh: false };
+    let settings = RenderSettings {
+        width: 64,
+        height: 64,
+        params,
+        lights,
+        camera: None,
+        mesh: false,
+        ..RenderSettings::default()
+    };
     let fresh = render_scene(&scene, &settings, &Silent).unwrap();
     let rmse = relative_rmse(&relit, &fresh.image);
     // Refinement is radiance-weighted, so the fresh mesh differs a little from the relit one.

@@ -195,26 +195,6 @@ fn output_does_not_depend_on_the_thread_count() {
     assert!(a.stats.links_by_kind.glossy > 0 && a.stats.links_by_kind.lambertian > 0);
 }
 
-/// Relative RMSE against a noisy reference with the reference's own noise taken out:
-/// `E[(a - r)²] = (a - t)² + Var(r)`, so the error against the truth `t` is estimated by
-/// subtracting the reference's per-pixel variance of the mean.
-fn rel_rmse_denoised(image: &Image, reference: &Image, variance: &Image) -> f32 {
-    let mut se = 0.0f64;
-    let mut var = 0.0f64;
-    let mut mean = 0.0f64;
-    for ((a, r), v) in image.pixels.iter().zip(&reference.pixels).zip(&variance.pixels) {
-        let (a, r) = (a.min_scalar(1.0), r.min_scalar(1.0));
-        let d = a - r;
-        se += ((d.r * d.r + d.g * d.g + d.b * d.b) / 3.0) as f64;
-        if r.max_channel() < 1.0 && v.is_finite() {
-            var += v.mean() as f64;
-        }
-        mean += r.mean() as f64;
-    }
-    let n = image.pixels.len() as f64;
-    (((se - var) / n).max(0.0).sqrt() / (mean / n)) as f32
-}
-
 fn agreement(name: &str, spp: u32) -> (f32, f32) {
     let scene = sample(name);
     let tracer = Tracer::new(&scene);
@@ -223,7 +203,7 @@ fn agreement(name: &str, spp: u32) -> (f32, f32) {
     let params = ReferenceParams { width: 256, height: 256, spp, seed: 99, max_depth: 64 };
     let (reference, variance) =
         render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = rel_rmse_denoised(&ours.image, &reference, &variance);
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
     let ratio = ours.image.mean_luminance() / reference.mean_luminance();
     eprintln!(
         "{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
@@ -357,6 +337,7 @@ fn slab_on_a_floor() -> Scene {
         camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 
@@ -403,6 +384,7 @@ fn a_furnace_room_with_a_box_and_a_slab_in_it_is_uniform() {
         camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     };
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let img = render_scene(&scene, &settings, &Silent).expect("render").image;
@@ -438,6 +420,7 @@ fn box_on_a_floor() -> Scene {
         camera: Camera::look_at(v(0.0, 0.5, 2.6), v(0.0, 0.3, 0.0), Vec3::Y, 40f32.to_radians()),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 
@@ -473,6 +456,7 @@ fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
         camera: Camera::look_at(v(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 30f32.to_radians()),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     };
     let n = 32u32;
     let tracer = Tracer::new(&scene);

@@ -203,6 +203,7 @@ pub fn scale_scene(triangles: usize) -> Scene {
         ),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 

@@ -394,6 +394,7 @@ mod tests {
             camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
             degenerate_dropped: 0,
             warnings: Vec::new(),
+            lights: Vec::new(),
         }
     }
 

@@ -84,6 +84,16 @@ impl Tracer {
         }
     }
 
+    /// True when the ray from `origin` along `dir` (unit) meets no polygon past the surface
+    /// offset: it leaves the scene.
+    pub fn escapes(&self, origin: Vec3, dir: Vec3) -> bool {
+        if self.triangles.is_empty() {
+            return true;
+        }
+        let ray = Ray::new(origin.into(), dir.into(), self.epsilon, f32::INFINITY);
+        self.bvh.ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+    }
+
     /// True when the open segment from `a` to `b` meets no polygon. Both ends are pulled in by
     /// the surface offset so the surfaces they lie on do not count.
     pub fn visible(&self, a: Vec3, b: Vec3) -> bool {

@@ -119,9 +119,22 @@ impl Image {
 
     /// Write to `path`, choosing PNG or EXR by its extension.
     pub fn save(&self, path: &Path) -> Result<(), ImageError> {
+        self.save_exposed(path, 0.0)
+    }
+
+    /// The image scaled by `2^stops`.
+    pub fn exposed(&self, stops: f32) -> Image {
+        let k = stops.exp2();
+        Image { width: self.width, height: self.height, pixels: self.pixels.iter().map(|&p| p * k).collect() }
+    }
+
+    /// As [`Image::save`], a PNG exposed by `stops` (`2^stops` times the radiance before the
+    /// clamp); an EXR stays linear.
+    pub fn save_exposed(&self, path: &Path, stops: f32) -> Result<(), ImageError> {
         let name = path.display().to_string();
         let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
         let bytes = match ext.as_deref() {
+            Some("png") if stops != 0.0 => self.exposed(stops).png_bytes()?,
             Some("png") => self.png_bytes()?,
             Some("exr") => self.exr_bytes()?,
             _ => return Err(ImageError::UnknownFormat(name)),

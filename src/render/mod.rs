@@ -3,6 +3,7 @@
 mod eye;
 mod glossy_point;
 pub mod image;
+mod lights;
 mod mesh;
 pub mod view;
 

@@ -8,6 +8,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::glossy_point::{glossy_terms, point_form_factor};
+use super::lights::{light_terms, sky_terms};
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, Tracer};
 use crate::render::Image;
@@ -38,6 +39,8 @@ pub enum TermKind {
     Emission,
     /// The intensity of cluster source `src` of the view (an index into its cluster sources).
     Cluster,
+    /// The colour of light `src` of the scene (a punctual light or a part of the sky).
+    Light,
 }
 
 /// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
@@ -67,6 +70,7 @@ impl Term {
             TermKind::Emission => h.emission[self.src as usize],
             TermKind::Radiance => h.source_radiance(self.src, self.node),
             TermKind::Cluster => clusters[self.src as usize],
+            TermKind::Light => h.direct.colour[self.src as usize],
         };
         radiance * self.w
     }
@@ -192,15 +196,18 @@ fn pixel_terms(
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
+    let sky = scene.lights.iter().any(|l| l.shape.is_sky() && !l.intensity.is_black());
     let pass = |side: u32, shadow_side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
         // The surface each sample sees, and the element under it.
         let mut hits: Vec<Option<(SurfacePoint, u32)>> = Vec::with_capacity(n as usize);
+        let mut dirs: Vec<Vec3> = Vec::with_capacity(n as usize);
         for s in 0..n {
             let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
             let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
             let dir = cam.ray_direction(sx, sy, aspect);
+            dirs.push(dir);
             hits.push(surface_point(scene, tracer, cam.position, dir).map(|sp| {
                 let p = element_at(scene, h, &sp);
                 (sp, p)
@@ -238,11 +245,18 @@ fn pixel_terms(
             }
         }
         for (s, hit) in hits.iter().enumerate() {
-            let Some((sp, p)) = hit else { continue };
+            let Some((sp, p)) = hit else {
+                if sky && tracer.intersect(cam.position, dirs[s], 0.0).is_none() {
+                    sky_terms(scene, dirs[s], terms);
+                }
+                continue;
+            };
             let s = s as u32;
             let mut shadow =
                 ShadowSampler { rng, sample: (s % side, s / side), spp_side: side, ray_side: shadow_side };
             let xs = sp.point + sp.normal * eps;
+            let counted = groups.iter().any(|g| g.element == *p);
+            light_terms(scene, tracer, h, sp, *p, counted, cam.position, shadow.rng, terms);
             match groups.iter_mut().find(|g| g.element == *p) {
                 Some(g) => {
                     // The element's radiance includes its emission.

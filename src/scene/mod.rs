@@ -5,6 +5,7 @@
 
 pub mod export;
 pub mod gltf_import;
+pub mod light;
 pub mod samples;
 
 use std::collections::BTreeMap;
@@ -15,6 +16,7 @@ use serde::Serialize;
 use crate::rgb::Rgb;
 
 pub use gltf_import::{load_path, load_slice};
+pub use light::{Light, LightShape, Sky};
 
 /// Index of a material in [`Scene::materials`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
@@ -180,6 +182,8 @@ pub struct Scene {
     pub degenerate_dropped: usize,
     /// Sentences for the user: default camera used, ρs scaled for energy, ...
     pub warnings: Vec<String>,
+    /// Lights that are not surfaces: punctual lights and the sky's parts.
+    pub lights: Vec<Light>,
 }
 
 impl Scene {
@@ -215,19 +219,35 @@ impl Scene {
         self.polygons.iter().map(|p| p.area as f64).sum::<f64>() as f32
     }
 
-    /// True when some polygon emits light.
+    /// True when some polygon or light emits light.
     pub fn has_emitter(&self) -> bool {
         self.polygons.iter().any(|p| !p.emission.is_black())
+            || self.lights.iter().any(|l| !l.intensity.is_black())
+    }
+
+    /// Replace the sky (none when `sky` is `None`): its parts go after the other lights.
+    pub fn set_sky(&mut self, sky: Option<[Light; 2]>) {
+        self.lights.retain(|l| !l.shape.is_sky());
+        self.lights.extend(sky.into_iter().flatten());
     }
 
     /// Replace emitted radiance by name: each key is a material name or a node name; every
     /// polygon of that material or node that emits in the imported scene gets the new radiance.
-    /// Apply overrides to a freshly imported scene (an emitter set to black no longer matches).
-    /// Returns the keys that matched nothing.
+    /// A key may also name a light or its node (its new intensity, in the units of
+    /// [`Light::intensity`]), `sky` sets both parts of the sky, `sky_zenith` and `sky_horizon`
+    /// one. Apply overrides to a freshly imported scene (an emitter set to black no longer
+    /// matches). Returns the keys that matched nothing.
     pub fn override_lights(&mut self, lights: &BTreeMap<String, Rgb>) -> Vec<String> {
         let mut unmatched = Vec::new();
         for (name, radiance) in lights {
             let mut matched = false;
+            for l in &mut self.lights {
+                let sky = name == "sky" && l.shape.is_sky();
+                if sky || &l.name == name || (!l.node_name.is_empty() && &l.node_name == name) {
+                    l.intensity = *radiance;
+                    matched = true;
+                }
+            }
             for p in &mut self.polygons {
                 let mat = &self.materials[p.material.0 as usize];
                 if (&mat.name == name || &p.node_name == name) && !p.emission.is_black() {

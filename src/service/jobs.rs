@@ -16,8 +16,10 @@ use tokio::sync::watch;
 
 use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
-use super::scenes::SceneEntry;
-use crate::pipeline::{relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats};
+use super::scenes::{lights_hash, SceneEntry};
+use crate::pipeline::{
+    apply_lights, relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats,
+};
 use crate::scene::Camera;
 use crate::solver::{Phase, Progress, SolveError};
 
@@ -487,10 +489,11 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     let settings = &job.settings;
     let entry = &job.scene;
     let mut scene = entry.scene.clone();
-    let unmatched = scene.override_lights(&settings.lights);
+    let unmatched = apply_lights(&mut scene, settings);
     let tracer = entry.tracer();
-    let emission: Vec<_> = scene.polygons.iter().map(|p| p.emission).collect();
-    let key = CacheKey::new(&entry.id, entry.content_hash, &settings.params);
+    let emission: Vec<_> =
+        scene.polygons.iter().map(|p| p.emission).chain(scene.lights.iter().map(|l| l.intensity)).collect();
+    let key = CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(&scene), &settings.params);
     let mut miss = false;
     let cached = loop {
         let res = ctx.cache.get_or_solve(key.clone(), || {
@@ -547,7 +550,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     let enc =
         |e: crate::render::image::ImageError| RenderError::Invalid(format!("image encoding failed: {e}"));
     let output = JobOutput {
-        png: Bytes::from(out.image.png_bytes().map_err(enc)?),
+        png: Bytes::from(out.image.exposed(settings.exposure).png_bytes().map_err(enc)?),
         exr: Bytes::from(out.image.exr_bytes().map_err(enc)?),
         mesh_png: tokio::sync::OnceCell::new(),
         key,

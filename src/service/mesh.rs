@@ -76,7 +76,7 @@ fn draw(job: &Job, ctx: &WorkerContext) -> Result<Vec<u8>, RenderError> {
     let progress = Deadline(Instant::now() + ctx.job_timeout);
     let entry = &job.scene;
     let mut scene = entry.scene.clone();
-    scene.override_lights(&job.settings.lights);
+    crate::pipeline::apply_lights(&mut scene, &job.settings);
     let tracer = entry.tracer();
     let params = &job.settings.params;
     let emission: Vec<Rgb> = scene.polygons.iter().map(|p| p.emission).collect();

@@ -10,9 +10,9 @@ use glam::{DVec3, Vec3};
 use serde::Deserialize;
 
 use super::{ApiError, Limits};
-use crate::pipeline::{validate, RenderSettings};
+use crate::pipeline::{validate, RenderSettings, MAX_EXPOSURE};
 use crate::rgb::Rgb;
-use crate::scene::Camera;
+use crate::scene::{Camera, Sky};
 use crate::solver::Quality;
 
 /// Largest emitted radiance component (`Rgb` in `openapi.yaml`).
@@ -42,6 +42,18 @@ pub struct RenderRequest {
     lights: BTreeMap<String, [f64; 3]>,
     #[serde(default, deserialize_with = "present")]
     camera: Option<CameraSpec>,
+    #[serde(default, deserialize_with = "present")]
+    sky: Option<SkySpec>,
+    #[serde(default, deserialize_with = "present")]
+    exposure: Option<f64>,
+}
+
+/// A sky: one radiance, or a zenith and a horizon radiance.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum SkySpec {
+    Uniform([f64; 3]),
+    Gradient { zenith: [f64; 3], horizon: [f64; 3] },
 }
 
 fn default_size() -> u32 {
@@ -170,8 +182,35 @@ impl RenderRequest {
             None => None,
             Some(c) => Some(camera(c, default_camera)?),
         };
-        let settings =
-            RenderSettings { width: self.width, height: self.height, params, lights, camera, mesh: false };
+        let radiance = |what: &str, c: &[f64; 3]| -> Result<Rgb, ApiError> {
+            let mut rgb = [0.0f32; 3];
+            for (out, v) in rgb.iter_mut().zip(c) {
+                *out = bounded(what, *v, 0.0, MAX_RADIANCE)?;
+            }
+            Ok(Rgb::new(rgb[0], rgb[1], rgb[2]))
+        };
+        let sky = match &self.sky {
+            None => None,
+            Some(SkySpec::Uniform(c)) => Some(Sky::Uniform(radiance("sky", c)?)),
+            Some(SkySpec::Gradient { zenith, horizon }) => Some(Sky::Gradient {
+                zenith: radiance("sky.zenith", zenith)?,
+                horizon: radiance("sky.horizon", horizon)?,
+            }),
+        };
+        let exposure = match self.exposure {
+            None => 0.0,
+            Some(v) => bounded("exposure", v, -f64::from(MAX_EXPOSURE), f64::from(MAX_EXPOSURE))?,
+        };
+        let settings = RenderSettings {
+            width: self.width,
+            height: self.height,
+            params,
+            lights,
+            camera,
+            sky,
+            exposure,
+            mesh: false,
+        };
         validate(&settings).map_err(|e| ApiError::BadRequest(e.to_string()))?;
         Ok(settings)
     }

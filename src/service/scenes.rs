@@ -107,6 +107,17 @@ fn content_hash(scene: &Scene) -> u64 {
     h.finish()
 }
 
+/// Hash of what the hierarchy depends on in the lights that are not surfaces: their shapes and
+/// which of them are dark (a sky asked for by a render is part of its key; its colour is not).
+pub fn lights_hash(scene: &Scene) -> u64 {
+    let mut h = DefaultHasher::new();
+    for l in &scene.lights {
+        format!("{:?}", l.shape).hash(&mut h);
+        l.intensity.is_black().hash(&mut h);
+    }
+    h.finish().rotate_left(17)
+}
+
 /// An emitting material and the nodes that use it: the names a render's `lights` may override.
 #[derive(Serialize)]
 pub struct LightInfo {

@@ -181,6 +181,8 @@ pub struct Hierarchy {
     /// Per patch, `Σ ff · weight(source)` over its expanded links: the scale against which the
     /// view judges whether one link is worth re-evaluating at a pixel.
     pub gather_weight: Vec<f32>,
+    /// Direct light of the lights that are not surfaces, per element and glossy interaction.
+    pub direct: super::direct::DirectLight,
 }
 
 impl Hierarchy {
@@ -215,8 +217,9 @@ impl Hierarchy {
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
             rho_d: scene.polygons.iter().map(|p| scene.material_of(p).diffuse).collect(),
             aeps_abs,
-            input_weights: super::weights::radiance_weights(scene).radiance,
+            input_weights: super::weights::radiance_weights(scene, tracer).radiance,
             gather_weight: Vec::new(),
+            direct: Default::default(),
         };
         for (i, p) in scene.polygons.iter().enumerate() {
             h.roots.push(h.patches.len() as u32);
@@ -320,6 +323,8 @@ impl Hierarchy {
             return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
         }
         h.expand_to_leaves(tracer, params);
+        h.compute_direct(scene, tracer, params.seed);
+        super::check_process_memory()?;
         Ok(h)
     }
 
@@ -419,6 +424,7 @@ impl Hierarchy {
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)
             + (self.emission.capacity() + self.rho_d.capacity()) * size_of::<Rgb>()
+            + self.direct.bytes()
     }
 }
 

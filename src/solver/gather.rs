@@ -31,9 +31,10 @@ impl Hierarchy {
 
     /// Reset radiances to the emission alone (for a new solve over the same links).
     pub fn reset_radiance(&mut self) {
-        for p in &mut self.patches {
-            p.b = self.emission[p.geom.key.input as usize];
-            p.bg = Rgb::BLACK;
+        for p in 0..self.patches.len() {
+            let own = self.emission[self.patches[p].geom.key.input as usize] + self.direct_radiance(p as u32);
+            self.patches[p].b = own;
+            self.patches[p].bg = Rgb::BLACK;
         }
         for n in &mut self.nodes {
             n.l = Rgb::BLACK;
@@ -118,7 +119,7 @@ impl Hierarchy {
         let patch = &self.patches[p as usize];
         let area = patch.geom.area;
         if patch.is_leaf() {
-            let new = self.emission[patch.geom.key.input as usize] + here;
+            let new = self.emission[patch.geom.key.input as usize] + self.direct_radiance(p) + here;
             let change = ((new - patch.b).abs_sum() * area) as f64;
             let total = (new.abs_sum() * area) as f64;
             self.patches[p as usize].b = new;
@@ -142,6 +143,7 @@ impl Hierarchy {
         let here = down + self.nodes[n as usize].lg;
         let node = &self.nodes[n as usize];
         if node.children[0] == NONE {
+            let here = here + self.direct.glossy_of(n);
             let area = self.patches[node.from as usize].geom.area;
             let change = ((here - node.l).abs_sum() * area) as f64;
             let total = (here.abs_sum() * area) as f64;

@@ -10,6 +10,7 @@
 //! triples (`R_kji = π F_ji S_kji` with `S` the glossy lobe alone).
 
 mod assemble;
+pub mod direct;
 pub mod estimate;
 mod expand;
 mod gather;
@@ -150,12 +151,29 @@ pub fn refine(
     Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
 }
 
-/// `scene` with every emitter's radiance set to 1 (what refinement weighs by).
+/// `scene` with every emitter's radiance set to 1 (what refinement weighs by), and every other
+/// light at the strength that gives irradiance π where it is typically seen (as a unit emitter
+/// filling the hemisphere would): a point or spot light a quarter of the scene's diagonal away,
+/// a directional light facing the surface; the sky at unit radiance.
 fn unit_emission(scene: &Scene) -> Scene {
+    use crate::rgb::Rgb;
+    use crate::scene::LightShape;
     let mut unit = scene.clone();
     for p in &mut unit.polygons {
         if !p.emission.is_black() {
-            p.emission = crate::rgb::Rgb::splat(1.0);
+            p.emission = Rgb::splat(1.0);
+        }
+    }
+    let typical = 0.25 * scene.scale();
+    for l in &mut unit.lights {
+        if !l.intensity.is_black() {
+            l.intensity = Rgb::splat(match l.shape {
+                LightShape::Point { .. } | LightShape::Spot { .. } => {
+                    std::f32::consts::PI * typical * typical
+                }
+                LightShape::Directional { .. } => std::f32::consts::PI,
+                LightShape::SkyZenith | LightShape::SkyHorizon => 1.0,
+            });
         }
     }
     unit

@@ -2,12 +2,13 @@
 //! a link matters, from an estimate of the radiance it multiplies.
 
 use super::estimate::Weights;
+use crate::geometry::Tracer;
 use crate::scene::Scene;
 
 /// Radiance weights from an ambient estimate (Cohen et al.'s ambient term): each input's
 /// outgoing radiance is its emission plus its reflectance times the mean emission over one
 /// minus the mean reflectance; errors are measured against the mean reflected radiance.
-pub fn radiance_weights(scene: &Scene) -> Weights {
+pub fn radiance_weights(scene: &Scene, tracer: &Tracer) -> Weights {
     let mut area = 0.0f64;
     let mut emitted = 0.0f64;
     let mut reflect = 0.0f64;
@@ -19,17 +20,22 @@ pub fn radiance_weights(scene: &Scene) -> Weights {
             (m.diffuse + m.specular).max_channel().min(1.0)
         })
         .collect();
-    for (p, r) in scene.polygons.iter().zip(&rho) {
+    // Direct light from lights that are not surfaces counts as the lit polygon's own.
+    let own: Vec<f32> = super::direct::input_direct(scene, tracer)
+        .iter()
+        .zip(&scene.polygons)
+        .map(|(d, p)| p.emission.max_channel() + d.max_channel())
+        .collect();
+    for ((p, r), e) in scene.polygons.iter().zip(&rho).zip(&own) {
         area += p.area as f64;
-        emitted += (p.emission.max_channel() * p.area) as f64;
+        emitted += (e * p.area) as f64;
         reflect += (r * p.area) as f64;
     }
     let area = area.max(f64::MIN_POSITIVE);
     let e_avg = emitted / area;
     let rho_avg = (reflect / area).min(0.95);
     let ambient = e_avg / (1.0 - rho_avg);
-    let radiance =
-        scene.polygons.iter().zip(&rho).map(|(p, r)| p.emission.max_channel() + r * ambient as f32).collect();
+    let radiance = own.iter().zip(&rho).map(|(e, r)| e + r * ambient as f32).collect();
     let mut reference = (rho_avg * ambient) as f32;
     if !(reference > 0.0 && reference.is_finite()) {
         reference = (e_avg as f32).max(f32::MIN_POSITIVE);

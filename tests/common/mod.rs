@@ -5,6 +5,7 @@
 pub mod server;
 
 use glam::Vec3;
+use trirad::render::Image;
 use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
 use trirad::Rgb;
 
@@ -43,6 +44,7 @@ pub fn furnace(e: f32, rho: f32) -> Scene {
         camera: Camera::look_at(Vec3::new(0.2, 0.1, 0.8), Vec3::new(-0.3, -0.2, -1.0), Vec3::Y, 1.2),
         degenerate_dropped: 0,
         warnings: Vec::new(),
+        lights: Vec::new(),
     }
 }
 
@@ -93,4 +95,24 @@ pub fn peak_rss_mb() -> Option<f64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1000.0)
+}
+
+/// Relative RMSE against a noisy reference with the reference's own noise taken out:
+/// `E[(a - r)²] = (a - t)² + Var(r)`, so the error against the truth `t` is estimated by
+/// subtracting the reference's per-pixel variance of the mean.
+pub fn rel_rmse_denoised(image: &Image, reference: &Image, variance: &Image) -> f32 {
+    let mut se = 0.0f64;
+    let mut var = 0.0f64;
+    let mut mean = 0.0f64;
+    for ((a, r), v) in image.pixels.iter().zip(&reference.pixels).zip(&variance.pixels) {
+        let (a, r) = (a.min_scalar(1.0), r.min_scalar(1.0));
+        let d = a - r;
+        se += ((d.r * d.r + d.g * d.g + d.b * d.b) / 3.0) as f64;
+        if r.max_channel() < 1.0 && v.is_finite() {
+            var += v.mean() as f64;
+        }
+        mean += r.mean() as f64;
+    }
+    let n = image.pixels.len() as f64;
+    (((se - var) / n).max(0.0).sqrt() / (mean / n)) as f32
 }

@@ -32,7 +32,8 @@ use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
 use gltf::mesh::Mode;
 use rayon::prelude::*;
 
-use super::{Camera, Material, MaterialId, Polygon, Scene, SceneError};
+use super::light::LUMENS_PER_WATT;
+use super::{Camera, Light, LightShape, Material, MaterialId, Polygon, Scene, SceneError};
 use crate::brdf::max_glossy_albedo;
 use crate::rgb::Rgb;
 
@@ -60,6 +61,8 @@ const MAX_TEXTURE_PIXELS: u64 = 64 * 1024 * 1024;
 /// Most distinct glossy lobes (exponent, horizon bound) in one scene: each costs a directional
 /// albedo quadrature (about 25 ms on one core) for the energy check.
 pub const MAX_GLOSSY_LOBES: usize = 512;
+/// Most punctual lights a scene may hold (each costs a shadow ray per pixel sample).
+pub const MAX_LIGHTS: usize = 256;
 /// Largest exponent accepted (DESIGN: "Exponent from 1 to 10^6").
 const MAX_EXPONENT: f32 = 1e6;
 /// Derived lobes broader than this exponent are modelled as Lambertian.
@@ -489,6 +492,7 @@ struct Importer<'a> {
     triangles: usize,
     polygons: Vec<Polygon>,
     camera: Option<Camera>,
+    lights: Vec<Light>,
     degenerate_dropped: usize,
     warnings: Vec<String>,
 }
@@ -510,6 +514,7 @@ impl<'a> Importer<'a> {
             triangles: 0,
             polygons: Vec::new(),
             camera: None,
+            lights: Vec::new(),
             degenerate_dropped: 0,
             warnings: Vec::new(),
         })
@@ -530,6 +535,7 @@ impl<'a> Importer<'a> {
             camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
             degenerate_dropped: self.degenerate_dropped,
             warnings: self.warnings,
+            lights: self.lights,
         };
         scene.camera = match self.camera {
             Some(camera) => camera,
@@ -594,6 +600,9 @@ impl<'a> Importer<'a> {
                 self.take_camera(&cam, world, &what)?;
             }
         }
+        if let Some(light) = node.light() {
+            self.take_light(&light, world, node.name().unwrap_or(""), &what)?;
+        }
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
                 self.instance(&mesh, &prim, world, node.name().unwrap_or(""), &what)?;
@@ -624,6 +633,78 @@ impl<'a> Importer<'a> {
             return Err(invalid(format!("{what} on {node}: degenerate camera transform")));
         }
         self.camera = Some(Camera::look_at(position, position + forward, up, yfov));
+        Ok(())
+    }
+
+    /// A punctual light at its node, converted to radiometric units at 683 lm/W (DESIGN.md).
+    fn take_light(
+        &mut self,
+        light: &gltf::khr_lights_punctual::Light,
+        world: Mat4,
+        node_name: &str,
+        node: &str,
+    ) -> Result<(), SceneError> {
+        use gltf::khr_lights_punctual::Kind;
+        let what = label("light", light.index(), light.name());
+        if self.lights.len() >= MAX_LIGHTS {
+            return Err(SceneError::TooLarge(format!("more than {MAX_LIGHTS} punctual lights")));
+        }
+        let intensity = light.intensity();
+        let colour = light.color();
+        if !(intensity.is_finite() && intensity >= 0.0)
+            || colour.iter().any(|c| !(c.is_finite() && *c >= 0.0))
+        {
+            return Err(invalid(format!("{what}: intensity and colour must be finite and non-negative")));
+        }
+        let range = match light.range() {
+            None => f32::INFINITY,
+            Some(r) if r.is_finite() && r > 0.0 => r,
+            Some(r) => return Err(invalid(format!("{what}: range {r} is not positive"))),
+        };
+        let position = world.transform_point3(Vec3::ZERO);
+        let direction = world.transform_vector3(Vec3::NEG_Z).normalize_or_zero();
+        if !position.is_finite() {
+            return Err(invalid(format!("{what} on {node}: non-finite position")));
+        }
+        let shape = match light.kind() {
+            Kind::Point => LightShape::Point { position, range },
+            Kind::Spot { inner_cone_angle, outer_cone_angle } => {
+                let half_pi = std::f32::consts::FRAC_PI_2;
+                let angles_ok = inner_cone_angle.is_finite()
+                    && outer_cone_angle.is_finite()
+                    && (0.0..outer_cone_angle).contains(&inner_cone_angle)
+                    && outer_cone_angle <= half_pi + 1e-6;
+                if !angles_ok {
+                    return Err(invalid(format!(
+                        "{what}: spot cone angles inner {inner_cone_angle}, outer {outer_cone_angle} \
+                         need 0 <= inner < outer <= pi/2"
+                    )));
+                }
+                if direction == Vec3::ZERO {
+                    return Err(invalid(format!("{what} on {node}: degenerate light transform")));
+                }
+                LightShape::Spot {
+                    position,
+                    direction,
+                    cos_inner: inner_cone_angle.cos(),
+                    cos_outer: outer_cone_angle.min(half_pi).cos(),
+                    range,
+                }
+            }
+            Kind::Directional => {
+                if direction == Vec3::ZERO {
+                    return Err(invalid(format!("{what} on {node}: degenerate light transform")));
+                }
+                LightShape::Directional { direction }
+            }
+        };
+        let scale = intensity / LUMENS_PER_WATT;
+        self.lights.push(Light {
+            name: light.name().unwrap_or("").to_string(),
+            node_name: node_name.to_string(),
+            shape,
+            intensity: Rgb::new(colour[0] * scale, colour[1] * scale, colour[2] * scale),
+        });
         Ok(())
     }
 

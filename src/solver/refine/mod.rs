@@ -92,7 +92,7 @@ impl<'a> RefineContext<'a> {
                 }
             })
             .collect();
-        let weights = radiance_weights(scene);
+        let weights = radiance_weights(scene, tracer);
         RefineContext {
             scene,
             tree,
@@ -194,7 +194,7 @@ impl<'a> RefineContext<'a> {
     /// triple family with a glossy reflector (toward every receiving polygon; the eye is refined
     /// with the view). A scene without an emitter has no light to carry: no links at all.
     pub fn refine_all(&self, progress: &dyn Progress) -> Result<Refined, SolveError> {
-        if !self.inputs.iter().any(|i| i.emits) {
+        if !self.scene.has_emitter() {
             return Ok(Refined::default());
         }
         let clusters = self.cluster_infos();
@@ -253,7 +253,7 @@ impl<'a> RefineContext<'a> {
 
     /// Refine the triples through every glossy reflector toward the eye at `eye`.
     pub fn refine_eye(&self, eye: Vec3, progress: &dyn Progress) -> Result<Vec<TripleLink>, SolveError> {
-        if !self.inputs.iter().any(|i| i.emits) {
+        if !self.scene.has_emitter() {
             return Ok(Vec::new());
         }
         let reflectors: Vec<usize> = (0..self.inputs.len())

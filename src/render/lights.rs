@@ -1,0 +1,122 @@
+//! The direct light of lights that are not surfaces (punctual lights, the sky) at a pixel
+//! sample: the element carries each light's mean irradiance over it; a sample replaces that
+//! mean by the light at its own point (one shadow ray a punctual light), adds the glossy
+//! reflection toward the eye (a point light's highlight exactly, the sky's by sampling the
+//! lobe), and a camera ray that leaves the scene sees the sky.
+
+use std::f32::consts::PI;
+
+use glam::Vec3;
+
+use super::view::{SurfacePoint, Term, TermKind};
+use crate::brdf::glossy_lobe;
+use crate::geometry::Tracer;
+use crate::rgb::Rgb;
+use crate::sampling::Rng;
+use crate::scene::Scene;
+use crate::solver::direct::punctual_irradiance;
+use crate::solver::Hierarchy;
+
+/// Lobe samples per pixel sample per side for the sky's glossy reflection.
+const SKY_LOBE_SIDE: u32 = 2;
+
+/// The terms of the lights at sample `sp`, seen from `eye`, on element `p` (whose mean of each
+/// light is in its radiance when `element_counted`), each weighted by `scale`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn light_terms(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    sp: &SurfacePoint,
+    p: u32,
+    element_counted: bool,
+    eye: Vec3,
+    rng: &mut Rng,
+    terms: &mut Vec<Term>,
+) {
+    if scene.lights.is_empty() {
+        return;
+    }
+    let input = sp.input as usize;
+    let m = scene.material_of(&scene.polygons[input]);
+    let rho_d = h.rho_d[input] * (1.0 / PI);
+    let wr = (eye - sp.point).normalize_or_zero();
+    let n = sp.normal;
+    for (li, light) in scene.lights.iter().enumerate() {
+        let mean = if element_counted { h.direct.stored(p, li as u32) } else { 0.0 };
+        let w = if light.shape.is_sky() {
+            // Diffuse: the element's mean stands (the sky varies slowly over a surface).
+            let glossy = if m.is_glossy() { sky_glossy(tracer, light, m, sp.point, n, wr, rng) } else { 0.0 };
+            m.specular * glossy
+        } else {
+            let e = punctual_irradiance(tracer, &light.shape, sp.point, n);
+            let mut w = rho_d * (e - mean);
+            if m.is_glossy() && e > 0.0 {
+                if let Some((wi, _, _)) = light.shape.toward(sp.point) {
+                    w += m.specular * (e * glossy_lobe(n, wi, wr, m.exponent, m.theta_bound));
+                }
+            }
+            w
+        };
+        if w != Rgb::BLACK {
+            terms.push(Term { src: li as u32, node: u32::MAX, kind: TermKind::Light, w });
+        }
+    }
+}
+
+/// The terms of a camera ray along `dir` that leaves the scene: the sky it sees.
+pub(super) fn sky_terms(scene: &Scene, dir: Vec3, terms: &mut Vec<Term>) {
+    for (li, light) in scene.lights.iter().enumerate() {
+        let w = light.shape.sky_weight(dir);
+        if w > 0.0 {
+            terms.push(Term { src: li as u32, node: u32::MAX, kind: TermKind::Light, w: Rgb::splat(w) });
+        }
+    }
+}
+
+/// `∫ fg(wi, wr) cos θi V(wi) w(wi) dwi` for sky part `light` (weight `w`) at `x`, by
+/// `SKY_LOBE_SIDE²` stratified samples of the Blinn half-vector distribution
+/// `(α + 1) / 2π cos^α θm`.
+fn sky_glossy(
+    tracer: &Tracer,
+    light: &crate::scene::Light,
+    m: &crate::scene::Material,
+    x: Vec3,
+    n: Vec3,
+    wr: Vec3,
+    rng: &mut Rng,
+) -> f32 {
+    let alpha = m.exponent.max(0.0);
+    let (t, b) = n.any_orthonormal_pair();
+    let origin = x + n * tracer.epsilon();
+    let side = SKY_LOBE_SIDE;
+    let mut sum = 0.0;
+    for i in 0..side {
+        for j in 0..side {
+            let u1 = (i as f32 + rng.next_f32()) / side as f32;
+            let u2 = (j as f32 + rng.next_f32()) / side as f32;
+            let cos_m = u1.powf(1.0 / (alpha + 1.0));
+            let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
+            let phi = 2.0 * PI * u2;
+            let wm = (t * (sin_m * phi.cos()) + b * (sin_m * phi.sin()) + n * cos_m).normalize();
+            let c = wr.dot(wm);
+            if c <= 0.0 {
+                continue;
+            }
+            let wi = 2.0 * c * wm - wr;
+            let cos_i = n.dot(wi);
+            if cos_i <= 0.0 {
+                continue;
+            }
+            let weight = light.shape.sky_weight(wi);
+            if weight <= 0.0 || !tracer.escapes(origin, wi) {
+                continue;
+            }
+            let pdf = (alpha + 1.0) / (2.0 * PI) * cos_m.powf(alpha) / (4.0 * c);
+            if pdf > 0.0 {
+                sum += glossy_lobe(n, wi, wr, m.exponent, m.theta_bound) * cos_i * weight / pdf;
+            }
+        }
+    }
+    sum / (side * side) as f32
+}

@@ -1,0 +1,347 @@
+//! Direct light from the lights that are not surfaces (punctual lights and the sky, see
+//! [`crate::scene::light`]). A point has no area to refine against, so its light is not linked:
+//! each element gets the mean irradiance each light gives it (shadow rays from stratified
+//! points), each glossy interaction the light each light reflects toward its receiver, and the
+//! view evaluates both again at every pixel sample. What they reflect then travels through the
+//! links and triples like any other radiance.
+//!
+//! Every value is kept per unit of its light's colour, so a re-light only re-weighs.
+
+use std::f32::consts::PI;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::assemble::Hierarchy;
+use super::interactions::Target;
+use crate::brdf::glossy_lobe;
+use crate::geometry::{PatchGeom, Tracer};
+use crate::rgb::Rgb;
+use crate::sampling::{hash_words, Rng};
+use crate::scene::{Light, LightShape, Material, Scene};
+
+/// One light's irradiance on one element per unit of its colour.
+#[derive(Clone, Copy, Debug)]
+pub struct DirectIrradiance {
+    /// The light (index into the scene's lights).
+    pub light: u32,
+    /// Mean irradiance over the element per unit colour.
+    pub g: f32,
+}
+
+/// One light's glossy radiance along one interaction per unit of its colour.
+#[derive(Clone, Copy, Debug)]
+pub struct DirectGlossy {
+    /// The light.
+    pub light: u32,
+    /// Glossy radiance per unit colour.
+    pub r: Rgb,
+}
+
+/// Points per side of the stratified grid over an element for point and directional lights:
+/// at least this many, more on elements larger than Aeps (a spot's edge or a shadow across a
+/// large element is otherwise a coarse guess), at most [`MAX_POINT_SIDE`].
+const POINT_SIDE: u32 = 2;
+const MAX_POINT_SIDE: u32 = 12;
+
+/// Points per side for an element of area `area` when Aeps is `aeps_abs`.
+fn point_side(area: f32, aeps_abs: f32) -> u32 {
+    let side = (area / aeps_abs.max(f32::MIN_POSITIVE)).sqrt().ceil();
+    if side.is_finite() {
+        (side as u32).clamp(POINT_SIDE, MAX_POINT_SIDE)
+    } else {
+        MAX_POINT_SIDE
+    }
+}
+/// Points per side over an element for the sky, and directions per side per point.
+const SKY_POINT_SIDE: u32 = 2;
+const SKY_DIRECTION_SIDE: u32 = 4;
+
+/// The irradiance `light` gives point `x` (normal `n`) per unit of its colour, with its shadow
+/// ray: `falloff · cos θ` where the light is seen, 0 where it is not.
+pub fn punctual_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, n: Vec3) -> f32 {
+    let Some((w, d, g)) = light.toward(x) else {
+        return 0.0;
+    };
+    let cos = n.dot(w);
+    if cos <= 0.0 {
+        return 0.0;
+    }
+    let origin = x + n * tracer.epsilon();
+    let seen = if d.is_finite() { tracer.visible(origin, origin + w * d) } else { tracer.escapes(origin, w) };
+    if seen {
+        g * cos
+    } else {
+        0.0
+    }
+}
+
+/// A unit direction about `n` from the cosine-weighted distribution, stratum `(i, j)` of a
+/// `side`² grid jittered by `rng`.
+pub fn cosine_direction(n: Vec3, (i, j): (u32, u32), side: u32, rng: &mut Rng) -> Vec3 {
+    let u1 = (i as f32 + rng.next_f32()) / side as f32;
+    let u2 = (j as f32 + rng.next_f32()) / side as f32;
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let (t, b) = n.any_orthonormal_pair();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
+}
+
+/// The irradiance the sky part `light` gives point `x` (normal `n`), estimated from `side`²
+/// stratified cosine-weighted rays: `π` times the mean weight of the rays that leave the scene.
+pub fn sky_irradiance(
+    tracer: &Tracer,
+    light: &LightShape,
+    x: Vec3,
+    n: Vec3,
+    side: u32,
+    rng: &mut Rng,
+) -> f32 {
+    let origin = x + n * tracer.epsilon();
+    let mut sum = 0.0;
+    for i in 0..side {
+        for j in 0..side {
+            let d = cosine_direction(n, (i, j), side, rng);
+            if tracer.escapes(origin, d) {
+                sum += light.sky_weight(d);
+            }
+        }
+    }
+    PI * sum / (side * side) as f32
+}
+
+/// Stratified points of a patch, jittered by `rng`.
+fn patch_points(g: &PatchGeom, side: u32, rng: &mut Rng) -> Vec<Vec3> {
+    let mut out = Vec::with_capacity((side * side) as usize);
+    for i in 0..side {
+        for j in 0..side {
+            let uv = Vec2::new(
+                (i as f32 + rng.next_f32()) / side as f32,
+                (j as f32 + rng.next_f32()) / side as f32,
+            );
+            out.push(g.point(uv));
+        }
+    }
+    out
+}
+
+/// The mean irradiance every light gives patch `g`, per unit of its colour.
+fn patch_irradiance(
+    scene: &Scene,
+    tracer: &Tracer,
+    g: &PatchGeom,
+    side: u32,
+    seed: u64,
+) -> Vec<DirectIrradiance> {
+    let mut rng = Rng::new(hash_words(&[seed, 0x6469_7265_6374, g.key.words()[0], g.key.words()[1]]));
+    let mut out = Vec::new();
+    let points = patch_points(g, side, &mut rng);
+    let sky_points = if scene.lights.iter().any(|l| l.shape.is_sky()) {
+        patch_points(g, SKY_POINT_SIDE, &mut rng)
+    } else {
+        Vec::new()
+    };
+    for (li, light) in scene.lights.iter().enumerate() {
+        let e = if light.shape.is_sky() {
+            let sum: f32 = sky_points
+                .iter()
+                .map(|&x| sky_irradiance(tracer, &light.shape, x, g.normal, SKY_DIRECTION_SIDE, &mut rng))
+                .sum();
+            sum / sky_points.len() as f32
+        } else {
+            let sum: f32 =
+                points.iter().map(|&x| punctual_irradiance(tracer, &light.shape, x, g.normal)).sum();
+            sum / points.len() as f32
+        };
+        if e > 0.0 {
+            out.push(DirectIrradiance { light: li as u32, g: e });
+        }
+    }
+    out
+}
+
+/// The glossy radiance a point light sends from patch `g` of material `m` toward `target`,
+/// per unit of its colour, averaged over the patch's points.
+fn patch_glossy(
+    tracer: &Tracer,
+    light: &LightShape,
+    m: &Material,
+    g: &PatchGeom,
+    target: Vec3,
+    rng: &mut Rng,
+) -> Rgb {
+    let points = patch_points(g, POINT_SIDE, rng);
+    let mut sum = 0.0;
+    for &x in &points {
+        let wr = (target - x).normalize_or_zero();
+        if wr.dot(g.normal) <= 0.0 {
+            continue;
+        }
+        let e = punctual_irradiance(tracer, light, x, g.normal);
+        if e > 0.0 {
+            if let Some((wi, _, _)) = light.toward(x) {
+                sum += e * glossy_lobe(g.normal, wi, wr, m.exponent, m.theta_bound);
+            }
+        }
+    }
+    m.specular * (sum / points.len() as f32)
+}
+
+/// Direct light per element of a hierarchy, in compressed rows.
+#[derive(Clone, Debug, Default)]
+pub struct DirectLight {
+    /// Per element, the lights that reach it.
+    pub irradiance: Vec<DirectIrradiance>,
+    /// `irradiance[start[p]..start[p + 1]]` belong to patch `p` (empty but for elements).
+    pub start: Vec<u32>,
+    /// Per glossy interaction leaf (not toward the eye), what each punctual light reflects
+    /// along it.
+    pub glossy: Vec<DirectGlossy>,
+    /// `glossy[glossy_start[n]..glossy_start[n + 1]]` belong to interaction `n`.
+    pub glossy_start: Vec<u32>,
+    /// The current colour of each light.
+    pub colour: Vec<Rgb>,
+}
+
+impl DirectLight {
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.irradiance.capacity() * size_of::<DirectIrradiance>()
+            + self.glossy.capacity() * size_of::<DirectGlossy>()
+            + (self.start.capacity() + self.glossy_start.capacity()) * 4
+            + self.colour.capacity() * size_of::<Rgb>()
+    }
+
+    /// Element `p`'s mean irradiance from light `light` per unit of its colour.
+    pub fn stored(&self, p: u32, light: u32) -> f32 {
+        if self.start.is_empty() {
+            return 0.0;
+        }
+        let (s, e) = (self.start[p as usize] as usize, self.start[p as usize + 1] as usize);
+        self.irradiance[s..e].iter().find(|d| d.light == light).map_or(0.0, |d| d.g)
+    }
+
+    /// Element `p`'s irradiance under the current colours.
+    pub fn irradiance_of(&self, p: u32) -> Rgb {
+        if self.start.is_empty() {
+            return Rgb::BLACK;
+        }
+        let (s, e) = (self.start[p as usize] as usize, self.start[p as usize + 1] as usize);
+        self.irradiance[s..e].iter().map(|d| self.colour[d.light as usize] * d.g).sum()
+    }
+
+    /// Interaction `n`'s direct glossy radiance under the current colours.
+    pub fn glossy_of(&self, n: u32) -> Rgb {
+        if self.glossy_start.is_empty() {
+            return Rgb::BLACK;
+        }
+        let (s, e) = (self.glossy_start[n as usize] as usize, self.glossy_start[n as usize + 1] as usize);
+        self.glossy[s..e].iter().map(|d| self.colour[d.light as usize] * d.r).sum()
+    }
+}
+
+impl Hierarchy {
+    /// Compute the direct light of `scene`'s lights on every element and glossy interaction.
+    pub(super) fn compute_direct(&mut self, scene: &Scene, tracer: &Tracer, seed: u64) {
+        if scene.lights.is_empty() {
+            self.direct = DirectLight::default();
+            return;
+        }
+        let per_patch: Vec<Vec<DirectIrradiance>> = (0..self.patches.len())
+            .into_par_iter()
+            .map(|p| {
+                let patch = &self.patches[p];
+                let input = patch.geom.key.input as usize;
+                if !patch.is_leaf() || !scene.material_of(&scene.polygons[input]).reflects() {
+                    return Vec::new();
+                }
+                patch_irradiance(scene, tracer, &patch.geom, point_side(patch.geom.area, self.aeps_abs), seed)
+            })
+            .collect();
+        let per_node: Vec<Vec<DirectGlossy>> = (0..self.nodes.len())
+            .into_par_iter()
+            .map(|n| {
+                let node = &self.nodes[n];
+                let target = match node.to {
+                    _ if !node.is_leaf() => return Vec::new(),
+                    Target::Patch(k) => self.patches[k as usize].geom.center,
+                    Target::Cluster(c) => self.clusters.nodes[c as usize].centroid,
+                    Target::Eye => return Vec::new(),
+                };
+                let g = &self.patches[node.from as usize].geom;
+                let m = scene.material_of(&scene.polygons[g.key.input as usize]);
+                let mut rng = Rng::new(hash_words(&[seed, 0x676c_6f73_7379, n as u64]));
+                scene
+                    .lights
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, l)| !l.shape.is_sky())
+                    .filter_map(|(li, l)| {
+                        let r = patch_glossy(tracer, &l.shape, m, g, target, &mut rng);
+                        (!r.is_black()).then_some(DirectGlossy { light: li as u32, r })
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut d =
+            DirectLight { colour: scene.lights.iter().map(|l| l.intensity).collect(), ..Default::default() };
+        d.start = Vec::with_capacity(per_patch.len() + 1);
+        d.start.push(0);
+        for v in per_patch {
+            d.irradiance.extend(v);
+            d.start.push(d.irradiance.len() as u32);
+        }
+        d.glossy_start = Vec::with_capacity(per_node.len() + 1);
+        d.glossy_start.push(0);
+        for v in per_node {
+            d.glossy.extend(v);
+            d.glossy_start.push(d.glossy.len() as u32);
+        }
+        self.direct = d;
+    }
+
+    /// The direction-independent radiance element `p` reflects of the direct light.
+    pub fn direct_radiance(&self, p: u32) -> Rgb {
+        let e = self.direct.irradiance_of(p);
+        if e.is_black() {
+            return e;
+        }
+        e * self.rho_d[self.patches[p as usize].geom.key.input as usize] * (1.0 / PI)
+    }
+
+    /// Set the lights' colours (a re-light); gather again afterwards.
+    pub fn set_light_colours(&mut self, lights: &[Light]) {
+        self.direct.colour = lights.iter().map(|l| l.intensity).collect();
+    }
+}
+
+/// The direct light each input polygon reflects, per channel, with every light at the
+/// strength refinement weighs it by (see `solver::unit_emission`): what the radiance weights
+/// count as the polygon's own light. One point per input (its centroid), a shadow ray per
+/// punctual light and a few sky rays: an estimate.
+pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<Rgb> {
+    if scene.lights.is_empty() {
+        return vec![Rgb::BLACK; scene.polygons.len()];
+    }
+    scene
+        .polygons
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let m = scene.material_of(p);
+            let x = p.centroid();
+            let mut rng = Rng::new(hash_words(&[0x0069_6e70_7574, i as u64]));
+            let mut e = Rgb::BLACK;
+            for l in scene.lights.iter().filter(|l| !l.intensity.is_black()) {
+                let g = if l.shape.is_sky() {
+                    sky_irradiance(tracer, &l.shape, x, p.normal, 2, &mut rng)
+                } else {
+                    punctual_irradiance(tracer, &l.shape, x, p.normal)
+                };
+                e += l.intensity * g;
+            }
+            e * (m.diffuse + m.specular) * (1.0 / PI)
+        })
+        .collect()
+}

@@ -1,0 +1,208 @@
+//! Lights that are not surfaces: glTF's punctual lights (imported in radiometric units at
+//! 683 lm/W) and the sky, against the path tracer, and re-lit from a solved hierarchy.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use glam::Vec3;
+use serde_json::{json, Value};
+use trirad::geometry::Tracer;
+use trirad::pipeline::{relight, render_scene, solve_scene, view_scene_keeping, RenderSettings};
+use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::render::relative_rmse;
+use trirad::rgb::Rgb;
+use trirad::scene::{load_slice, samples, Light, LightShape, Scene, Sky};
+use trirad::solver::Silent;
+
+fn sample_json(name: &str) -> Value {
+    serde_json::from_slice(samples::get(name).expect("sample exists")).expect("sample is JSON")
+}
+
+/// The Cornell box with its lamp dark and `lights` on nodes `nodes` (glTF JSON), the
+/// extension marked required as Blender marks it.
+fn cornell_with(lights: Value, nodes: Vec<Value>) -> Scene {
+    let mut g = sample_json("cornell");
+    for m in g["materials"].as_array_mut().expect("materials") {
+        if m["name"] == "light" {
+            m["emissiveFactor"] = json!([0.0, 0.0, 0.0]);
+        }
+    }
+    g["extensionsUsed"] = json!(["KHR_lights_punctual", "KHR_materials_emissive_strength"]);
+    g["extensionsRequired"] = json!(["KHR_lights_punctual"]);
+    g["extensions"] = json!({ "KHR_lights_punctual": { "lights": lights } });
+    for n in nodes {
+        let nodes = g["nodes"].as_array_mut().expect("nodes");
+        nodes.push(n);
+        let index = nodes.len() - 1;
+        g["scenes"][0]["nodes"].as_array_mut().expect("scene nodes").push(json!(index));
+    }
+    load_slice(&serde_json::to_vec(&g).expect("JSON")).expect("the scene loads")
+}
+
+/// A bulb under the Cornell ceiling: 30 W/sr, warm.
+fn cornell_bulb() -> Scene {
+    cornell_with(
+        json!([{ "name": "bulb", "type": "point", "color": [1.0, 0.85, 0.6], "intensity": 683.0 * 30.0 }]),
+        vec![json!({ "name": "bulb node", "translation": [2.78, 4.8, -2.795],
+                      "extensions": { "KHR_lights_punctual": { "light": 0 } } })],
+    )
+}
+
+/// A spot under the Cornell ceiling pointing down (local -Z turned to -Y).
+fn cornell_spot() -> Scene {
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    cornell_with(
+        json!([{ "name": "spot", "type": "spot", "color": [1.0, 1.0, 1.0], "intensity": 683.0 * 60.0,
+                 "spot": { "innerConeAngle": 0.3, "outerConeAngle": 0.6 } }]),
+        vec![json!({ "name": "spot node", "translation": [2.78, 5.2, -2.795], "rotation": [-h, 0.0, 0.0, h],
+                      "extensions": { "KHR_lights_punctual": { "light": 0 } } })],
+    )
+}
+
+/// Error of a `normal` render at 128x128 against a 512-spp reference with its own noise taken
+/// out, and the ratio of mean luminances.
+fn agreement(what: &str, scene: &Scene) -> (f32, f32) {
+    let tracer = Tracer::new(scene);
+    let settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
+    let ours = render_scene(scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 128, height: 128, spp: 512, seed: 7, max_depth: 64 };
+    let (reference, variance) =
+        render_reference_with_variance(scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+    eprintln!(
+        "{what}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
+        relative_rmse(&ours.image, &reference)
+    );
+    (rmse, ratio)
+}
+
+#[test]
+fn punctual_lights_import_in_radiometric_units_at_683_lumens_per_watt() {
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    // Blender's default 1000 W lamp is exported as 1000 / 4π · 683 = 54,351 cd.
+    let scene = cornell_with(
+        json!([
+            { "name": "Light", "type": "point", "color": [1.0, 1.0, 1.0], "intensity": 54351.4, "range": 20.0 },
+            { "name": "Spot", "type": "spot", "color": [1.0, 0.5, 0.25], "intensity": 683.0,
+              "spot": { "innerConeAngle": 0.2, "outerConeAngle": 0.5 } },
+            { "name": "Sun", "type": "directional", "color": [1.0, 1.0, 1.0], "intensity": 6.83 }
+        ]),
+        vec![
+            json!({ "name": "lamp", "translation": [1.0, 2.0, -3.0], "extensions": { "KHR_lights_punctual": { "light": 0 } } }),
+            json!({ "name": "spot lamp", "translation": [2.0, 5.0, -2.0], "rotation": [-h, 0.0, 0.0, h],
+                    "extensions": { "KHR_lights_punctual": { "light": 1 } } }),
+            json!({ "name": "sun", "extensions": { "KHR_lights_punctual": { "light": 2 } } }),
+        ],
+    );
+    assert_eq!(scene.lights.len(), 3);
+    let (point, spot, sun) = (&scene.lights[0], &scene.lights[1], &scene.lights[2]);
+    assert_eq!((point.name.as_str(), point.node_name.as_str()), ("Light", "lamp"));
+    let watts_per_sr = 1000.0 / (4.0 * std::f32::consts::PI);
+    assert!((point.intensity.r - watts_per_sr).abs() < 1e-3 * watts_per_sr, "{:?}", point.intensity);
+    match point.shape {
+        LightShape::Point { position, range } => {
+            assert!((position - Vec3::new(1.0, 2.0, -3.0)).length() < 1e-5 && range == 20.0)
+        }
+        other => panic!("expected a point light, got {other:?}"),
+    }
+    assert!((spot.intensity.g - 0.5).abs() < 1e-6 && (spot.intensity.b - 0.25).abs() < 1e-6);
+    match spot.shape {
+        LightShape::Spot { direction, cos_inner, cos_outer, .. } => {
+            assert!((direction - Vec3::NEG_Y).length() < 1e-5, "the node's -Z turned down: {direction}");
+            assert!((cos_inner - 0.2f32.cos()).abs() < 1e-6 && (cos_outer - 0.5f32.cos()).abs() < 1e-6);
+        }
+        other => panic!("expected a spot light, got {other:?}"),
+    }
+    assert!((sun.intensity.r - 0.01).abs() < 1e-6, "6.83 lx is 0.01 W/m²");
+    assert!(
+        matches!(sun.shape, LightShape::Directional { direction } if (direction - Vec3::NEG_Z).length() < 1e-6)
+    );
+    assert!(
+        !scene.warnings.iter().any(|w| w.contains("no emitter")),
+        "lights are emitters: {:?}",
+        scene.warnings
+    );
+}
+
+#[test]
+fn bad_punctual_lights_are_clear_errors() {
+    let node = || vec![json!({ "name": "n", "extensions": { "KHR_lights_punctual": { "light": 0 } } })];
+    for (light, expect) in [
+        (json!({ "type": "point", "intensity": -1.0 }), "non-negative"),
+        (json!({ "type": "point", "range": 0.0 }), "range"),
+        (json!({ "type": "spot", "spot": { "innerConeAngle": 0.8, "outerConeAngle": 0.5 } }), "cone"),
+    ] {
+        let mut g = sample_json("cornell");
+        g["extensionsUsed"] = json!(["KHR_lights_punctual"]);
+        g["extensions"] = json!({ "KHR_lights_punctual": { "lights": [light] } });
+        g["nodes"].as_array_mut().expect("nodes").extend(node());
+        let n = g["nodes"].as_array().expect("nodes").len() - 1;
+        g["scenes"][0]["nodes"].as_array_mut().expect("scene nodes").push(json!(n));
+        match load_slice(&serde_json::to_vec(&g).expect("JSON")) {
+            Err(e) => assert!(e.to_string().contains(expect), "{e} should mention {expect}"),
+            Ok(_) => panic!("a light with {expect} out of range loaded"),
+        }
+    }
+}
+
+#[test]
+fn a_point_light_agrees_with_the_path_tracer() {
+    let (rmse, ratio) = agreement("cornell, point light", &cornell_bulb());
+    assert!(rmse < 0.06, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.04, "mean ratio {ratio}");
+}
+
+#[test]
+fn a_spot_light_agrees_with_the_path_tracer() {
+    let (rmse, ratio) = agreement("cornell, spot light", &cornell_spot());
+    // Measured 0.101 and 0.964: the light the lit disk on the floor sends on comes out some 4%
+    // short on the walls and ceiling.
+    assert!(rmse < 0.12, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.05, "mean ratio {ratio}");
+}
+
+#[test]
+fn a_sun_and_a_sky_light_a_glossy_square_as_the_path_tracer_does() {
+    // The Figure 9 square (α = 25) with its lamp dark, in the open: a sun at 60° from the
+    // zenith and a blue-to-warm sky, both reflected by the glossy lobe toward the eye.
+    let mut scene = load_slice(samples::get("fig9-alpha25").expect("sample")).expect("loads");
+    for p in &mut scene.polygons {
+        p.emission = Rgb::BLACK;
+    }
+    let sun = Vec3::new(0.3, -0.5, 0.8).normalize();
+    scene.lights.push(Light {
+        name: "sun".into(),
+        node_name: String::new(),
+        shape: LightShape::Directional { direction: sun },
+        intensity: Rgb::new(3.0, 2.8, 2.5),
+    });
+    let sky = Sky::Gradient { zenith: Rgb::new(0.2, 0.3, 0.6), horizon: Rgb::new(0.6, 0.55, 0.5) };
+    scene.set_sky(Some(sky.lights()));
+    let (rmse, ratio) = agreement("fig9-alpha25, sun and sky", &scene);
+    assert!(rmse < 0.06, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
+}
+
+#[test]
+fn point_lights_and_the_sky_re_light_from_the_solved_hierarchy() {
+    let mut scene = cornell_bulb();
+    scene.set_sky(Some(Sky::Uniform(Rgb::splat(0.5)).lights()));
+    let tracer = Tracer::new(&scene);
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let solved = solve_scene(&scene, &tracer, &settings.params, &Silent).expect("solve");
+    let (first, kept) = view_scene_keeping(&scene, &tracer, &solved, &settings, &Silent).expect("view");
+    let lights: BTreeMap<String, Rgb> =
+        [("bulb".to_string(), Rgb::new(5.0, 40.0, 10.0)), ("sky".to_string(), Rgb::new(2.0, 1.0, 0.5))]
+            .into_iter()
+            .collect();
+    let mut relit_scene = scene.clone();
+    assert!(relit_scene.override_lights(&lights).is_empty(), "the bulb and the sky are named");
+    let relit = relight(&relit_scene, &solved, &settings.params, &Silent).expect("relight");
+    let fast = kept.relit(&relit);
+    let fresh = render_scene(&relit_scene, &settings, &Silent).expect("fresh");
+    let d = relative_rmse(&fast.image, &fresh.image);
+    assert!(d < 0.01, "re-lit kept view vs fresh render: {d}");
+    assert!(relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
+}
