@@ -360,7 +360,7 @@ components:
       maxItems: 3
     Scene:
       type: object
-      required: [id, sample, input_patches, materials, lights, degenerate_dropped, warnings]
+      required: [id, sample, input_patches, materials, lights, punctual_lights, degenerate_dropped, warnings]
       properties:
         id: {type: string}
         sample: {type: boolean}
@@ -380,6 +380,20 @@ components:
                 type: array
                 items: {type: string}
               emission: {$ref: '#/components/schemas/Rgb'}
+        punctual_lights:
+          description: >-
+            KHR_lights_punctual lights; `name` or `node` may be used as a key of a render's
+            `lights`, with the intensity in W/sr (point, spot) or W/m² (directional), converted
+            from the file's candela and lux at 683 lm/W.
+          type: array
+          items:
+            type: object
+            required: [name, node, type, intensity]
+            properties:
+              name: {type: string}
+              node: {type: string}
+              type: {type: string, enum: [point, spot, directional]}
+              intensity: {$ref: '#/components/schemas/Rgb'}
         degenerate_dropped: {type: integer, minimum: 0}
         warnings:
           type: array
@@ -405,9 +419,31 @@ components:
             visibility_rays: {type: integer, minimum: 1, maximum: 1024}
             seed: {type: integer, minimum: 0, maximum: 9007199254740991}
         lights:
-          description: Emitted radiance by emitting material or node name.
+          description: >-
+            New strengths by name: emitted radiance by emitting material or node name, a punctual
+            light's intensity by light or node name, the sky's radiance by `sky` (both parts),
+            `sky_zenith` or `sky_horizon`. Only emission changes: a cached hierarchy re-gathers.
           type: object
           additionalProperties: {$ref: '#/components/schemas/Rgb'}
+        sky:
+          description: >-
+            An environment radiance every ray leaving the scene sees (none by default): one
+            radiance, or a zenith and a horizon radiance, linear in the direction's height between
+            them and the horizon's below. Its colour re-lights from the cache.
+          oneOf:
+            - {$ref: '#/components/schemas/Rgb'}
+            - type: object
+              additionalProperties: false
+              required: [zenith, horizon]
+              properties:
+                zenith: {$ref: '#/components/schemas/Rgb'}
+                horizon: {$ref: '#/components/schemas/Rgb'}
+        exposure:
+          description: Exposure of image.png in stops (radiance times 2^exposure before the clamp); image.exr stays linear.
+          type: number
+          minimum: -40
+          maximum: 40
+          default: 0
         camera:
           type: object
           additionalProperties: false

@@ -341,7 +341,9 @@ pub fn render_scene(
     let solved = solve_scene(&scene, &tracer, &settings.params, progress)?;
     let mut out = view_scene(&scene, &tracer, &solved, settings, progress)?;
     for name in unmatched {
-        out.stats.warnings.push(format!("light override {name:?} matches no emitting material or node"));
+        out.stats
+            .warnings
+            .push(format!("light override {name:?} matches no emitting material, node or light"));
     }
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     Ok(out)
@@ -353,7 +355,11 @@ pub fn apply_lights(scene: &mut Scene, settings: &RenderSettings) -> Vec<String>
     if let Some(sky) = settings.sky {
         scene.set_sky(Some(sky.lights()));
     }
-    scene.override_lights(&settings.lights)
+    let unmatched = scene.override_lights(&settings.lights);
+    if scene.has_emitter() {
+        scene.warnings.retain(|w| !w.starts_with("no emitter"));
+    }
+    unmatched
 }
 
 /// Elements of each input polygon at the finest subdivision Aeps allows (every split while

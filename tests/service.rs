@@ -790,3 +790,37 @@ fn requests_are_read_as_json_schema_reads_them() {
     spec().validate_component("RenderStatus", &v).unwrap();
     healthy(&c, base);
 }
+
+#[test]
+fn a_sky_is_part_of_the_hierarchy_and_its_colour_re_lights_from_the_cache() {
+    let (c, base) = (client(), shared());
+    let body = |sky: Value, size: u32| {
+        json!({"scene": "fig9-alpha25", "width": size, "height": size, "quality": "draft",
+               "solver": {"seed": 11}, "sky": sky})
+    };
+    let blue = submit_ok(&c, base, &body(json!({"zenith": [0.2, 0.3, 0.6], "horizon": [0.5, 0.5, 0.5]}), 32));
+    let v = wait(&c, base, &blue, Duration::from_secs(30));
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["stats"]["cache"], "miss");
+    // Another colour of the same sky: the same hierarchy, re-gathered (a new size, so the view
+    // is computed afresh rather than re-weighed).
+    let red = submit_ok(&c, base, &body(json!([0.8, 0.2, 0.1]), 24));
+    let v = wait(&c, base, &red, Duration::from_secs(30));
+    assert_eq!(v["stats"]["cache"], "hit", "{v}");
+    assert_eq!(v["stats"]["timings_s"]["refine"], 0.0);
+    let (a, b) = (exr(&c, base, &blue), exr(&c, base, &red));
+    assert!(
+        b.pixels[0].r > b.pixels[0].b && a.pixels[0].b > a.pixels[0].r,
+        "the sky behind the square shows"
+    );
+    // No sky is another hierarchy: refinement weighed the sky's light.
+    let none = submit_ok(
+        &c,
+        base,
+        &json!({"scene": "fig9-alpha25", "width": 24, "height": 24, "quality": "draft", "solver": {"seed": 11}}),
+    );
+    assert_eq!(wait(&c, base, &none, Duration::from_secs(30))["stats"]["cache"], "miss");
+    // A bad sky is a 400 naming it.
+    let r = c.post(format!("{base}/v1/renders")).json(&body(json!([1.0, -1.0, 0.0]), 24)).send().unwrap();
+    assert_problem(r, StatusCode::BAD_REQUEST, "sky");
+}

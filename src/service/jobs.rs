@@ -544,7 +544,9 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
         }
     }
     for name in unmatched {
-        out.stats.warnings.push(format!("light override {name:?} matches no emitting material or node"));
+        out.stats
+            .warnings
+            .push(format!("light override {name:?} matches no emitting material, node or light"));
     }
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     let enc =

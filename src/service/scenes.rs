@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use super::{ApiError, AppState};
 use crate::geometry::Tracer;
-use crate::scene::{load_slice, samples, Scene};
+use crate::scene::{load_slice, samples, LightShape, Scene};
 
 /// A registered scene: the imported geometry, its ray tracer (built on first use) and a content
 /// hash of everything the hierarchy depends on except emission.
@@ -69,6 +69,24 @@ impl SceneEntry {
                     material,
                     nodes: nodes.into_iter().collect(),
                     emission,
+                })
+                .collect(),
+            punctual_lights: s
+                .lights
+                .iter()
+                .filter_map(|l| {
+                    let kind = match l.shape {
+                        LightShape::Point { .. } => "point",
+                        LightShape::Spot { .. } => "spot",
+                        LightShape::Directional { .. } => "directional",
+                        LightShape::SkyZenith | LightShape::SkyHorizon => return None,
+                    };
+                    Some(PunctualInfo {
+                        name: l.name.clone(),
+                        node: l.node_name.clone(),
+                        kind,
+                        intensity: [l.intensity.r, l.intensity.g, l.intensity.b],
+                    })
                 })
                 .collect(),
             degenerate_dropped: s.degenerate_dropped,
@@ -129,6 +147,20 @@ pub struct LightInfo {
     pub emission: [f32; 3],
 }
 
+/// A punctual light of the scene.
+#[derive(Serialize)]
+pub struct PunctualInfo {
+    /// Light name.
+    pub name: String,
+    /// Name of the node holding it.
+    pub node: String,
+    /// `point`, `spot` or `directional`.
+    #[serde(rename = "type")]
+    pub kind: &'static str,
+    /// Radiometric intensity of the file (W/sr, or W/m² for a directional light).
+    pub intensity: [f32; 3],
+}
+
 /// The JSON description of a scene.
 #[derive(Serialize)]
 pub struct SceneInfo {
@@ -142,6 +174,8 @@ pub struct SceneInfo {
     pub materials: Vec<String>,
     /// Emitters that `lights` can override.
     pub lights: Vec<LightInfo>,
+    /// Punctual lights that `lights` can override (by name or node).
+    pub punctual_lights: Vec<PunctualInfo>,
     /// Degenerate triangles dropped.
     pub degenerate_dropped: usize,
     /// Import warnings.
