@@ -15,6 +15,8 @@
 //!   `doubleSided` surface gets a back-to-back twin that reflects but does not emit.
 //! - Camera: the first node (depth-first, in scene order) with a perspective camera; without
 //!   one, a default view of the bounding box.
+//! - Lights: `KHR_lights_punctual` point, spot and directional lights at their nodes, in
+//!   radiometric units (candela and lux over 683 lm/W; see [`crate::scene::light`]).
 //!
 //! # What is refused
 //! Input is untrusted: every failure is a [`SceneError`] naming the item, never a panic. The
