@@ -32,6 +32,7 @@ use std::f64::consts::PI;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
+use crate::geometry::patch::polygon_uv;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::render::image::Image;
 use crate::rgb::Rgb;
@@ -220,7 +221,14 @@ impl<'a> Integrator<'a> {
             if depth >= self.max_depth {
                 break;
             }
-            let Some(bsdf) = self.scene.materials.get(poly.material.0 as usize).and_then(Bsdf::new) else {
+            let Some(m) = self.scene.materials.get(poly.material.0 as usize) else {
+                break;
+            };
+            let diffuse = match m.base_texture {
+                Some(_) => self.scene.diffuse_at(poly, polygon_uv(poly, hit.point)).0,
+                None => m.diffuse,
+            };
+            let Some(bsdf) = Bsdf::with_diffuse(m, diffuse) else {
                 break;
             };
             let n = poly.normal.as_dvec3();
@@ -494,12 +502,18 @@ struct Bsdf {
 
 impl Bsdf {
     /// `None` for a material that reflects nothing.
+    #[cfg(test)]
     fn new(m: &Material) -> Option<Bsdf> {
+        Bsdf::with_diffuse(m, m.diffuse)
+    }
+
+    /// As [`Bsdf::new`] with the diffuse reflectance `diffuse` (a texel's) for the material's.
+    fn with_diffuse(m: &Material, diffuse: Rgb) -> Option<Bsdf> {
         let clean = |c: Rgb| {
             let f = |v: f32| if v.is_finite() { v.max(0.0) } else { 0.0 };
             Rgb::new(f(c.r), f(c.g), f(c.b))
         };
-        let diffuse = clean(m.diffuse);
+        let diffuse = clean(diffuse);
         let specular = clean(m.specular);
         let (kd, ks) = (f64::from(diffuse.max_channel()), f64::from(specular.max_channel()));
         // Both are finite and non-negative after cleaning.
@@ -594,6 +608,7 @@ mod tests {
             specular: Rgb::splat(specular),
             exponent,
             theta_bound: 85f32.to_radians(),
+            base_texture: None,
         }
     }
 

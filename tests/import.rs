@@ -658,7 +658,13 @@ fn base_colour_texture_mean_multiplies_the_factor() {
     let scene = doc.load().unwrap();
     let d = scene.materials[0].diffuse.to_array();
     assert!((d[0] - 0.4).abs() < 1e-6 && (d[1] - 0.2).abs() < 1e-6 && (d[2] - 0.5).abs() < 1e-6, "{d:?}");
-    assert!(scene.warnings.iter().all(|w| !w.contains("texture")), "{:?}", scene.warnings);
+    assert!(scene.warnings.iter().all(|w| !w.contains("texture ignored")), "{:?}", scene.warnings);
+    // The square has no TEXCOORD_0: the mean stands, and the stats say so.
+    assert!(
+        scene.warnings.iter().any(|w| w.contains("texture coordinates are missing")),
+        "{:?}",
+        scene.warnings
+    );
 }
 
 #[test]

@@ -98,6 +98,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
         specular: Rgb::splat(0.5),
         exponent: alpha,
         theta_bound,
+        base_texture: None,
     };
     Scene {
         polygons: vec![floor, lamp, plate],
@@ -335,6 +336,7 @@ fn glossy_closed_box_stays_within_its_albedo_bounds() {
         specular: Rgb::splat(rho_s),
         exponent: alpha,
         theta_bound: bound,
+        base_texture: None,
     };
     let emission = 1.0f64;
     let scene = closed_box(wall, Rgb::splat(emission as f32));

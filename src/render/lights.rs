@@ -21,7 +21,8 @@ use crate::solver::Hierarchy;
 const SKY_LOBE_SIDE: u32 = 2;
 
 /// The terms of the lights at sample `sp`, seen from `eye`, on element `p` (whose mean of each
-/// light is in its radiance when `element_counted`), each weighted by `scale`.
+/// light is in its radiance when `element_counted`); `texture` scales the diffuse part (the
+/// texel over the polygon's reflectance).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn light_terms(
     scene: &Scene,
@@ -30,6 +31,7 @@ pub(super) fn light_terms(
     sp: &SurfacePoint,
     p: u32,
     element_counted: bool,
+    texture: Rgb,
     eye: Vec3,
     rng: &mut Rng,
     terms: &mut Vec<Term>,
@@ -39,7 +41,7 @@ pub(super) fn light_terms(
     }
     let input = sp.input as usize;
     let m = scene.material_of(&scene.polygons[input]);
-    let rho_d = h.rho_d[input] * (1.0 / PI);
+    let rho_d = h.rho_d[input] * texture * (1.0 / PI);
     let wr = (eye - sp.point).normalize_or_zero();
     let n = sp.normal;
     for (li, light) in scene.lights.iter().enumerate() {

@@ -200,6 +200,8 @@ fn pixel_terms(
     let pass = |side: u32, shadow_side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
+        // What the texel at a sample is over its polygon's transport reflectance.
+        let texture = |sp: &SurfacePoint| scene.diffuse_at(&scene.polygons[sp.input as usize], sp.uv).1;
         // The surface each sample sees, and the element under it.
         let mut hits: Vec<Option<(SurfacePoint, u32)>> = Vec::with_capacity(n as usize);
         let mut dirs: Vec<Vec3> = Vec::with_capacity(n as usize);
@@ -229,9 +231,17 @@ fn pixel_terms(
                 Some(g) => {
                     g.count += 1;
                     g.sum += sp.point;
+                    g.texture += texture(sp);
                 }
                 None => {
-                    groups.push(ElementSamples { element: *p, count: 1, sum: sp.point, links: Vec::new() })
+                    let texture = texture(sp);
+                    groups.push(ElementSamples {
+                        element: *p,
+                        count: 1,
+                        sum: sp.point,
+                        texture,
+                        links: Vec::new(),
+                    })
                 }
             }
         }
@@ -256,11 +266,13 @@ fn pixel_terms(
                 ShadowSampler { rng, sample: (s % side, s / side), spp_side: side, ray_side: shadow_side };
             let xs = sp.point + sp.normal * eps;
             let counted = groups.iter().any(|g| g.element == *p);
-            light_terms(scene, tracer, h, sp, *p, counted, cam.position, shadow.rng, terms);
+            let tex = texture(sp);
+            light_terms(scene, tracer, h, sp, *p, counted, tex, cam.position, shadow.rng, terms);
             match groups.iter_mut().find(|g| g.element == *p) {
                 Some(g) => {
-                    // The element's radiance includes its emission.
-                    terms.push(Term::radiance(*p, u32::MAX, Rgb::splat(1.0)));
+                    // The element's radiance includes its emission (and a textured polygon
+                    // does not emit, so the texel scales all of it).
+                    terms.push(Term::radiance(*p, u32::MAX, tex));
                     for (k, f, fv) in &mut g.links {
                         let l = &h.detail_links[*k as usize];
                         let v = if l.vis < 1.0 && *f > 0.0 {
@@ -281,7 +293,8 @@ fn pixel_terms(
             glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
         }
         for g in &groups {
-            let rho_d = h.rho_d[h.patches[g.element as usize].geom.key.input as usize];
+            let rho_d =
+                h.rho_d[h.patches[g.element as usize].geom.key.input as usize] * (g.texture / g.count as f32);
             for &(k, _, fv) in &g.links {
                 let l = &h.detail_links[k as usize];
                 let w = rho_d * (fv - g.count as f32 * l.ff);
@@ -564,6 +577,8 @@ struct ElementSamples {
     element: u32,
     count: u32,
     sum: Vec3,
+    /// Summed texel-over-element reflectance ratios of the samples (see `Scene::diffuse_at`).
+    texture: Rgb,
     links: Vec<(u32, f32, f32)>,
 }
 

@@ -7,10 +7,11 @@ pub mod export;
 pub mod gltf_import;
 pub mod light;
 pub mod samples;
+pub mod texture;
 
 use std::collections::BTreeMap;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use serde::Serialize;
 
 use crate::rgb::Rgb;
@@ -44,6 +45,13 @@ pub struct Polygon {
     pub emission: Rgb,
     /// Name of the glTF node the polygon came from ("" when unnamed).
     pub node_name: String,
+    /// Texture coordinates of the corners (of the material's base texture's set; zero when
+    /// it has none).
+    pub texcoords: [Vec2; 4],
+    /// The polygon's mean of its material's base texture over its own part of it, over the
+    /// whole texture's mean (1 without a texture): its diffuse reflectance is the material's
+    /// times this.
+    pub tint: Rgb,
 }
 
 impl Polygon {
@@ -75,7 +83,20 @@ impl Polygon {
             material,
             emission,
             node_name,
+            texcoords: [Vec2::ZERO; 4],
+            tint: Rgb::splat(1.0),
         })
+    }
+
+    /// Texture coordinates at the polygon's parameter `uv` (see `geometry::patch::polygon_uv`):
+    /// barycentric on a triangle, bilinear on a quad.
+    pub fn texcoord(&self, uv: Vec2) -> Vec2 {
+        let [a, b, c, d] = self.texcoords;
+        if self.is_triangle() {
+            a + (b - a) * uv.x + (c - a) * uv.y
+        } else {
+            a.lerp(b, uv.x).lerp(d.lerp(c, uv.x), uv.y)
+        }
     }
 
     /// The corners actually used (3 or 4).
@@ -107,6 +128,9 @@ pub struct Material {
     pub exponent: f32,
     /// Horizon bound of the self-shadowing term, in radians (default 85°).
     pub theta_bound: f32,
+    /// The base colour texture, whose mean is already in `diffuse`.
+    #[serde(skip)]
+    pub base_texture: Option<texture::BaseTexture>,
 }
 
 impl Material {
@@ -118,6 +142,7 @@ impl Material {
             specular: Rgb::BLACK,
             exponent: 0.0,
             theta_bound: 85f32.to_radians(),
+            base_texture: None,
         }
     }
 
@@ -190,6 +215,34 @@ impl Scene {
     /// The material of polygon `p`.
     pub fn material_of(&self, p: &Polygon) -> &Material {
         &self.materials[p.material.0 as usize]
+    }
+
+    /// The diffuse reflectance polygon `p` has in transport: its material's, times its share of
+    /// the base texture.
+    pub fn diffuse_of(&self, p: &Polygon) -> Rgb {
+        self.material_of(p).diffuse * p.tint
+    }
+
+    /// The diffuse reflectance at parameter `uv` of polygon `p` (the texel there, for a
+    /// textured material), and what it is over the polygon's transport reflectance
+    /// ([`Scene::diffuse_of`]), per channel: 1 without a texture.
+    pub fn diffuse_at(&self, p: &Polygon, uv: Vec2) -> (Rgb, Rgb) {
+        let m = self.material_of(p);
+        match &m.base_texture {
+            Some(t) if p.emission.is_black() => {
+                let mean = t.texture.mean;
+                let texel = t.at(p.texcoord(uv));
+                let ratio =
+                    |x: f32, mean: f32, tint: f32| if mean * tint > 0.0 { x / (mean * tint) } else { 1.0 };
+                let r = Rgb::new(
+                    ratio(texel.r, mean.r, p.tint.r),
+                    ratio(texel.g, mean.g, p.tint.g),
+                    ratio(texel.b, mean.b, p.tint.b),
+                );
+                (self.diffuse_of(p) * r, r)
+            }
+            _ => (self.diffuse_of(p), Rgb::splat(1.0)),
+        }
     }
 
     /// Axis-aligned bounds of all polygons, `(min, max)`.

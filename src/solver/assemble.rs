@@ -215,7 +215,7 @@ impl Hierarchy {
             tlinks: Vec::new(),
             tlink_start: Vec::new(),
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
-            rho_d: scene.polygons.iter().map(|p| scene.material_of(p).diffuse).collect(),
+            rho_d: scene.polygons.iter().map(|p| scene.diffuse_of(p)).collect(),
             aeps_abs,
             input_weights: super::weights::radiance_weights(scene, tracer).radiance,
             gather_weight: Vec::new(),

@@ -341,7 +341,7 @@ pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<Rgb> {
                 };
                 e += l.intensity * g;
             }
-            e * (m.diffuse + m.specular) * (1.0 / PI)
+            e * (scene.diffuse_of(p) + m.specular) * (1.0 / PI)
         })
         .collect()
 }

@@ -15,10 +15,7 @@ pub fn radiance_weights(scene: &Scene, tracer: &Tracer) -> Weights {
     let rho: Vec<f32> = scene
         .polygons
         .iter()
-        .map(|p| {
-            let m = scene.material_of(p);
-            (m.diffuse + m.specular).max_channel().min(1.0)
-        })
+        .map(|p| (scene.diffuse_of(p) + scene.material_of(p).specular).max_channel().min(1.0))
         .collect();
     // Direct light from lights that are not surfaces counts as the lit polygon's own.
     let own: Vec<f32> = super::direct::input_direct(scene, tracer)

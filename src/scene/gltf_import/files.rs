@@ -5,6 +5,7 @@ use std::path::Path;
 
 use super::{invalid, label, read_file, view_slice, Origin, MAX_TEXTURE_PIXELS, MAX_TEXTURE_SIDE};
 use crate::rgb::Rgb;
+use crate::scene::texture::Texture;
 use crate::scene::SceneError;
 
 pub(super) fn load_buffers(
@@ -105,13 +106,13 @@ pub(super) fn percent_decode(uri: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
-/// Mean linear RGB of a base colour texture (sRGB-encoded, texture coordinates ignored).
-pub(super) fn texture_mean(
+/// A base colour texture decoded to linear RGB (it is sRGB-encoded).
+pub(super) fn decode_texture(
     image: &gltf::Image,
     buffers: &[Vec<u8>],
     origin: Origin,
     pixel_budget: &mut u64,
-) -> Result<Rgb, String> {
+) -> Result<Texture, String> {
     let what = label("image", image.index(), image.name());
     let encoded = match image.source() {
         gltf::image::Source::View { view, .. } => {
@@ -150,12 +151,11 @@ pub(super) fn texture_mean(
             }
         })
         .collect();
-    let mut sum = [0f64; 3];
-    for p in decoded.pixels() {
-        for (s, &v) in sum.iter_mut().zip(p.0.iter()) {
-            *s += lut[v as usize];
-        }
-    }
-    let n = (decoded.width() as f64 * decoded.height() as f64).max(1.0);
-    Ok(Rgb::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32))
+    let texels = decoded
+        .pixels()
+        .map(|p| {
+            Rgb::new(lut[p.0[0] as usize] as f32, lut[p.0[1] as usize] as f32, lut[p.0[2] as usize] as f32)
+        })
+        .collect();
+    Ok(Texture::new(decoded.width(), decoded.height(), texels))
 }

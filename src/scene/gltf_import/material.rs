@@ -1,10 +1,12 @@
 //! glTF materials to the paper's BRDF: `extras.glossy`, the metallic-roughness mapping, the
 //! base colour texture's mean, and the energy check of DESIGN.md.
 
-use super::{invalid, texture_mean, Origin, LAMBERTIAN_EXPONENT, MAX_DERIVED_EXPONENT, MAX_EXPONENT};
-use crate::rgb::Rgb;
 use std::collections::HashMap;
+use std::sync::Arc;
 
+use super::{decode_texture, invalid, Origin, LAMBERTIAN_EXPONENT, MAX_DERIVED_EXPONENT, MAX_EXPONENT};
+use crate::rgb::Rgb;
+use crate::scene::texture::{BaseTexture, Texture, Wrap};
 use crate::scene::{Material, MaterialId, SceneError};
 
 /// `material.extras.glossy`.
@@ -66,21 +68,53 @@ fn widen(v: [f32; 3]) -> [f64; 3] {
     v.map(f64::from)
 }
 
-/// Base colour texture means, each image decoded at most once.
+/// Base colour textures, each image decoded at most once.
 pub(super) struct Textures {
-    pub(super) means: HashMap<usize, Result<Rgb, String>>,
+    pub(super) decoded: HashMap<usize, Result<Arc<Texture>, String>>,
     pub(super) pixel_budget: u64,
 }
 
 impl Textures {
-    fn mean(&mut self, image: &gltf::Image, buffers: &[Vec<u8>], origin: Origin) -> Result<Rgb, String> {
-        if let Some(mean) = self.means.get(&image.index()) {
-            return mean.clone();
+    fn get(
+        &mut self,
+        image: &gltf::Image,
+        buffers: &[Vec<u8>],
+        origin: Origin,
+    ) -> Result<Arc<Texture>, String> {
+        if let Some(t) = self.decoded.get(&image.index()) {
+            return t.clone();
         }
-        let mean = texture_mean(image, buffers, origin, &mut self.pixel_budget);
-        self.means.insert(image.index(), mean.clone());
-        mean
+        let t = decode_texture(image, buffers, origin, &mut self.pixel_budget).map(Arc::new);
+        self.decoded.insert(image.index(), t.clone());
+        t
     }
+}
+
+fn wrap(mode: gltf::texture::WrappingMode) -> Wrap {
+    match mode {
+        gltf::texture::WrappingMode::ClampToEdge => Wrap::Clamp,
+        gltf::texture::WrappingMode::MirroredRepeat => Wrap::Mirror,
+        gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+    }
+}
+
+/// The material's base colour texture as it binds it: texture set, transform, wrap modes.
+fn base_texture(
+    info: &gltf::texture::Info,
+    texture: Arc<Texture>,
+    what: &str,
+) -> Result<BaseTexture, SceneError> {
+    let sampler = info.texture().sampler();
+    let (mut tex_coord, mut transform) = (info.tex_coord(), glam::Mat3::IDENTITY);
+    if let Some(t) = info.texture_transform() {
+        let (offset, rotation, scale) = (t.offset(), t.rotation(), t.scale());
+        if !(offset.iter().chain(&scale).all(|v| v.is_finite()) && rotation.is_finite()) {
+            return Err(invalid(format!("{what}: KHR_texture_transform has a non-finite number")));
+        }
+        transform = BaseTexture::transform_from(offset, rotation, scale);
+        tex_coord = t.tex_coord().unwrap_or(tex_coord);
+    }
+    Ok(BaseTexture { texture, tex_coord, transform, wrap: (wrap(sampler.wrap_s()), wrap(sampler.wrap_t())) })
 }
 
 /// The BRDF of a glTF material (see [`load_slice`] for the mapping) and its emission.
@@ -93,9 +127,13 @@ pub(super) fn convert_material(
     let pbr = m.pbr_metallic_roughness();
     let f = pbr.base_color_factor();
     let mut base = reflectance(widen([f[0], f[1], f[2]]), what, "baseColorFactor")?;
+    let mut texture = None;
     if let Some(info) = pbr.base_color_texture() {
-        match textures.mean(&info.texture().source(), buffers, origin) {
-            Ok(mean) => base = base * mean,
+        match textures.get(&info.texture().source(), buffers, origin) {
+            Ok(t) => {
+                base = base * t.mean;
+                texture = Some(base_texture(&info, t, what)?);
+            }
             Err(why) => warnings.push(format!("{what}: base colour texture ignored ({why})")),
         }
     }
@@ -117,7 +155,7 @@ pub(super) fn convert_material(
         }
         None => None,
     };
-    let material = if let Some(g) = explicit {
+    let mut material = if let Some(g) = explicit {
         if !(g.exponent.is_finite() && (0.0..=MAX_EXPONENT as f64).contains(&g.exponent)) {
             return Err(invalid(format!("{what}: extras.glossy.exponent {} is not in [0, 1e6]", g.exponent)));
         }
@@ -135,6 +173,7 @@ pub(super) fn convert_material(
             specular: reflectance(g.specular, what, "extras.glossy.specular")?,
             exponent: g.exponent as f32,
             theta_bound: (bound as f32).to_radians(),
+            base_texture: None,
         }
     } else if metallic == 0.0 && roughness == 1.0 {
         Material::lambertian(name, base)
@@ -154,7 +193,14 @@ pub(super) fn convert_material(
             ));
             Material::lambertian(name, d)
         } else {
-            Material { name: name.to_string(), diffuse, specular, exponent, theta_bound: 85f32.to_radians() }
+            Material {
+                name: name.to_string(),
+                diffuse,
+                specular,
+                exponent,
+                theta_bound: 85f32.to_radians(),
+                base_texture: None,
+            }
         }
     };
     let e = m.emissive_factor();
@@ -170,6 +216,10 @@ pub(super) fn convert_material(
     }
     if m.emissive_texture().is_some() {
         warnings.push(format!("{what}: emissive texture ignored (emissiveFactor used)"));
+    }
+    // A texture modulates the diffuse part only, and only where there is one.
+    if material.diffuse.max_channel() > 0.0 {
+        material.base_texture = texture;
     }
     Ok((material, emission))
 }

@@ -29,12 +29,13 @@ use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec2, Vec3};
 use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
 use gltf::mesh::Mode;
 use rayon::prelude::*;
 
 use super::light::LUMENS_PER_WATT;
+use super::texture::BaseTexture;
 use super::{Camera, Light, LightShape, Material, MaterialId, Polygon, Scene, SceneError};
 use crate::brdf::max_glossy_albedo;
 use crate::rgb::Rgb;
@@ -42,7 +43,7 @@ use crate::rgb::Rgb;
 mod files;
 mod material;
 
-use files::{load_buffers, texture_mean};
+use files::{decode_texture, load_buffers};
 use material::{conserve_energy, convert_material, MaterialInfo, Textures};
 
 /// Most triangles a scene may have, counting every instance (degenerate ones included).
@@ -367,6 +368,45 @@ fn le_f32(b: &[u8], at: usize) -> f32 {
 struct LocalPrimitive {
     positions: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
+    /// `TEXCOORD_0` and `TEXCOORD_1`, where present.
+    texcoords: [Option<Vec<Vec2>>; 2],
+}
+
+/// Texture coordinate set `set` of a primitive (float, or normalised unsigned bytes or shorts).
+fn read_texcoords(
+    prim: &gltf::Primitive,
+    set: u32,
+    buffers: &[Vec<u8>],
+    what: &str,
+    budget: &mut usize,
+    vertices: usize,
+) -> Result<Option<Vec<Vec2>>, SceneError> {
+    let Some(acc) = prim.get(&gltf::Semantic::TexCoords(set)) else {
+        return Ok(None);
+    };
+    let uv = match (acc.dimensions(), acc.data_type()) {
+        (Dimensions::Vec2, DataType::F32) => {
+            read_accessor(&acc, buffers, what, budget, 8, Vec2::ZERO, &|b| Vec2::new(le_f32(b, 0), le_f32(b, 4)))?
+        }
+        (Dimensions::Vec2, DataType::U8) => {
+            read_accessor(&acc, buffers, what, budget, 2, Vec2::ZERO, &|b| Vec2::new(b[0] as f32, b[1] as f32) / 255.0)?
+        }
+        (Dimensions::Vec2, DataType::U16) => read_accessor(&acc, buffers, what, budget, 4, Vec2::ZERO, &|b| {
+            Vec2::new(u16::from_le_bytes([b[0], b[1]]) as f32, u16::from_le_bytes([b[2], b[3]]) as f32) / 65535.0
+        })?,
+        (d, t) => {
+            return Err(invalid(format!(
+                "{what}: TEXCOORD_{set} must be VEC2 of FLOAT or normalised UNSIGNED_BYTE/SHORT, found {d:?} of {t:?}"
+            )))
+        }
+    };
+    if uv.len() < vertices {
+        return Err(invalid(format!("{what}: TEXCOORD_{set} has {} of {vertices} vertices", uv.len())));
+    }
+    if uv.iter().any(|t| !t.is_finite()) {
+        return Err(invalid(format!("{what}: TEXCOORD_{set} has a non-finite coordinate")));
+    }
+    Ok(Some(uv))
 }
 
 /// Reads one primitive; `Ok(None)` (with a warning) when it is not a surface.
@@ -435,7 +475,11 @@ fn read_primitive(
             _ => [v[i + 1], v[i + 2], v[0]],
         })
         .collect();
-    Ok(Some(LocalPrimitive { positions, triangles }))
+    let texcoords = [
+        read_texcoords(prim, 0, buffers, what, budget, positions.len())?,
+        read_texcoords(prim, 1, buffers, what, budget, positions.len())?,
+    ];
+    Ok(Some(LocalPrimitive { positions, triangles, texcoords }))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -462,6 +506,62 @@ fn merge_quad(a: &Polygon, b: &Polygon) -> Option<[Vec3; 4]> {
         }
     }
     None
+}
+
+/// The texture coordinates of quad `q` merged from triangles `a` and `b` (each corner's from the
+/// triangle that has it). With a texture, only where one affine map carries the whole quad to
+/// its coordinates (else the quad's bilinear map would bend the texture): `None` keeps the
+/// triangles apart.
+fn quad_texcoords(a: &Polygon, b: &Polygon, q: &[Vec3; 4], textured: bool) -> Option<[Vec2; 4]> {
+    let find = |p: Vec3| {
+        let from = |t: &Polygon| t.corners().iter().position(|&c| c == p).map(|k| t.texcoords[k]);
+        from(a).or_else(|| from(b))
+    };
+    let uv = [find(q[0])?, find(q[1])?, find(q[2])?, find(q[3])?];
+    if !textured {
+        return Some(uv);
+    }
+    // Triangle a's affine map from the plane to texture coordinates, applied to the corner of
+    // b that a does not have.
+    let [p0, p1, p2] = [a.vertices[0], a.vertices[1], a.vertices[2]];
+    let [t0, t1, t2] = [a.texcoords[0], a.texcoords[1], a.texcoords[2]];
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let det = d11 * d22 - d12 * d12;
+    if det.abs() < f32::MIN_POSITIVE {
+        return None;
+    }
+    let scale = (t1 - t0).length().max((t2 - t0).length()).max(1e-6);
+    for (k, &p) in q.iter().enumerate() {
+        let r = p - p0;
+        let (r1, r2) = (r.dot(e1), r.dot(e2));
+        let (s, t) = ((d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det);
+        let predicted = t0 + (t1 - t0) * s + (t2 - t0) * t;
+        if (predicted - uv[k]).length() > 1e-4 * scale {
+            return None;
+        }
+    }
+    Some(uv)
+}
+
+/// Polygon `p`'s mean of texture `t` over its own texture coordinates, over the texture's
+/// mean: its tint (stratified points, folded onto a triangle so they stay uniform).
+fn footprint_tint(p: &Polygon, t: &BaseTexture) -> Rgb {
+    const SIDE: u32 = 8;
+    let mut sum = Rgb::BLACK;
+    for i in 0..SIDE {
+        for j in 0..SIDE {
+            let (mut u, mut v) = ((i as f32 + 0.5) / SIDE as f32, (j as f32 + 0.5) / SIDE as f32);
+            if p.is_triangle() && u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            sum += t.at(p.texcoord(Vec2::new(u, v)));
+        }
+    }
+    let mean = sum / (SIDE * SIDE) as f32;
+    let m = t.texture.mean;
+    let ratio = |x: f32, m: f32| if m > 0.0 { x / m } else { 1.0 };
+    Rgb::new(ratio(mean.r, m.r), ratio(mean.g, m.g), ratio(mean.b, m.b))
 }
 
 /// Every corner turns left about `n` by a clear margin (no reflex or straight corners).
@@ -508,7 +608,7 @@ impl<'a> Importer<'a> {
             materials: Vec::new(),
             material_ids: HashMap::new(),
             material_labels: Vec::new(),
-            textures: Textures { means: HashMap::new(), pixel_budget: MAX_TEXTURE_PIXELS },
+            textures: Textures { decoded: HashMap::new(), pixel_budget: MAX_TEXTURE_PIXELS },
             element_budget: MAX_ACCESSOR_ELEMENTS,
             primitives: HashMap::new(),
             on_path: vec![false; doc.nodes().len()],
@@ -765,6 +865,14 @@ impl<'a> Importer<'a> {
         // Only the corners of triangles are transformed: the work is bounded by MAX_TRIANGLES
         // whatever the vertex count.
         let mirrored = world.determinant() < 0.0;
+        let texture = self.materials[id.0 as usize].base_texture.clone();
+        let uvs =
+            texture.as_ref().and_then(|t| local.texcoords.get(t.tex_coord as usize)).and_then(|t| t.as_ref());
+        if texture.is_some() && uvs.is_none() {
+            self.warnings.push(format!(
+                "{what}: its material's texture coordinates are missing: the texture's mean used"
+            ));
+        }
         let mut corners = Vec::with_capacity(local.triangles.len());
         for t in &local.triangles {
             let [a, b, c] = t.map(|i| world.transform_point3(local.positions[i as usize]));
@@ -773,9 +881,18 @@ impl<'a> Importer<'a> {
                     "{what} under {node}: a vertex position overflows under the node transform"
                 )));
             }
-            corners.push(if mirrored { [a, c, b] } else { [a, b, c] });
+            let [ta, tb, tc] = match uvs {
+                Some(uv) => t.map(|i| uv[i as usize]),
+                None => [Vec2::ZERO; 3],
+            };
+            corners.push(if mirrored { ([a, c, b], [ta, tc, tb]) } else { ([a, b, c], [ta, tb, tc]) });
         }
-        let tri = |c: &[Vec3; 3]| Polygon::new(c, id, emission, node_name.to_string());
+        let tri = |(c, t): &([Vec3; 3], [Vec2; 3])| {
+            Polygon::new(c, id, emission, node_name.to_string()).map(|mut p| {
+                p.texcoords = [t[0], t[1], t[2], t[0]];
+                p
+            })
+        };
         let triangles = &corners;
         let mut out = Vec::new();
         let mut i = 0;
@@ -785,11 +902,15 @@ impl<'a> Importer<'a> {
                 i += 1;
                 continue;
             };
-            let quad = triangles
-                .get(i + 1)
-                .and_then(tri)
-                .and_then(|b| merge_quad(&a, &b))
-                .and_then(|q| Polygon::new(&q, id, emission, node_name.to_string()));
+            let quad =
+                triangles.get(i + 1).and_then(tri).and_then(|b| merge_quad(&a, &b).map(|q| (q, b))).and_then(
+                    |(q, b)| {
+                        let uv = quad_texcoords(&a, &b, &q, uvs.is_some())?;
+                        let mut p = Polygon::new(&q, id, emission, node_name.to_string())?;
+                        p.texcoords = uv;
+                        Some(p)
+                    },
+                );
             match quad {
                 Some(q) => {
                     out.push(q);
@@ -801,13 +922,24 @@ impl<'a> Importer<'a> {
                 }
             }
         }
+        if let (Some(t), Some(_)) = (&texture, uvs) {
+            for p in &mut out {
+                p.tint = footprint_tint(p, t);
+            }
+        }
         if double_sided {
             let backs: Vec<Polygon> = out
                 .iter()
                 .filter_map(|p| {
                     let mut corners = p.corners().to_vec();
                     corners[1..].reverse();
-                    Polygon::new(&corners, id, Rgb::BLACK, node_name.to_string())
+                    let mut uv = p.texcoords;
+                    uv[1..p.corner_count as usize].reverse();
+                    Polygon::new(&corners, id, Rgb::BLACK, node_name.to_string()).map(|mut b| {
+                        b.texcoords = uv;
+                        b.tint = p.tint;
+                        b
+                    })
                 })
                 .collect();
             out.extend(backs);

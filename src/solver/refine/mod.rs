@@ -84,7 +84,7 @@ impl<'a> RefineContext<'a> {
                 let m = scene.material_of(p);
                 InputInfo {
                     root: PatchGeom::root(i as u32, p),
-                    rho_d: m.diffuse,
+                    rho_d: scene.diffuse_of(p),
                     rho_s: m.specular,
                     alpha: m.exponent,
                     theta_bound: m.theta_bound,

@@ -1,0 +1,155 @@
+//! Base colour textures: decoded once to linear RGB, sampled bilinearly with glTF's wrap modes
+//! through the material's texture transform (`KHR_texture_transform`).
+//!
+//! Transport takes each polygon's mean of the texture over its own part of it (the polygon's
+//! `tint` against the whole texture's mean); the image and the path tracer read the texel at
+//! each hit point.
+
+use std::sync::Arc;
+
+use glam::{Mat3, Vec2};
+
+use crate::rgb::Rgb;
+
+/// How texture coordinates outside [0, 1] map back into the texture (glTF's sampler modes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wrap {
+    /// `REPEAT` (10497), glTF's default.
+    Repeat,
+    /// `CLAMP_TO_EDGE` (33071).
+    Clamp,
+    /// `MIRRORED_REPEAT` (33648).
+    Mirror,
+}
+
+impl Wrap {
+    fn index(self, i: i64, n: u32) -> usize {
+        let n = i64::from(n.max(1));
+        let j = match self {
+            Wrap::Repeat => i.rem_euclid(n),
+            Wrap::Clamp => i.clamp(0, n - 1),
+            Wrap::Mirror => {
+                let period = i.rem_euclid(2 * n);
+                if period < n {
+                    period
+                } else {
+                    2 * n - 1 - period
+                }
+            }
+        };
+        j as usize
+    }
+}
+
+/// A decoded texture in linear RGB.
+pub struct Texture {
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// Row-major texels, the first row at the top (glTF's texture coordinate v = 0).
+    pub texels: Vec<Rgb>,
+    /// The mean over every texel.
+    pub mean: Rgb,
+}
+
+impl std::fmt::Debug for Texture {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Texture({}x{}, mean {:?})", self.width, self.height, self.mean)
+    }
+}
+
+impl Texture {
+    /// A texture from its texels (row-major, top row first).
+    pub fn new(width: u32, height: u32, texels: Vec<Rgb>) -> Texture {
+        let n = texels.len().max(1) as f64;
+        let mut sum = [0f64; 3];
+        for t in &texels {
+            sum[0] += f64::from(t.r);
+            sum[1] += f64::from(t.g);
+            sum[2] += f64::from(t.b);
+        }
+        let mean = Rgb::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
+        Texture { width, height, texels, mean }
+    }
+
+    /// Bilinear sample at texture coordinates `uv` (texel centres at half-integers).
+    pub fn sample(&self, uv: Vec2, (wrap_s, wrap_t): (Wrap, Wrap)) -> Rgb {
+        if self.texels.is_empty() || !uv.is_finite() {
+            return self.mean;
+        }
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let at = |i: i64, j: i64| {
+            let (ix, iy) = (wrap_s.index(i, self.width), wrap_t.index(j, self.height));
+            self.texels[iy * self.width as usize + ix]
+        };
+        let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+        let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+        top * (1.0 - fy) + bottom * fy
+    }
+}
+
+/// A material's base colour texture as glTF binds it.
+#[derive(Clone, Debug)]
+pub struct BaseTexture {
+    /// The texels.
+    pub texture: Arc<Texture>,
+    /// Which `TEXCOORD_n` set it reads.
+    pub tex_coord: u32,
+    /// `KHR_texture_transform` as a matrix on `(u, v, 1)` (identity without it).
+    pub transform: Mat3,
+    /// The sampler's wrap modes along u and v.
+    pub wrap: (Wrap, Wrap),
+}
+
+impl BaseTexture {
+    /// The linear colour at texture coordinates `uv` (before the transform).
+    pub fn at(&self, uv: Vec2) -> Rgb {
+        self.texture.sample(self.transform.transform_point2(uv), self.wrap)
+    }
+
+    /// `KHR_texture_transform`'s matrix: translation, then rotation, then scale, as the
+    /// extension defines it (`T * R * S`).
+    pub fn transform_from(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> Mat3 {
+        let t = Mat3::from_translation(Vec2::from(offset));
+        let (s, c) = rotation.sin_cos();
+        // Column-major, as the extension writes it in GLSL: columns (cos, sin), (-sin, cos).
+        let r = Mat3::from_cols_array(&[c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0]);
+        let sc = Mat3::from_scale(Vec2::from(scale));
+        t * r * sc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn checker() -> Texture {
+        // 2x2: white, black / black, white.
+        let (w, b) = (Rgb::splat(1.0), Rgb::BLACK);
+        Texture::new(2, 2, vec![w, b, b, w])
+    }
+
+    #[test]
+    fn texels_are_sampled_at_their_centres_with_the_wrap_modes() {
+        let t = checker();
+        let wrap = (Wrap::Repeat, Wrap::Repeat);
+        assert_eq!(t.sample(Vec2::new(0.25, 0.25), wrap), Rgb::splat(1.0));
+        assert_eq!(t.sample(Vec2::new(0.75, 0.25), wrap), Rgb::BLACK);
+        assert_eq!(t.sample(Vec2::new(1.25, 0.25), wrap), Rgb::splat(1.0), "repeat");
+        assert_eq!(t.sample(Vec2::new(1.25, 0.25), (Wrap::Clamp, Wrap::Clamp)), Rgb::BLACK, "clamp");
+        assert_eq!(t.sample(Vec2::new(1.25, 0.25), (Wrap::Mirror, Wrap::Mirror)), Rgb::BLACK, "mirror");
+        assert_eq!(t.mean, Rgb::splat(0.5));
+    }
+
+    #[test]
+    fn the_texture_transform_scales_and_offsets_coordinates() {
+        let m = BaseTexture::transform_from([0.5, 0.0], 0.0, [0.5, 1.0]);
+        let p = m.transform_point2(Vec2::new(1.0, 1.0));
+        assert!((p - Vec2::new(1.0, 1.0)).length() < 1e-6, "{p}");
+    }
+}

@@ -1,0 +1,143 @@
+//! Base colour textures: each polygon's transport reflectance is the texture's mean over its own
+//! texture coordinates, the image and the path tracer read the texel at each point, and
+//! `KHR_texture_transform` and the sampler's wrap modes move the texture as glTF defines.
+
+mod common;
+
+use serde_json::{json, Value};
+use trirad::geometry::Tracer;
+use trirad::pipeline::{render_scene, RenderSettings};
+use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::render::relative_rmse;
+use trirad::rgb::Rgb;
+use trirad::scene::{load_slice, Scene, Sky};
+use trirad::solver::Silent;
+
+/// A `n` x `n` checker PNG: white where `(x + y)` is even, black elsewhere.
+fn checker_png(n: u32) -> Vec<u8> {
+    let img = image::RgbImage::from_fn(n, n, |x, y| {
+        if (x + y) % 2 == 0 {
+            image::Rgb([255, 255, 255])
+        } else {
+            image::Rgb([0, 0, 0])
+        }
+    });
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgb8(img)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .expect("PNG encodes");
+    png
+}
+
+/// Two floor squares side by side (x in [-1, 0] and [0, 1], z in [-1, 1], facing +Y), each two
+/// triangles, mapped to the left and the right half of a texture through `texture_info`, with
+/// a camera looking straight down.
+fn floor(texture_info: Value, png: &[u8]) -> Scene {
+    let positions: [[f32; 3]; 6] = [
+        [-1.0, 0.0, 1.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+        [-1.0, 0.0, -1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 0.0, -1.0],
+    ];
+    let uvs: [[f32; 2]; 6] = [[0.0, 1.0], [0.5, 1.0], [0.5, 0.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0]];
+    let indices: [u16; 12] = [0, 1, 2, 0, 2, 3, 1, 4, 5, 1, 5, 2];
+    let mut bin = Vec::new();
+    bin.extend(positions.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    bin.extend(uvs.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    bin.extend(indices.iter().flat_map(|v| v.to_le_bytes()));
+    let png_at = bin.len();
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    bin.extend(png);
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "extensionsUsed": ["KHR_texture_transform"],
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"name": "floor", "mesh": 0},
+            {"name": "camera", "camera": 0, "translation": [0.0, 2.5, 0.0], "rotation": [-h, 0.0, 0.0, h]}
+        ],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.9, "znear": 0.01}}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
+        "materials": [{"name": "checker", "pbrMetallicRoughness": {
+            "baseColorFactor": [0.9, 0.9, 0.9, 1.0], "baseColorTexture": texture_info,
+            "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
+        "textures": [{"source": 0, "sampler": 0}],
+        "samplers": [{"magFilter": 9728, "wrapS": 10497, "wrapT": 10497}],
+        "images": [{"bufferView": 3, "mimeType": "image/png"}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 6, "type": "VEC3", "min": [-1.0, 0.0, -1.0], "max": [1.0, 0.0, 1.0]},
+            {"bufferView": 1, "componentType": 5126, "count": 6, "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5123, "count": 12, "type": "SCALAR"}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 72},
+            {"buffer": 0, "byteOffset": 72, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 120, "byteLength": 24},
+            {"buffer": 0, "byteOffset": png_at, "byteLength": png.len()}
+        ],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    let mut scene = load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads");
+    scene.set_sky(Some(Sky::Uniform(Rgb::splat(1.0)).lights()));
+    scene
+}
+
+/// A 1x2 texture: the left texel white, the right one black.
+fn halves_png() -> Vec<u8> {
+    let img =
+        image::RgbImage::from_fn(2, 1, |x, _| if x == 0 { image::Rgb([255; 3]) } else { image::Rgb([0; 3]) });
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgb8(img)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .expect("PNG");
+    png
+}
+
+#[test]
+fn each_polygon_reflects_the_mean_of_its_own_part_of_the_texture() {
+    let scene = floor(json!({"index": 0}), &halves_png());
+    assert_eq!(scene.polygons.len(), 2, "each square's two triangles merge into a quad");
+    let left = scene.diffuse_of(&scene.polygons[0]);
+    let right = scene.diffuse_of(&scene.polygons[1]);
+    // Nearest-texel sampling is not what a bilinear lookup gives between the two texel
+    // centres: the left square averages 1 down to 0.5 at its edge, the right one mirrors it.
+    eprintln!("left {left:?}, right {right:?}");
+    assert!(left.r > 0.6 && right.r < 0.3, "left {left:?}, right {right:?}");
+    assert!((left.r + right.r - 0.9).abs() < 0.02, "the two halves share the factor 0.9: {left:?} {right:?}");
+}
+
+#[test]
+fn the_image_shows_the_texture_and_agrees_with_the_path_tracer() {
+    let scene = floor(json!({"index": 0}), &checker_png(8));
+    let settings = RenderSettings { width: 96, height: 96, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 3, max_depth: 16 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    eprintln!("textured floor: rel RMSE {rmse:.4} (raw {:.4})", relative_rmse(&ours.image, &reference));
+    assert!(rmse < 0.08, "relative RMSE {rmse}");
+    // The checker shows (bilinear between texel centres): dark and bright pixels, not one grey.
+    let lum: Vec<f32> = ours.image.pixels.iter().map(|p| p.mean()).collect();
+    let bright = lum.iter().filter(|&&l| l > 0.6).count();
+    let dark = lum.iter().filter(|&&l| l < 0.3).count();
+    eprintln!("bright {bright}, dark {dark} of {}", lum.len());
+    assert!(bright > lum.len() / 5 && dark > lum.len() / 10, "bright {bright}, dark {dark} of {}", lum.len());
+}
+
+#[test]
+fn a_texture_transform_moves_the_texture() {
+    let plain = floor(json!({"index": 0}), &halves_png());
+    // Offset by half the texture: the halves swap.
+    let moved = floor(
+        json!({"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0.0]}}}),
+        &halves_png(),
+    );
+    let (l0, r0) = (plain.diffuse_of(&plain.polygons[0]), plain.diffuse_of(&plain.polygons[1]));
+    let (l1, r1) = (moved.diffuse_of(&moved.polygons[0]), moved.diffuse_of(&moved.polygons[1]));
+    assert!((l1.r - r0.r).abs() < 0.02 && (r1.r - l0.r).abs() < 0.02, "{l0:?} {r0:?} -> {l1:?} {r1:?}");
+}
