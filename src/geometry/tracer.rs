@@ -32,6 +32,9 @@ pub struct Tracer {
     /// Input polygon of each triangle, in BVH primitive order.
     owner: Vec<u32>,
     normals: Vec<Vec3>,
+    /// Per triangle (BVH order): its polygon has a twin back to back, so a ray that meets its
+    /// back passes through (the twin's front, at the same place, is what it meets).
+    twinned: Vec<bool>,
     /// Offset that keeps a ray from meeting the surface it leaves: a small fraction of the
     /// scene's size, so it scales with the scene.
     epsilon: f32,
@@ -55,7 +58,17 @@ impl Tracer {
         let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
         let owner: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owner[i as usize]).collect();
         let normals = scene.polygons.iter().map(|p| p.normal).collect();
-        Tracer { bvh, triangles, owner, normals, epsilon: 1e-5 * scene.scale() }
+        let twinned = owner.iter().map(|&p| scene.polygons[p as usize].twinned).collect();
+        Tracer { bvh, triangles, owner, normals, twinned, epsilon: 1e-5 * scene.scale() }
+    }
+
+    /// Distance along `r` to triangle `id` (infinite for a miss, and for the back of a twin).
+    #[inline]
+    fn hit_distance(&self, r: &Ray, id: usize) -> f32 {
+        if self.twinned[id] && self.normals[self.owner[id] as usize].dot(Vec3::from(r.direction)) > 0.0 {
+            return f32::INFINITY;
+        }
+        self.triangles[id].intersect(r)
     }
 
     /// The ray offset used to leave a surface, in scene units.
@@ -75,7 +88,7 @@ impl Tracer {
         }
         let ray = Ray::new(origin.into(), dir.into(), tmin, tmax);
         let mut hit = RayHit::none();
-        if self.bvh.ray_traverse(ray, &mut hit, |r, id| self.triangles[id].intersect(r)) {
+        if self.bvh.ray_traverse(ray, &mut hit, |r, id| self.hit_distance(r, id)) {
             let polygon = self.owner[hit.primitive_id as usize];
             let front = self.normals[polygon as usize].dot(dir) < 0.0;
             Some(Hit { polygon, t: hit.t, point: origin + dir * hit.t, front })
@@ -91,7 +104,7 @@ impl Tracer {
             return true;
         }
         let ray = Ray::new(origin.into(), dir.into(), self.epsilon, f32::INFINITY);
-        self.bvh.ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+        self.bvh.ray_traverse_miss(ray, |r, id| self.hit_distance(r, id))
     }
 
     /// True when the open segment from `a` to `b` meets no polygon. Both ends are pulled in by
@@ -104,6 +117,6 @@ impl Tracer {
         }
         let dir = d / len;
         let ray = Ray::new(a.into(), dir.into(), self.epsilon, len - self.epsilon);
-        self.bvh.ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+        self.bvh.ray_traverse_miss(ray, |r, id| self.hit_distance(r, id))
     }
 }

@@ -52,6 +52,9 @@ pub struct Polygon {
     /// whole texture's mean (1 without a texture): its diffuse reflectance is the material's
     /// times this.
     pub tint: Rgb,
+    /// True when the polygon has a twin back to back (a `doubleSided` surface): rays meet
+    /// only the face of the two that looks at them, never the coplanar back of the other.
+    pub twinned: bool,
 }
 
 impl Polygon {
@@ -85,6 +88,7 @@ impl Polygon {
             node_name,
             texcoords: [Vec2::ZERO; 4],
             tint: Rgb::splat(1.0),
+            twinned: false,
         })
     }
 

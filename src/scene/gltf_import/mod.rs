@@ -938,10 +938,14 @@ impl<'a> Importer<'a> {
                     Polygon::new(&corners, id, Rgb::BLACK, node_name.to_string()).map(|mut b| {
                         b.texcoords = uv;
                         b.tint = p.tint;
+                        b.twinned = true;
                         b
                     })
                 })
                 .collect();
+            for p in &mut out {
+                p.twinned = true;
+            }
             out.extend(backs);
         }
         self.polygons.extend(out);

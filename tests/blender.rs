@@ -1,0 +1,67 @@
+//! Scenes exported by Blender 3.4's glTF exporter (tests/fixtures/blender, made by
+//! make_fixtures.py there): its default scene with a textured floor and a sphere, lit by a
+//! point, a spot and a sun lamp. The lamps' units come out as glTF defines them (W / 4π · 683
+//! candela, W/m² · 683 lux), and each render agrees with the path tracer.
+
+mod common;
+
+use trirad::geometry::Tracer;
+use trirad::pipeline::{render_scene, RenderSettings};
+use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::render::relative_rmse;
+use trirad::scene::{load_path, LightShape, Scene};
+use trirad::solver::Silent;
+
+fn fixture(name: &str) -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/blender").join(name);
+    load_path(&path).expect("the Blender export loads")
+}
+
+#[test]
+fn blender_lamps_arrive_in_gltf_units() {
+    let four_pi = 4.0 * std::f32::consts::PI;
+    let point = fixture("point.glb");
+    assert_eq!(point.lights.len(), 1);
+    assert!(matches!(point.lights[0].shape, LightShape::Point { .. }));
+    // Blender's default lamp: 1000 W, exported as 54,351 cd: 1000 / 4π W/sr.
+    assert!((point.lights[0].intensity.r - 1000.0 / four_pi).abs() < 0.01, "{:?}", point.lights[0]);
+    let spot = fixture("spot.glb");
+    match spot.lights[0].shape {
+        LightShape::Spot { cos_inner, cos_outer, .. } => {
+            // spot_size 1.2 and blend 0.3: outer cone 0.6, inner 0.6 (1 - 0.3).
+            assert!((cos_outer - 0.6f32.cos()).abs() < 1e-5 && (cos_inner - 0.42f32.cos()).abs() < 1e-5);
+        }
+        other => panic!("expected a spot, got {other:?}"),
+    }
+    assert!((spot.lights[0].intensity.r - 2000.0 / four_pi).abs() < 0.01);
+    let sun = fixture("sun.glb");
+    assert!(matches!(sun.lights[0].shape, LightShape::Directional { .. }));
+    // Strength 3 W/m², exported as 2049 lx.
+    assert!((sun.lights[0].intensity.r - 3.0).abs() < 1e-4, "{:?}", sun.lights[0]);
+    for s in [&point, &spot, &sun] {
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        assert!(s.materials.iter().any(|m| m.base_texture.is_some()), "the floor's image texture is read");
+    }
+}
+
+#[test]
+fn blender_scenes_agree_with_the_path_tracer() {
+    for name in ["point.glb", "spot.glb", "sun.glb"] {
+        let scene = fixture(name);
+        let settings = RenderSettings { width: 96, height: 96, ..RenderSettings::default() };
+        let ours = render_scene(&scene, &settings, &Silent).expect("render");
+        let tracer = Tracer::new(&scene);
+        let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 5, max_depth: 32 };
+        let (reference, variance) =
+            render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+        let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+        let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+        eprintln!(
+            "{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
+            relative_rmse(&ours.image, &reference)
+        );
+        // issue 13's bounds for a Blender scene with a point lamp: 5% in mean, 0.10 RMSE.
+        assert!(rmse < 0.10, "{name}: relative RMSE {rmse}");
+        assert!((ratio - 1.0).abs() < 0.05, "{name}: mean ratio {ratio}");
+    }
+}
