@@ -38,7 +38,7 @@ use crate::render::image::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Material, Polygon, Scene};
-use crate::solver::direct::punctual_irradiance;
+use crate::solver::direct::shaded_irradiance;
 
 /// Bounces after which Russian roulette starts.
 const ROULETTE_DEPTH: u32 = 3;
@@ -224,20 +224,23 @@ impl<'a> Integrator<'a> {
             let Some(m) = self.scene.materials.get(poly.material.0 as usize) else {
                 break;
             };
-            let diffuse = match m.base_texture {
-                Some(_) => self.scene.diffuse_at(poly, polygon_uv(poly, hit.point)).0,
-                None => m.diffuse,
-            };
+            let textured = m.base_texture.is_some();
+            let smooth = poly.normals[0] != Vec3::ZERO;
+            let uv = if textured || smooth { polygon_uv(poly, hit.point) } else { Vec2::ZERO };
+            let diffuse = if textured { self.scene.diffuse_at(poly, uv).0 } else { m.diffuse };
             let Some(bsdf) = Bsdf::with_diffuse(m, diffuse) else {
                 break;
             };
-            let n = poly.normal.as_dvec3();
+            // The BRDF about the shading normal; directions below the geometric surface carry
+            // nothing.
+            let ng = poly.normal;
+            let n = if smooth { poly.shading_normal(uv) } else { ng }.as_dvec3();
             let wo = (-dir).as_dvec3();
             let x = hit.point;
             let x_off = x + poly.normal * eps;
 
-            radiance += throughput * self.next_event(&bsdf, x, x_off, n, wo, rng);
-            radiance += throughput * self.punctual(&bsdf, x, n, wo);
+            radiance += throughput * self.next_event(&bsdf, x, x_off, (ng, n), wo, rng);
+            radiance += throughput * self.punctual(&bsdf, x, (ng, n), wo);
 
             if depth >= ROULETTE_DEPTH {
                 let q = throughput.max_channel().clamp(0.05, 0.95);
@@ -254,7 +257,7 @@ impl<'a> Integrator<'a> {
             let wi = wi32.as_dvec3();
             let cos_i = n.dot(wi);
             let (f, pdf) = bsdf.eval(n, wo, wi);
-            if !(cos_i > 0.0 && pdf > 0.0 && pdf.is_finite()) || f.is_black() {
+            if !(cos_i > 0.0 && pdf > 0.0 && pdf.is_finite()) || f.is_black() || ng.dot(wi32) <= 0.0 {
                 break;
             }
             throughput = throughput * f * (cos_i / pdf) as f32;
@@ -281,11 +284,11 @@ impl<'a> Integrator<'a> {
 
     /// Light from every punctual light reflected at `x` towards `wo` (a point cannot be hit by
     /// a BRDF sample, so this is its only estimate).
-    fn punctual(&self, bsdf: &Bsdf, x: Vec3, n: DVec3, wo: DVec3) -> Rgb {
+    fn punctual(&self, bsdf: &Bsdf, x: Vec3, (ng, n): (Vec3, DVec3), wo: DVec3) -> Rgb {
         let mut sum = Rgb::BLACK;
         let n32 = n.as_vec3();
         for light in self.scene.lights.iter().filter(|l| !l.shape.is_sky()) {
-            let e = punctual_irradiance(self.tracer, &light.shape, x, n32);
+            let e = shaded_irradiance(self.tracer, &light.shape, x, ng, n32);
             if e <= 0.0 {
                 continue;
             }
@@ -298,7 +301,15 @@ impl<'a> Integrator<'a> {
 
     /// Light from one emitter sample reflected at `x` towards `wo`, MIS-weighted against
     /// BRDF sampling (without the path throughput).
-    fn next_event(&self, bsdf: &Bsdf, x: Vec3, x_off: Vec3, n: DVec3, wo: DVec3, rng: &mut Rng) -> Rgb {
+    fn next_event(
+        &self,
+        bsdf: &Bsdf,
+        x: Vec3,
+        x_off: Vec3,
+        (ng, n): (Vec3, DVec3),
+        wo: DVec3,
+        rng: &mut Rng,
+    ) -> Rgb {
         let Some((j, y)) = self.lights.sample(self.scene, rng) else {
             return Rgb::BLACK;
         };
@@ -313,7 +324,7 @@ impl<'a> Integrator<'a> {
         let wi = d / dist2.sqrt();
         let cos_x = n.dot(wi);
         let cos_y = -light.normal.as_dvec3().dot(wi);
-        if cos_x <= 0.0 || cos_y <= 0.0 {
+        if cos_x <= 0.0 || cos_y <= 0.0 || ng.as_dvec3().dot(wi) <= 0.0 {
             return Rgb::BLACK;
         }
         let (f, pdf_b) = bsdf.eval(n, wo, wi);

@@ -65,3 +65,36 @@ fn blender_scenes_agree_with_the_path_tracer() {
         assert!((ratio - 1.0).abs() < 0.05, "{name}: mean ratio {ratio}");
     }
 }
+
+#[test]
+fn the_smooth_shaded_sphere_renders_without_facets() {
+    let smooth = fixture("point.glb");
+    let sphere: Vec<_> = smooth.polygons.iter().filter(|p| p.node_name == "Sphere").collect();
+    assert!(!sphere.is_empty());
+    // Blender's smooth shading exports per-vertex normals: corners of one facet differ.
+    assert!(
+        sphere.iter().all(|p| p.normals[0] != glam::Vec3::ZERO),
+        "every sphere facet has shading normals"
+    );
+    assert!(sphere.iter().any(|p| (p.normals[0] - p.normals[1]).length() > 0.05));
+    let mut flat = smooth.clone();
+    for p in &mut flat.polygons {
+        p.normals = [glam::Vec3::ZERO; 4];
+    }
+    let settings = RenderSettings { width: 96, height: 96, ..RenderSettings::default() };
+    let a = render_scene(&smooth, &settings, &Silent).expect("render");
+    let b = render_scene(&flat, &settings, &Silent).expect("render");
+    // Against the path tracer, which shades with the same normals, over the sphere's part of
+    // the view: the flat facets are an error the smooth render does not make.
+    let tracer = Tracer::new(&smooth);
+    let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 9, max_depth: 16 };
+    let (reference, _) =
+        render_reference_with_variance(&smooth, &tracer, &params, &|| false).expect("reference");
+    let crop = |i: &trirad::render::Image| i.crop((74, 44), (96, 84));
+    let (e_smooth, e_flat) = (
+        relative_rmse(&crop(&a.image), &crop(&reference)),
+        relative_rmse(&crop(&b.image), &crop(&reference)),
+    );
+    eprintln!("sphere against the path tracer: smooth {e_smooth:.4}, flat {e_flat:.4}");
+    assert!(e_smooth < 0.8 * e_flat, "smooth {e_smooth} vs flat {e_flat}");
+}

@@ -193,7 +193,7 @@ pub(super) fn glossy_terms(
     let mat = scene.material_of(&scene.polygons[sp.input as usize]);
     if mat.is_glossy() && !view.by_patch.is_empty() {
         let wr = (eye - sp.point).normalize_or_zero();
-        let gp = GlossyPoint::new(h, x, sp.normal, wr, mat.exponent, mat.theta_bound);
+        let gp = GlossyPoint::new(h, x, sp.shading, wr, mat.exponent, mat.theta_bound);
         let tri = scene.polygons[sp.input as usize].is_triangle();
         let mut key = PatchKey::root(sp.input);
         let mut uv = sp.uv;

@@ -14,7 +14,7 @@ use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::direct::punctual_irradiance;
+use crate::solver::direct::shaded_irradiance;
 use crate::solver::Hierarchy;
 
 /// Lobe samples per pixel sample per side for the sky's glossy reflection.
@@ -43,15 +43,16 @@ pub(super) fn light_terms(
     let m = scene.material_of(&scene.polygons[input]);
     let rho_d = h.rho_d[input] * texture * (1.0 / PI);
     let wr = (eye - sp.point).normalize_or_zero();
-    let n = sp.normal;
+    let (n, ng) = (sp.shading, sp.normal);
     for (li, light) in scene.lights.iter().enumerate() {
         let mean = if element_counted { h.direct.stored(p, li as u32) } else { 0.0 };
         let w = if light.shape.is_sky() {
             // Diffuse: the element's mean stands (the sky varies slowly over a surface).
-            let glossy = if m.is_glossy() { sky_glossy(tracer, light, m, sp.point, n, wr, rng) } else { 0.0 };
+            let glossy =
+                if m.is_glossy() { sky_glossy(tracer, light, m, sp.point, (ng, n), wr, rng) } else { 0.0 };
             m.specular * glossy
         } else {
-            let e = punctual_irradiance(tracer, &light.shape, sp.point, n);
+            let e = shaded_irradiance(tracer, &light.shape, sp.point, ng, n);
             let mut w = rho_d * (e - mean);
             if m.is_glossy() && e > 0.0 {
                 if let Some((wi, _, _)) = light.shape.toward(sp.point) {
@@ -84,13 +85,13 @@ fn sky_glossy(
     light: &crate::scene::Light,
     m: &crate::scene::Material,
     x: Vec3,
-    n: Vec3,
+    (ng, n): (Vec3, Vec3),
     wr: Vec3,
     rng: &mut Rng,
 ) -> f32 {
     let alpha = m.exponent.max(0.0);
     let (t, b) = n.any_orthonormal_pair();
-    let origin = x + n * tracer.epsilon();
+    let origin = x + ng * tracer.epsilon();
     let side = SKY_LOBE_SIDE;
     let mut sum = 0.0;
     for i in 0..side {
@@ -107,7 +108,7 @@ fn sky_glossy(
             }
             let wi = 2.0 * c * wm - wr;
             let cos_i = n.dot(wi);
-            if cos_i <= 0.0 {
+            if cos_i <= 0.0 || ng.dot(wi) <= 0.0 {
                 continue;
             }
             let weight = light.shape.sky_weight(wi);

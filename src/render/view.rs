@@ -27,6 +27,8 @@ pub(super) struct SurfacePoint {
     pub(super) uv: Vec2,
     pub(super) point: Vec3,
     pub(super) normal: Vec3,
+    /// The shading normal there (the geometric one without `NORMAL`s).
+    pub(super) shading: Vec3,
 }
 
 /// What a term weighs.
@@ -473,11 +475,13 @@ pub(super) fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: V
         return None;
     }
     let poly = &scene.polygons[hit.polygon as usize];
+    let uv = polygon_uv(poly, hit.point);
     Some(SurfacePoint {
         input: hit.polygon,
-        uv: polygon_uv(poly, hit.point),
+        uv,
         point: hit.point,
         normal: poly.normal,
+        shading: poly.shading_normal(uv),
     })
 }
 

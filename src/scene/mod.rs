@@ -52,6 +52,10 @@ pub struct Polygon {
     /// whole texture's mean (1 without a texture): its diffuse reflectance is the material's
     /// times this.
     pub tint: Rgb,
+    /// Shading normals of the corners (glTF's `NORMAL`, unit, on the front's side), or zero
+    /// where the file has none: the image and the path tracer tilt the lobe and the cosine of
+    /// punctual lights by them, so a tessellated curved surface shades smoothly.
+    pub normals: [Vec3; 4],
     /// True when the polygon has a twin back to back (a `doubleSided` surface): rays meet
     /// only the face of the two that looks at them, never the coplanar back of the other.
     pub twinned: bool,
@@ -88,8 +92,30 @@ impl Polygon {
             node_name,
             texcoords: [Vec2::ZERO; 4],
             tint: Rgb::splat(1.0),
+            normals: [Vec3::ZERO; 4],
             twinned: false,
         })
+    }
+
+    /// The shading normal at the polygon's parameter `uv`: the corners' normals interpolated as
+    /// [`Polygon::texcoord`] interpolates coordinates; the geometric normal without them, or
+    /// where the interpolation would turn to the back.
+    pub fn shading_normal(&self, uv: Vec2) -> Vec3 {
+        let [a, b, c, d] = self.normals;
+        if a == Vec3::ZERO {
+            return self.normal;
+        }
+        let n = if self.is_triangle() {
+            a + (b - a) * uv.x + (c - a) * uv.y
+        } else {
+            a.lerp(b, uv.x).lerp(d.lerp(c, uv.x), uv.y)
+        };
+        let n = n.normalize_or_zero();
+        if n.dot(self.normal) > 1e-3 {
+            n
+        } else {
+            self.normal
+        }
     }
 
     /// Texture coordinates at the polygon's parameter `uv` (see `geometry::patch::polygon_uv`):

@@ -76,6 +76,22 @@ pub fn punctual_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, n: Vec3
     }
 }
 
+/// As [`punctual_irradiance`] with a shading normal `ns` for the cosine (the geometric normal
+/// `ng` still decides which side is lit and where the shadow ray starts).
+pub fn shaded_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, ng: Vec3, ns: Vec3) -> f32 {
+    if ns == ng {
+        return punctual_irradiance(tracer, light, x, ng);
+    }
+    let Some((w, _, _)) = light.toward(x) else {
+        return 0.0;
+    };
+    let (cos_g, cos_s) = (ng.dot(w), ns.dot(w));
+    if cos_g <= 0.0 || cos_s <= 0.0 {
+        return 0.0;
+    }
+    punctual_irradiance(tracer, light, x, ng) * (cos_s / cos_g)
+}
+
 /// A unit direction about `n` from the cosine-weighted distribution, stratum `(i, j)` of a
 /// `side`² grid jittered by `rng`.
 pub fn cosine_direction(n: Vec3, (i, j): (u32, u32), side: u32, rng: &mut Rng) -> Vec3 {

@@ -370,6 +370,8 @@ struct LocalPrimitive {
     triangles: Vec<[u32; 3]>,
     /// `TEXCOORD_0` and `TEXCOORD_1`, where present.
     texcoords: [Option<Vec<Vec2>>; 2],
+    /// `NORMAL`, where present.
+    normals: Option<Vec<Vec3>>,
 }
 
 /// Texture coordinate set `set` of a primitive (float, or normalised unsigned bytes or shorts).
@@ -479,7 +481,19 @@ fn read_primitive(
         read_texcoords(prim, 0, buffers, what, budget, positions.len())?,
         read_texcoords(prim, 1, buffers, what, budget, positions.len())?,
     ];
-    Ok(Some(LocalPrimitive { positions, triangles, texcoords }))
+    let normals = match prim.get(&gltf::Semantic::Normals) {
+        Some(acc) if acc.data_type() == DataType::F32 && acc.dimensions() == Dimensions::Vec3 => {
+            let n = read_accessor(&acc, buffers, what, budget, 12, Vec3::ZERO, &|b| {
+                Vec3::new(le_f32(b, 0), le_f32(b, 4), le_f32(b, 8))
+            })?;
+            (n.len() >= positions.len() && n.iter().all(|v| v.is_finite())).then_some(n)
+        }
+        _ => None,
+    };
+    if prim.get(&gltf::Semantic::Normals).is_some() && normals.is_none() {
+        warnings.push(format!("{what}: NORMAL is not VEC3 of finite FLOATs for every vertex; flat shading"));
+    }
+    Ok(Some(LocalPrimitive { positions, triangles, texcoords, normals }))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -542,6 +556,16 @@ fn quad_texcoords(a: &Polygon, b: &Polygon, q: &[Vec3; 4], textured: bool) -> Op
         }
     }
     Some(uv)
+}
+
+/// The shading normals of quad `q` merged from triangles `a` and `b`, each corner's from the
+/// triangle that has it.
+fn quad_normals(a: &Polygon, b: &Polygon, q: &[Vec3; 4]) -> Option<[Vec3; 4]> {
+    let find = |p: Vec3| {
+        let from = |t: &Polygon| t.corners().iter().position(|&c| c == p).map(|k| t.normals[k]);
+        from(a).or_else(|| from(b))
+    };
+    Some([find(q[0])?, find(q[1])?, find(q[2])?, find(q[3])?])
 }
 
 /// Polygon `p`'s mean of texture `t` over its own texture coordinates, over the texture's
@@ -873,8 +897,20 @@ impl<'a> Importer<'a> {
                 "{what}: its material's texture coordinates are missing: the texture's mean used"
             ));
         }
+        // Normals go through the inverse transpose; a singular transform keeps them flat.
+        let normal_matrix = {
+            let m = glam::Mat3::from_mat4(world);
+            (m.determinant().abs() > f32::MIN_POSITIVE).then(|| m.inverse().transpose())
+        };
+        let shading = local.normals.as_ref().zip(normal_matrix);
+        let mut corner_normals: Vec<[Vec3; 3]> = Vec::with_capacity(local.triangles.len());
         let mut corners = Vec::with_capacity(local.triangles.len());
         for t in &local.triangles {
+            let [na, nb, nc] = match shading {
+                Some((n, m)) => t.map(|i| (m * n[i as usize]).normalize_or_zero()),
+                None => [Vec3::ZERO; 3],
+            };
+            corner_normals.push(if mirrored { [na, nc, nb] } else { [na, nb, nc] });
             let [a, b, c] = t.map(|i| world.transform_point3(local.positions[i as usize]));
             if !(a.is_finite() && b.is_finite() && c.is_finite()) {
                 return Err(invalid(format!(
@@ -887,9 +923,16 @@ impl<'a> Importer<'a> {
             };
             corners.push(if mirrored { ([a, c, b], [ta, tc, tb]) } else { ([a, b, c], [ta, tb, tc]) });
         }
-        let tri = |(c, t): &([Vec3; 3], [Vec2; 3])| {
+        let tri = |k: usize| {
+            let (c, t) = &corners[k];
             Polygon::new(c, id, emission, node_name.to_string()).map(|mut p| {
                 p.texcoords = [t[0], t[1], t[2], t[0]];
+                let n = corner_normals[k];
+                // A normal on the back of its face means the file's winding disagrees with it:
+                // the geometric normal stands.
+                if n.iter().all(|v| v.dot(p.normal) > 0.0) {
+                    p.normals = [n[0], n[1], n[2], n[0]];
+                }
                 p
             })
         };
@@ -897,20 +940,24 @@ impl<'a> Importer<'a> {
         let mut out = Vec::new();
         let mut i = 0;
         while i < triangles.len() {
-            let Some(a) = tri(&triangles[i]) else {
+            let Some(a) = tri(i) else {
                 self.degenerate_dropped += 1;
                 i += 1;
                 continue;
             };
-            let quad =
-                triangles.get(i + 1).and_then(tri).and_then(|b| merge_quad(&a, &b).map(|q| (q, b))).and_then(
-                    |(q, b)| {
-                        let uv = quad_texcoords(&a, &b, &q, uvs.is_some())?;
-                        let mut p = Polygon::new(&q, id, emission, node_name.to_string())?;
-                        p.texcoords = uv;
-                        Some(p)
-                    },
-                );
+            let quad = (i + 1 < triangles.len())
+                .then(|| tri(i + 1))
+                .flatten()
+                .and_then(|b| merge_quad(&a, &b).map(|q| (q, b)))
+                .and_then(|(q, b)| {
+                    let uv = quad_texcoords(&a, &b, &q, uvs.is_some())?;
+                    let mut p = Polygon::new(&q, id, emission, node_name.to_string())?;
+                    p.texcoords = uv;
+                    if a.normals[0] != Vec3::ZERO && b.normals[0] != Vec3::ZERO {
+                        p.normals = quad_normals(&a, &b, &q)?;
+                    }
+                    Some(p)
+                });
             match quad {
                 Some(q) => {
                     out.push(q);
@@ -935,8 +982,11 @@ impl<'a> Importer<'a> {
                     corners[1..].reverse();
                     let mut uv = p.texcoords;
                     uv[1..p.corner_count as usize].reverse();
+                    let mut normals = p.normals.map(|n| -n);
+                    normals[1..p.corner_count as usize].reverse();
                     Polygon::new(&corners, id, Rgb::BLACK, node_name.to_string()).map(|mut b| {
                         b.texcoords = uv;
+                        b.normals = normals;
                         b.tint = p.tint;
                         b.twinned = true;
                         b
