@@ -33,6 +33,11 @@ fn checker_png(n: u32) -> Vec<u8> {
 /// triangles, mapped to the left and the right half of a texture through `texture_info`, with
 /// a camera looking straight down.
 fn floor(texture_info: Value, png: &[u8]) -> Scene {
+    floor_with(texture_info, png, json!({"baseColorFactor": [0.9, 0.9, 0.9, 1.0]}))
+}
+
+/// As [`floor`], with `material` merged into the floor material (its factor, its alpha mode).
+fn floor_with(texture_info: Value, png: &[u8], material: Value) -> Scene {
     let positions: [[f32; 3]; 6] = [
         [-1.0, 0.0, 1.0],
         [0.0, 0.0, 1.0],
@@ -62,8 +67,7 @@ fn floor(texture_info: Value, png: &[u8]) -> Scene {
         "cameras": [{"type": "perspective", "perspective": {"yfov": 0.9, "znear": 0.01}}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
         "materials": [{"name": "checker", "pbrMetallicRoughness": {
-            "baseColorFactor": [0.9, 0.9, 0.9, 1.0], "baseColorTexture": texture_info,
-            "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
+            "baseColorTexture": texture_info, "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
         "textures": [{"source": 0, "sampler": 0}],
         "samplers": [{"magFilter": 9728, "wrapS": 10497, "wrapT": 10497}],
         "images": [{"bufferView": 3, "mimeType": "image/png"}],
@@ -80,6 +84,15 @@ fn floor(texture_info: Value, png: &[u8]) -> Scene {
         ],
         "buffers": [{"byteLength": bin.len()}]
     });
+    let mut doc = doc;
+    let m = &mut doc["materials"][0];
+    for (k, v) in material.as_object().expect("an object") {
+        if k == "baseColorFactor" {
+            m["pbrMetallicRoughness"][k] = v.clone();
+        } else {
+            m[k] = v.clone();
+        }
+    }
     let mut scene = load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads");
     scene.set_sky(Some(Sky::Uniform(Rgb::splat(1.0)).lights()));
     scene
@@ -140,4 +153,44 @@ fn a_texture_transform_moves_the_texture() {
     let (l0, r0) = (plain.diffuse_of(&plain.polygons[0]), plain.diffuse_of(&plain.polygons[1]));
     let (l1, r1) = (moved.diffuse_of(&moved.polygons[0]), moved.diffuse_of(&moved.polygons[1]));
     assert!((l1.r - r0.r).abs() < 0.02 && (r1.r - l0.r).abs() < 0.02, "{l0:?} {r0:?} -> {l1:?} {r1:?}");
+}
+
+#[test]
+fn a_cut_out_texture_lets_rays_through_its_holes() {
+    // The left texel opaque, the right one a hole; a dark floor under a bright sky.
+    let img = image::RgbaImage::from_fn(2, 1, |x, _| {
+        if x == 0 {
+            image::Rgba([255; 4])
+        } else {
+            image::Rgba([255, 255, 255, 0])
+        }
+    });
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgba8(img)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .expect("PNG");
+    let scene = floor_with(
+        json!({"index": 0}),
+        &png,
+        json!({"baseColorFactor": [0.3, 0.3, 0.3, 1.0], "alphaMode": "MASK", "alphaCutoff": 0.5}),
+    );
+    // Transport: bilinear coverage crosses the cutoff where the squares meet (and, wrapping,
+    // at the outer edges), so the right square is all hole and reflects nothing.
+    let (left, right) = (scene.diffuse_of(&scene.polygons[0]), scene.diffuse_of(&scene.polygons[1]));
+    eprintln!("left {left:?}, right {right:?}");
+    assert!((left.r - 0.3).abs() < 0.01 && right.r < 0.01, "left {left:?}, right {right:?}");
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    // The camera looks straight down: the image's left half is the floor (0.3 of the sky),
+    // the right half mostly sky seen through the hole.
+    let at = |x: u32, y: u32| ours.image.get(x, y).mean();
+    assert!((at(16, 32) - 0.3).abs() < 0.05, "floor {}", at(16, 32));
+    assert!((at(56, 32) - 1.0).abs() < 0.05, "through the hole {}", at(56, 32));
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 64, height: 64, spp: 256, seed: 4, max_depth: 16 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    eprintln!("cut-out floor: rel RMSE {rmse:.4}");
+    assert!(rmse < 0.05, "relative RMSE {rmse}");
 }

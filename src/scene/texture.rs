@@ -51,6 +51,8 @@ pub struct Texture {
     pub texels: Vec<Rgb>,
     /// The mean over every texel.
     pub mean: Rgb,
+    /// Per texel coverage in [0, 1] (the image's alpha), empty for an opaque image.
+    pub alpha: Vec<f32>,
 }
 
 impl std::fmt::Debug for Texture {
@@ -70,7 +72,26 @@ impl Texture {
             sum[2] += f64::from(t.b);
         }
         let mean = Rgb::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Texture { width, height, texels, mean }
+        Texture { width, height, texels, mean, alpha: Vec::new() }
+    }
+
+    /// Bilinear coverage at `uv` (1 for an opaque image).
+    pub fn coverage(&self, uv: Vec2, (wrap_s, wrap_t): (Wrap, Wrap)) -> f32 {
+        if self.alpha.is_empty() || !uv.is_finite() {
+            return 1.0;
+        }
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let at = |i: i64, j: i64| {
+            let (ix, iy) = (wrap_s.index(i, self.width), wrap_t.index(j, self.height));
+            self.alpha[iy * self.width as usize + ix]
+        };
+        let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+        let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+        top * (1.0 - fy) + bottom * fy
     }
 
     /// Bilinear sample at texture coordinates `uv` (texel centres at half-integers).
@@ -104,12 +125,27 @@ pub struct BaseTexture {
     pub transform: Mat3,
     /// The sampler's wrap modes along u and v.
     pub wrap: (Wrap, Wrap),
+    /// `alphaMode: MASK`: texels whose coverage (times the factor's alpha) is under this are
+    /// holes: rays pass through them and they reflect nothing.
+    pub cutoff: Option<f32>,
+    /// `baseColorFactor`'s alpha.
+    pub factor_alpha: f32,
 }
 
 impl BaseTexture {
     /// The linear colour at texture coordinates `uv` (before the transform).
     pub fn at(&self, uv: Vec2) -> Rgb {
         self.texture.sample(self.transform.transform_point2(uv), self.wrap)
+    }
+
+    /// True where the texture cuts a hole at texture coordinates `uv`.
+    pub fn masked(&self, uv: Vec2) -> bool {
+        match self.cutoff {
+            Some(c) => {
+                self.factor_alpha * self.texture.coverage(self.transform.transform_point2(uv), self.wrap) < c
+            }
+            None => false,
+        }
     }
 
     /// `KHR_texture_transform`'s matrix: translation, then rotation, then scale, as the

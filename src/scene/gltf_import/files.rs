@@ -140,7 +140,9 @@ pub(super) fn decode_texture(
     limits.max_alloc = Some(256 << 20);
     let mut reader = reader()?;
     reader.limits(limits);
-    let decoded = reader.decode().map_err(|e| format!("{what}: {e}"))?.into_rgb8();
+    let decoded = reader.decode().map_err(|e| format!("{what}: {e}"))?;
+    let has_alpha = decoded.color().has_alpha();
+    let decoded = decoded.into_rgba8();
     let lut: Vec<f64> = (0..256)
         .map(|v| {
             let c = v as f64 / 255.0;
@@ -157,5 +159,9 @@ pub(super) fn decode_texture(
             Rgb::new(lut[p.0[0] as usize] as f32, lut[p.0[1] as usize] as f32, lut[p.0[2] as usize] as f32)
         })
         .collect();
-    Ok(Texture::new(decoded.width(), decoded.height(), texels))
+    let mut texture = Texture::new(decoded.width(), decoded.height(), texels);
+    if has_alpha {
+        texture.alpha = decoded.pixels().map(|p| f32::from(p.0[3]) / 255.0).collect();
+    }
+    Ok(texture)
 }

@@ -100,9 +100,11 @@ fn wrap(mode: gltf::texture::WrappingMode) -> Wrap {
 
 /// The material's base colour texture as it binds it: texture set, transform, wrap modes.
 fn base_texture(
+    m: &gltf::Material,
     info: &gltf::texture::Info,
     texture: Arc<Texture>,
     what: &str,
+    warnings: &mut Vec<String>,
 ) -> Result<BaseTexture, SceneError> {
     let sampler = info.texture().sampler();
     let (mut tex_coord, mut transform) = (info.tex_coord(), glam::Mat3::IDENTITY);
@@ -114,7 +116,28 @@ fn base_texture(
         transform = BaseTexture::transform_from(offset, rotation, scale);
         tex_coord = t.tex_coord().unwrap_or(tex_coord);
     }
-    Ok(BaseTexture { texture, tex_coord, transform, wrap: (wrap(sampler.wrap_s()), wrap(sampler.wrap_t())) })
+    let cutoff = match m.alpha_mode() {
+        gltf::material::AlphaMode::Opaque => None,
+        gltf::material::AlphaMode::Mask => Some(m.alpha_cutoff().unwrap_or(0.5)),
+        gltf::material::AlphaMode::Blend => {
+            warnings.push(format!("{what}: alphaMode BLEND is modelled as MASK with cutoff 0.5"));
+            Some(0.5)
+        }
+    };
+    if let Some(c) = cutoff {
+        if !c.is_finite() || c < 0.0 {
+            return Err(invalid(format!("{what}: alphaCutoff {c} is not a non-negative number")));
+        }
+    }
+    let factor_alpha = m.pbr_metallic_roughness().base_color_factor()[3];
+    Ok(BaseTexture {
+        texture,
+        tex_coord,
+        transform,
+        wrap: (wrap(sampler.wrap_s()), wrap(sampler.wrap_t())),
+        cutoff,
+        factor_alpha: if factor_alpha.is_finite() { factor_alpha.clamp(0.0, 1.0) } else { 1.0 },
+    })
 }
 
 /// The BRDF of a glTF material (see [`load_slice`] for the mapping) and its emission.
@@ -132,7 +155,7 @@ pub(super) fn convert_material(
         match textures.get(&info.texture().source(), buffers, origin) {
             Ok(t) => {
                 base = base * t.mean;
-                texture = Some(base_texture(&info, t, what)?);
+                texture = Some(base_texture(m, &info, t, what, warnings)?);
             }
             Err(why) => warnings.push(format!("{what}: base colour texture ignored ({why})")),
         }
@@ -217,8 +240,9 @@ pub(super) fn convert_material(
     if m.emissive_texture().is_some() {
         warnings.push(format!("{what}: emissive texture ignored (emissiveFactor used)"));
     }
-    // A texture modulates the diffuse part only, and only where there is one.
-    if material.diffuse.max_channel() > 0.0 {
+    // A texture modulates the diffuse part only, and only where there is one; a cut-out
+    // cuts whatever the material reflects.
+    if material.diffuse.max_channel() > 0.0 || texture.as_ref().is_some_and(|t| t.cutoff.is_some()) {
         material.base_texture = texture;
     }
     Ok((material, emission))

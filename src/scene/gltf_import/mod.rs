@@ -579,7 +579,11 @@ fn footprint_tint(p: &Polygon, t: &BaseTexture) -> Rgb {
             if p.is_triangle() && u + v > 1.0 {
                 (u, v) = (1.0 - u, 1.0 - v);
             }
-            sum += t.at(p.texcoord(Vec2::new(u, v)));
+            // Holes of a cut-out reflect nothing.
+            let uv = p.texcoord(Vec2::new(u, v));
+            if !t.masked(uv) {
+                sum += t.at(uv);
+            }
         }
     }
     let mean = sum / (SIDE * SIDE) as f32;
