@@ -153,8 +153,9 @@ impl BaseTexture {
     pub fn transform_from(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> Mat3 {
         let t = Mat3::from_translation(Vec2::from(offset));
         let (s, c) = rotation.sin_cos();
-        // Column-major, as the extension writes it in GLSL: columns (cos, sin), (-sin, cos).
-        let r = Mat3::from_cols_array(&[c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0]);
+        // Columns (cos, -sin), (sin, cos): the sense Khronos' TextureTransformTest model checks
+        // (its arrows point at the green markers only so).
+        let r = Mat3::from_cols_array(&[c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0]);
         let sc = Mat3::from_scale(Vec2::from(scale));
         t * r * sc
     }
@@ -187,5 +188,8 @@ mod tests {
         let m = BaseTexture::transform_from([0.5, 0.0], 0.0, [0.5, 1.0]);
         let p = m.transform_point2(Vec2::new(1.0, 1.0));
         assert!((p - Vec2::new(1.0, 1.0)).length() < 1e-6, "{p}");
+        let quarter = BaseTexture::transform_from([0.0, 0.0], std::f32::consts::FRAC_PI_2, [1.0, 1.0]);
+        let q = quarter.transform_point2(Vec2::new(1.0, 0.0));
+        assert!((q - Vec2::new(0.0, -1.0)).length() < 1e-6, "{q}");
     }
 }
