@@ -216,7 +216,11 @@ impl<'a> Integrator<'a> {
                         power_heuristic(pb, pl)
                     }
                 };
-                radiance += throughput * poly.emission * weight as f32;
+                let texel = match self.scene.material_of(poly).emissive_texture {
+                    Some(_) => self.scene.emission_ratio(poly, polygon_uv(poly, hit.point)),
+                    None => Rgb::splat(1.0),
+                };
+                radiance += throughput * poly.emission * texel * weight as f32;
             }
             if depth >= self.max_depth {
                 break;
@@ -336,7 +340,11 @@ impl<'a> Integrator<'a> {
             return Rgb::BLACK;
         }
         let w = power_heuristic(pdf_l, pdf_b);
-        f * light.emission * (w * cos_x / pdf_l) as f32
+        let texel = match self.scene.material_of(light).emissive_texture {
+            Some(_) => self.scene.emission_ratio(light, polygon_uv(light, y)),
+            None => Rgb::splat(1.0),
+        };
+        f * light.emission * texel * (w * cos_x / pdf_l) as f32
     }
 }
 
@@ -620,6 +628,7 @@ mod tests {
             exponent,
             theta_bound: 85f32.to_radians(),
             base_texture: None,
+            emissive_texture: None,
         }
     }
 

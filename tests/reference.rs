@@ -99,6 +99,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
         exponent: alpha,
         theta_bound,
         base_texture: None,
+        emissive_texture: None,
     };
     Scene {
         polygons: vec![floor, lamp, plate],
@@ -337,6 +338,7 @@ fn glossy_closed_box_stays_within_its_albedo_bounds() {
         exponent: alpha,
         theta_bound: bound,
         base_texture: None,
+        emissive_texture: None,
     };
     let emission = 1.0f64;
     let scene = closed_box(wall, Rgb::splat(emission as f32));

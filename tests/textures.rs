@@ -194,3 +194,29 @@ fn a_cut_out_texture_lets_rays_through_its_holes() {
     eprintln!("cut-out floor: rel RMSE {rmse:.4}");
     assert!(rmse < 0.05, "relative RMSE {rmse}");
 }
+
+#[test]
+fn an_emissive_texture_glows_only_where_it_is_bright() {
+    let scene = floor_with(
+        json!({"index": 0}),
+        &halves_png(),
+        json!({"baseColorFactor": [0.2, 0.2, 0.2, 1.0], "emissiveFactor": [1.0, 1.0, 1.0], "emissiveTexture": {"index": 0}}),
+    );
+    assert!(!scene.warnings.iter().any(|w| w.contains("emissive texture")), "{:?}", scene.warnings);
+    // Transport: each square emits its own part's mean (bilinear between the texel centres).
+    let (left, right) = (scene.polygons[0].emission, scene.polygons[1].emission);
+    eprintln!("emission left {left:?}, right {right:?}");
+    assert!((left.r - 0.75).abs() < 0.01 && (right.r - 0.25).abs() < 0.01, "left {left:?}, right {right:?}");
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    // The image follows the texel: bright near the white texel's centre, dark near the black's.
+    let at = |x: u32, y: u32| ours.image.get(x, y).mean();
+    assert!(at(16, 32) > 0.9 && at(48, 32) < 0.3, "white side {}, black side {}", at(16, 32), at(48, 32));
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 64, height: 64, spp: 256, seed: 6, max_depth: 16 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    eprintln!("emissive floor: rel RMSE {rmse:.4}");
+    assert!(rmse < 0.05, "relative RMSE {rmse}");
+}

@@ -292,6 +292,12 @@ fn pixel_terms(
                     w: Rgb::splat(1.0),
                 }),
             }
+            let poly = &scene.polygons[sp.input as usize];
+            if scene.material_of(poly).emissive_texture.is_some() && !poly.emission.is_black() {
+                // The emissive texel against the polygon's uniform emission (in its radiance).
+                let w = scene.emission_ratio(poly, sp.uv) - Rgb::splat(1.0);
+                terms.push(Term { src: sp.input, node: u32::MAX, kind: TermKind::Emission, w });
+            }
             glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
         }
         for g in &groups {

@@ -59,6 +59,9 @@ pub struct Polygon {
     /// True when the polygon has a twin back to back (a `doubleSided` surface): rays meet
     /// only the face of the two that looks at them, never the coplanar back of the other.
     pub twinned: bool,
+    /// The polygon's mean of its material's emissive texture over its own part of it, over the
+    /// texture's mean (1 without one): its emission is the material's times this.
+    pub emissive_tint: Rgb,
 }
 
 impl Polygon {
@@ -94,6 +97,7 @@ impl Polygon {
             tint: Rgb::splat(1.0),
             normals: [Vec3::ZERO; 4],
             twinned: false,
+            emissive_tint: Rgb::splat(1.0),
         })
     }
 
@@ -161,6 +165,9 @@ pub struct Material {
     /// The base colour texture, whose mean is already in `diffuse`.
     #[serde(skip)]
     pub base_texture: Option<texture::BaseTexture>,
+    /// The emissive texture, whose mean is already in the emission of the material's polygons.
+    #[serde(skip)]
+    pub emissive_texture: Option<texture::BaseTexture>,
 }
 
 impl Material {
@@ -173,6 +180,7 @@ impl Material {
             exponent: 0.0,
             theta_bound: 85f32.to_radians(),
             base_texture: None,
+            emissive_texture: None,
         }
     }
 
@@ -251,6 +259,23 @@ impl Scene {
     /// the base texture.
     pub fn diffuse_of(&self, p: &Polygon) -> Rgb {
         self.material_of(p).diffuse * p.tint
+    }
+
+    /// What the emissive texel at parameter `uv` of polygon `p` is over the polygon's uniform
+    /// emission, per channel (1 without an emissive texture).
+    pub fn emission_ratio(&self, p: &Polygon, uv: Vec2) -> Rgb {
+        match &self.material_of(p).emissive_texture {
+            Some(t) if !p.emission.is_black() => {
+                let (texel, mean, tint) = (t.at(p.texcoord(uv)), t.texture.mean, p.emissive_tint);
+                let ratio = |x: f32, m: f32, k: f32| if m * k > 0.0 { x / (m * k) } else { 1.0 };
+                Rgb::new(
+                    ratio(texel.r, mean.r, tint.r),
+                    ratio(texel.g, mean.g, tint.g),
+                    ratio(texel.b, mean.b, tint.b),
+                )
+            }
+            _ => Rgb::splat(1.0),
+        }
     }
 
     /// The diffuse reflectance at parameter `uv` of polygon `p` (the texel there, for a
@@ -334,7 +359,7 @@ impl Scene {
             for p in &mut self.polygons {
                 let mat = &self.materials[p.material.0 as usize];
                 if (&mat.name == name || &p.node_name == name) && !p.emission.is_black() {
-                    p.emission = *radiance;
+                    p.emission = *radiance * p.emissive_tint;
                     matched = true;
                 }
             }

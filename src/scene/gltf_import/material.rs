@@ -197,6 +197,7 @@ pub(super) fn convert_material(
             exponent: g.exponent as f32,
             theta_bound: (bound as f32).to_radians(),
             base_texture: None,
+            emissive_texture: None,
         }
     } else if metallic == 0.0 && roughness == 1.0 {
         Material::lambertian(name, base)
@@ -223,12 +224,13 @@ pub(super) fn convert_material(
                 exponent,
                 theta_bound: 85f32.to_radians(),
                 base_texture: None,
+                emissive_texture: None,
             }
         }
     };
     let e = m.emissive_factor();
     let strength = m.emissive_strength().unwrap_or(1.0);
-    let emission = Rgb::from_array(e) * strength;
+    let mut emission = Rgb::from_array(e) * strength;
     if e.iter().any(|c| !c.is_finite() || *c < 0.0)
         || !(strength.is_finite() && strength >= 0.0)
         || !emission.is_finite()
@@ -237,8 +239,16 @@ pub(super) fn convert_material(
             "{what}: emission {e:?} x strength {strength} is not a finite non-negative radiance"
         )));
     }
-    if m.emissive_texture().is_some() {
-        warnings.push(format!("{what}: emissive texture ignored (emissiveFactor used)"));
+    if let Some(info) = m.emissive_texture().filter(|_| !emission.is_black()) {
+        match textures.get(&info.texture().source(), buffers, origin) {
+            Ok(t) => {
+                emission = emission * t.mean;
+                let mut e = base_texture(m, &info, t, what, warnings)?;
+                e.cutoff = None;
+                material.emissive_texture = Some(e);
+            }
+            Err(why) => warnings.push(format!("{what}: emissive texture ignored ({why})")),
+        }
     }
     // A texture modulates the diffuse part only, and only where there is one; a cut-out
     // cuts whatever the material reflects.

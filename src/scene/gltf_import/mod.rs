@@ -894,8 +894,16 @@ impl<'a> Importer<'a> {
         // whatever the vertex count.
         let mirrored = world.determinant() < 0.0;
         let texture = self.materials[id.0 as usize].base_texture.clone();
-        let uvs =
-            texture.as_ref().and_then(|t| local.texcoords.get(t.tex_coord as usize)).and_then(|t| t.as_ref());
+        let glow = self.materials[id.0 as usize].emissive_texture.clone();
+        // The corners carry one set of coordinates: the base texture's, else the emissive one's.
+        let set = texture.as_ref().or(glow.as_ref()).map(|t| t.tex_coord);
+        let uvs = set.and_then(|s| local.texcoords.get(s as usize)).and_then(|t| t.as_ref());
+        let glow = glow.filter(|g| Some(g.tex_coord) == set && uvs.is_some());
+        if self.materials[id.0 as usize].emissive_texture.is_some() && glow.is_none() {
+            self.warnings.push(format!(
+                "{what}: its emissive texture has no coordinates of its own set: its mean used"
+            ));
+        }
         if texture.is_some() && uvs.is_none() {
             self.warnings.push(format!(
                 "{what}: its material's texture coordinates are missing: the texture's mean used"
@@ -976,6 +984,12 @@ impl<'a> Importer<'a> {
         if let (Some(t), Some(_)) = (&texture, uvs) {
             for p in &mut out {
                 p.tint = footprint_tint(p, t);
+            }
+        }
+        if let Some(g) = &glow {
+            for p in &mut out {
+                p.emissive_tint = footprint_tint(p, g);
+                p.emission = p.emission * p.emissive_tint;
             }
         }
         if double_sided {
