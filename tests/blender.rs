@@ -98,3 +98,30 @@ fn the_smooth_shaded_sphere_renders_without_facets() {
     eprintln!("sphere against the path tracer: smooth {e_smooth:.4}, flat {e_flat:.4}");
     assert!(e_smooth < 0.8 * e_flat, "smooth {e_smooth} vs flat {e_flat}");
 }
+
+#[test]
+fn the_blender_scene_under_a_sky_agrees_with_the_path_tracer() {
+    // Its lamp off and a sky instead (a re-light by the light's name, then the sky).
+    let mut scene = fixture("point.glb");
+    let settings = RenderSettings {
+        width: 96,
+        height: 96,
+        lights: [("Light".to_string(), trirad::rgb::Rgb::BLACK)].into_iter().collect(),
+        sky: Some(trirad::scene::Sky::Gradient {
+            zenith: trirad::rgb::Rgb::new(0.6, 0.75, 1.0),
+            horizon: trirad::rgb::Rgb::new(0.9, 0.85, 0.8),
+        }),
+        ..RenderSettings::default()
+    };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    assert!(trirad::pipeline::apply_lights(&mut scene, &settings).is_empty(), "the lamp is named Light");
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 8, max_depth: 32 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+    eprintln!("point.glb under a sky: rel RMSE {rmse:.4}, mean ratio {ratio:.4}");
+    assert!(rmse < 0.10, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.05, "mean ratio {ratio}");
+}
