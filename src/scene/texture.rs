@@ -75,42 +75,37 @@ impl Texture {
         Texture { width, height, texels, mean, alpha: Vec::new() }
     }
 
-    /// Bilinear coverage at `uv` (1 for an opaque image).
-    pub fn coverage(&self, uv: Vec2, (wrap_s, wrap_t): (Wrap, Wrap)) -> f32 {
-        if self.alpha.is_empty() || !uv.is_finite() {
-            return 1.0;
-        }
-        let x = uv.x * self.width as f32 - 0.5;
-        let y = uv.y * self.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let at = |i: i64, j: i64| {
-            let (ix, iy) = (wrap_s.index(i, self.width), wrap_t.index(j, self.height));
-            self.alpha[iy * self.width as usize + ix]
-        };
-        let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
-        let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
-        top * (1.0 - fy) + bottom * fy
-    }
-
     /// Bilinear sample at texture coordinates `uv` (texel centres at half-integers).
-    pub fn sample(&self, uv: Vec2, (wrap_s, wrap_t): (Wrap, Wrap)) -> Rgb {
+    pub fn sample(&self, uv: Vec2, wrap: (Wrap, Wrap)) -> Rgb {
         if self.texels.is_empty() || !uv.is_finite() {
             return self.mean;
         }
+        let (c, w) = self.footprint(uv, wrap);
+        c.iter().zip(w).map(|(&i, w)| self.texels[i] * w).sum()
+    }
+
+    /// Bilinear coverage at `uv` (1 for an opaque image).
+    pub fn coverage(&self, uv: Vec2, wrap: (Wrap, Wrap)) -> f32 {
+        if self.alpha.is_empty() || !uv.is_finite() {
+            return 1.0;
+        }
+        let (c, w) = self.footprint(uv, wrap);
+        c.iter().zip(w).map(|(&i, w)| self.alpha[i] * w).sum()
+    }
+
+    /// The four texels around `uv` and their bilinear weights.
+    fn footprint(&self, uv: Vec2, (wrap_s, wrap_t): (Wrap, Wrap)) -> ([usize; 4], [f32; 4]) {
         let x = uv.x * self.width as f32 - 0.5;
         let y = uv.y * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let at = |i: i64, j: i64| {
-            let (ix, iy) = (wrap_s.index(i, self.width), wrap_t.index(j, self.height));
-            self.texels[iy * self.width as usize + ix]
-        };
-        let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
-        let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
-        top * (1.0 - fy) + bottom * fy
+        let at =
+            |i: i64, j: i64| wrap_t.index(j, self.height) * self.width as usize + wrap_s.index(i, self.width);
+        (
+            [at(x0, y0), at(x0 + 1, y0), at(x0, y0 + 1), at(x0 + 1, y0 + 1)],
+            [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy],
+        )
     }
 }
 
