@@ -48,6 +48,8 @@ pub struct Tracer {
     /// Per triangle (BVH order): its cut-out mask (`alphaMode: MASK`), an index into `masks`.
     mask_of: Vec<u32>,
     masks: Vec<Mask>,
+    /// Some triangle is twinned or masked (else every test is the plain one).
+    special: bool,
     /// Offset that keeps a ray from meeting the surface it leaves: a small fraction of the
     /// scene's size, so it scales with the scene.
     epsilon: f32,
@@ -85,13 +87,27 @@ impl Tracer {
         let owner: Vec<u32> = bvh.primitive_indices.iter().map(|&i| owner[i as usize]).collect();
         let mask_of: Vec<u32> = bvh.primitive_indices.iter().map(|&i| mask_of[i as usize]).collect();
         let normals = scene.polygons.iter().map(|p| p.normal).collect();
-        let twinned = owner.iter().map(|&p| scene.polygons[p as usize].twinned).collect();
-        Tracer { bvh, triangles, owner, normals, twinned, mask_of, masks, epsilon: 1e-5 * scene.scale() }
+        let twinned: Vec<bool> = owner.iter().map(|&p| scene.polygons[p as usize].twinned).collect();
+        let special = !masks.is_empty() || twinned.iter().any(|&t| t);
+        Tracer {
+            bvh,
+            triangles,
+            owner,
+            normals,
+            twinned,
+            mask_of,
+            masks,
+            special,
+            epsilon: 1e-5 * scene.scale(),
+        }
     }
 
     /// Distance along `r` to triangle `id` (infinite for a miss, and for the back of a twin).
     #[inline]
     fn hit_distance(&self, r: &Ray, id: usize) -> f32 {
+        if !self.special {
+            return self.triangles[id].intersect(r);
+        }
         if self.twinned[id] && self.normals[self.owner[id] as usize].dot(Vec3::from(r.direction)) > 0.0 {
             return f32::INFINITY;
         }
