@@ -206,3 +206,40 @@ fn point_lights_and_the_sky_re_light_from_the_solved_hierarchy() {
     assert!(d < 0.01, "re-lit kept view vs fresh render: {d}");
     assert!(relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
 }
+
+#[test]
+fn a_point_light_in_a_closed_box_conserves_energy() {
+    // All of a point light's power Φ = 4π I lands on the walls of a closed box; with reflectance
+    // ρ they send out ρ Φ / (1 - ρ) in all, so the area-mean outgoing radiance is
+    // ρ Φ / ((1 - ρ) π A), whatever the light's position.
+    let (rho, intensity) = (0.6f32, 3.0f32);
+    let mut scene = common::furnace(0.0, rho);
+    scene.lights.push(Light {
+        name: "bulb".into(),
+        node_name: String::new(),
+        shape: LightShape::Point { position: Vec3::new(0.3, -0.2, 0.1), range: f32::INFINITY },
+        intensity: Rgb::splat(intensity),
+    });
+    let tracer = Tracer::new(&scene);
+    let params = trirad::solver::Quality::Normal.params();
+    let (h, _) = trirad::solver::solve(&scene, &tracer, &params, &Silent).expect("solve");
+    let (mut sum, mut area) = (0.0f64, 0.0f64);
+    for p in h.patches.iter().filter(|p| p.is_leaf()) {
+        sum += f64::from(p.b.r) * f64::from(p.geom.area);
+        area += f64::from(p.geom.area);
+    }
+    let direct: f64 = (0..h.patches.len() as u32)
+        .filter(|&p| h.patches[p as usize].is_leaf())
+        .map(|p| f64::from(h.direct.irradiance_of(p).r) * f64::from(h.patches[p as usize].geom.area))
+        .sum();
+    let power = 4.0 * std::f64::consts::PI * f64::from(intensity);
+    eprintln!("direct power {direct:.4} of {power:.4}");
+    // The elements' stratified shadow-ray means: the light's whole power, nothing lost.
+    assert!((direct / power - 1.0).abs() < 0.005, "direct power {direct} of {power}");
+    let mean = sum / area;
+    let phi = 4.0 * std::f64::consts::PI * f64::from(intensity);
+    let exact = f64::from(rho) * phi / ((1.0 - f64::from(rho)) * std::f64::consts::PI * area);
+    eprintln!("closed box, point light: mean radiance {mean:.5}, exact {exact:.5}");
+    // Measured 0.7399 against 0.75: what the links lose between the walls, as for area emitters.
+    assert!((mean / exact - 1.0).abs() < 0.02, "mean {mean} vs exact {exact}");
+}
