@@ -133,6 +133,8 @@ fn bad_punctual_lights_are_clear_errors() {
         (json!({ "type": "point", "intensity": -1.0 }), "non-negative"),
         (json!({ "type": "point", "range": 0.0 }), "range"),
         (json!({ "type": "spot", "spot": { "innerConeAngle": 0.8, "outerConeAngle": 0.5 } }), "cone"),
+        (json!({ "type": "spot" }), "spot"),
+        (json!({ "type": "laser" }), "lights[0].type"),
     ] {
         let mut g = sample_json("cornell");
         g["extensionsUsed"] = json!(["KHR_lights_punctual"]);
@@ -141,7 +143,10 @@ fn bad_punctual_lights_are_clear_errors() {
         let n = g["nodes"].as_array().expect("nodes").len() - 1;
         g["scenes"][0]["nodes"].as_array_mut().expect("scene nodes").push(json!(n));
         match load_slice(&serde_json::to_vec(&g).expect("JSON")) {
-            Err(e) => assert!(e.to_string().contains(expect), "{e} should mention {expect}"),
+            Err(e) => {
+                eprintln!("{e}");
+                assert!(e.to_string().contains(expect), "{e} should mention {expect}")
+            }
             Ok(_) => panic!("a light with {expect} out of range loaded"),
         }
     }
