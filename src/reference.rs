@@ -38,7 +38,7 @@ use crate::render::image::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Material, Polygon, Scene};
-use crate::solver::direct::shaded_irradiance;
+use crate::solver::direct::light_at;
 
 /// Bounces after which Russian roulette starts.
 const ROULETTE_DEPTH: u32 = 3;
@@ -292,13 +292,10 @@ impl<'a> Integrator<'a> {
         let mut sum = Rgb::BLACK;
         let n32 = n.as_vec3();
         for light in self.scene.lights.iter().filter(|l| !l.shape.is_sky()) {
-            let e = shaded_irradiance(self.tracer, &light.shape, x, ng, n32);
-            if e <= 0.0 {
-                continue;
+            if let Some((wi, e)) = light_at(self.tracer, &light.shape, x, ng, n32) {
+                let (f, _) = bsdf.eval(n, wo, wi.as_dvec3());
+                sum += f * light.intensity * e;
             }
-            let Some((wi, _, _)) = light.shape.toward(x) else { continue };
-            let (f, _) = bsdf.eval(n, wo, wi.as_dvec3());
-            sum += f * light.intensity * e;
         }
         sum
     }

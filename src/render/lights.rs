@@ -14,7 +14,7 @@ use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::direct::shaded_irradiance;
+use crate::solver::direct::light_at;
 use crate::solver::Hierarchy;
 
 /// Lobe samples per pixel sample per side for the sky's glossy reflection.
@@ -44,22 +44,30 @@ pub(super) fn light_terms(
     let rho_d = h.rho_d[input] * texture * (1.0 / PI);
     let wr = (eye - sp.point).normalize_or_zero();
     let (n, ng) = (sp.shading, sp.normal);
+    // The sky's glossy reflection: one set of lobe samples serves every part of the sky.
+    let mut lobe: Option<Vec<(Vec3, f32)>> = None;
     for (li, light) in scene.lights.iter().enumerate() {
         let mean = if element_counted { h.direct.stored(p, li as u32) } else { 0.0 };
         let w = if light.shape.is_sky() {
             // Diffuse: the element's mean stands (the sky varies slowly over a surface).
-            let glossy =
-                if m.is_glossy() { sky_glossy(tracer, light, m, sp.point, (ng, n), wr, rng) } else { 0.0 };
-            m.specular * glossy
-        } else {
-            let e = shaded_irradiance(tracer, &light.shape, sp.point, ng, n);
-            let mut w = rho_d * (e - mean);
-            if m.is_glossy() && e > 0.0 {
-                if let Some((wi, _, _)) = light.shape.toward(sp.point) {
-                    w += m.specular * (e * glossy_lobe(n, wi, wr, m.exponent, m.theta_bound));
-                }
+            if !m.is_glossy() {
+                continue;
             }
-            w
+            let samples = lobe.get_or_insert_with(|| sky_lobe(tracer, m, sp.point, (ng, n), wr, rng));
+            let sum: f32 = samples.iter().map(|&(wi, f)| f * light.shape.sky_weight(wi)).sum();
+            m.specular * (sum / (SKY_LOBE_SIDE * SKY_LOBE_SIDE) as f32)
+        } else {
+            match light_at(tracer, &light.shape, sp.point, ng, n) {
+                Some((wi, e)) => {
+                    let glossy = if m.is_glossy() {
+                        e * glossy_lobe(n, wi, wr, m.exponent, m.theta_bound)
+                    } else {
+                        0.0
+                    };
+                    rho_d * (e - mean) + m.specular * glossy
+                }
+                None => rho_d * -mean,
+            }
         };
         if w != Rgb::BLACK {
             terms.push(Term { src: li as u32, node: u32::MAX, kind: TermKind::Light, w });
@@ -77,23 +85,22 @@ pub(super) fn sky_terms(scene: &Scene, dir: Vec3, terms: &mut Vec<Term>) {
     }
 }
 
-/// `∫ fg(wi, wr) cos θi V(wi) w(wi) dwi` for sky part `light` (weight `w`) at `x`, by
 /// `SKY_LOBE_SIDE²` stratified samples of the Blinn half-vector distribution
-/// `(α + 1) / 2π cos^α θm`.
-fn sky_glossy(
+/// `(α + 1) / 2π cos^α θm` at `x` that leave the scene, each with `fg(wi, wr) cos θi / pdf`:
+/// a sky part of weight `w` reflects `Σ f w(wi) / SKY_LOBE_SIDE²` toward `wr`.
+fn sky_lobe(
     tracer: &Tracer,
-    light: &crate::scene::Light,
     m: &crate::scene::Material,
     x: Vec3,
     (ng, n): (Vec3, Vec3),
     wr: Vec3,
     rng: &mut Rng,
-) -> f32 {
+) -> Vec<(Vec3, f32)> {
     let alpha = m.exponent.max(0.0);
     let (t, b) = n.any_orthonormal_pair();
     let origin = x + ng * tracer.epsilon();
     let side = SKY_LOBE_SIDE;
-    let mut sum = 0.0;
+    let mut out = Vec::new();
     for i in 0..side {
         for j in 0..side {
             let u1 = (i as f32 + rng.next_f32()) / side as f32;
@@ -111,15 +118,11 @@ fn sky_glossy(
             if cos_i <= 0.0 || ng.dot(wi) <= 0.0 {
                 continue;
             }
-            let weight = light.shape.sky_weight(wi);
-            if weight <= 0.0 || !tracer.escapes(origin, wi) {
-                continue;
-            }
             let pdf = (alpha + 1.0) / (2.0 * PI) * cos_m.powf(alpha) / (4.0 * c);
-            if pdf > 0.0 {
-                sum += glossy_lobe(n, wi, wr, m.exponent, m.theta_bound) * cos_i * weight / pdf;
+            if pdf > 0.0 && tracer.escapes(origin, wi) {
+                out.push((wi, glossy_lobe(n, wi, wr, m.exponent, m.theta_bound) * cos_i / pdf));
             }
         }
     }
-    sum / (side * side) as f32
+    out
 }

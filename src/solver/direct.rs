@@ -43,6 +43,11 @@ pub struct DirectGlossy {
 /// large element is otherwise a coarse guess), at most [`MAX_POINT_SIDE`].
 const POINT_SIDE: u32 = 2;
 const MAX_POINT_SIDE: u32 = 12;
+/// Points per side over an element for the sky, and directions per side per point.
+const SKY_POINT_SIDE: u32 = 2;
+const SKY_DIRECTION_SIDE: u32 = 4;
+/// Directions per side for an input polygon's estimate in the radiance weights.
+const WEIGHT_SKY_SIDE: u32 = 2;
 
 /// Points per side for an element of area `area` when Aeps is `aeps_abs`.
 fn point_side(area: f32, aeps_abs: f32) -> u32 {
@@ -53,43 +58,24 @@ fn point_side(area: f32, aeps_abs: f32) -> u32 {
         MAX_POINT_SIDE
     }
 }
-/// Points per side over an element for the sky, and directions per side per point.
-const SKY_POINT_SIDE: u32 = 2;
-const SKY_DIRECTION_SIDE: u32 = 4;
 
-/// The irradiance `light` gives point `x` (normal `n`) per unit of its colour, with its shadow
-/// ray: `falloff · cos θ` where the light is seen, 0 where it is not.
-pub fn punctual_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, n: Vec3) -> f32 {
-    let Some((w, d, g)) = light.toward(x) else {
-        return 0.0;
-    };
-    let cos = n.dot(w);
-    if cos <= 0.0 {
-        return 0.0;
+/// A punctual light as point `x` (geometric normal `ng`, shading normal `ns`) sees it, with
+/// its shadow ray: the unit direction toward it and its irradiance per unit of its colour,
+/// `falloff · cos θs`. `None` where it is hidden, behind the surface or out of reach.
+pub fn light_at(tracer: &Tracer, light: &LightShape, x: Vec3, ng: Vec3, ns: Vec3) -> Option<(Vec3, f32)> {
+    let (w, d, g) = light.toward(x)?;
+    let cos = ns.dot(w);
+    if cos <= 0.0 || ng.dot(w) <= 0.0 {
+        return None;
     }
-    let origin = x + n * tracer.epsilon();
+    let origin = x + ng * tracer.epsilon();
     let seen = if d.is_finite() { tracer.visible(origin, origin + w * d) } else { tracer.escapes(origin, w) };
-    if seen {
-        g * cos
-    } else {
-        0.0
-    }
+    seen.then_some((w, g * cos))
 }
 
-/// As [`punctual_irradiance`] with a shading normal `ns` for the cosine (the geometric normal
-/// `ng` still decides which side is lit and where the shadow ray starts).
-pub fn shaded_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, ng: Vec3, ns: Vec3) -> f32 {
-    if ns == ng {
-        return punctual_irradiance(tracer, light, x, ng);
-    }
-    let Some((w, _, _)) = light.toward(x) else {
-        return 0.0;
-    };
-    let (cos_g, cos_s) = (ng.dot(w), ns.dot(w));
-    if cos_g <= 0.0 || cos_s <= 0.0 {
-        return 0.0;
-    }
-    punctual_irradiance(tracer, light, x, ng) * (cos_s / cos_g)
+/// The irradiance `light` gives point `x` (normal `n`) per unit of its colour, 0 where hidden.
+pub fn punctual_irradiance(tracer: &Tracer, light: &LightShape, x: Vec3, n: Vec3) -> f32 {
+    light_at(tracer, light, x, n, n).map_or(0.0, |(_, e)| e)
 }
 
 /// A unit direction about `n` from the cosine-weighted distribution, stratum `(i, j)` of a
@@ -103,27 +89,35 @@ pub fn cosine_direction(n: Vec3, (i, j): (u32, u32), side: u32, rng: &mut Rng) -
     (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
-/// The irradiance the sky part `light` gives point `x` (normal `n`), estimated from `side`²
-/// stratified cosine-weighted rays: `π` times the mean weight of the rays that leave the scene.
-pub fn sky_irradiance(
-    tracer: &Tracer,
-    light: &LightShape,
-    x: Vec3,
-    n: Vec3,
-    side: u32,
-    rng: &mut Rng,
-) -> f32 {
-    let origin = x + n * tracer.epsilon();
-    let mut sum = 0.0;
-    for i in 0..side {
-        for j in 0..side {
-            let d = cosine_direction(n, (i, j), side, rng);
-            if tracer.escapes(origin, d) {
-                sum += light.sky_weight(d);
+/// The sky as point `x` (normal `n`) sees it: `side`² stratified cosine-weighted rays, the
+/// directions of those that leave the scene, and the irradiance per unit of colour of a sky
+/// part along them, `π` times its mean weight over all the rays (so one set of rays serves
+/// every part).
+pub struct SkyRays {
+    escaped: Vec<Vec3>,
+    rays: u32,
+}
+
+impl SkyRays {
+    /// Cast the rays.
+    pub fn cast(tracer: &Tracer, x: Vec3, n: Vec3, side: u32, rng: &mut Rng) -> SkyRays {
+        let origin = x + n * tracer.epsilon();
+        let mut escaped = Vec::new();
+        for i in 0..side {
+            for j in 0..side {
+                let d = cosine_direction(n, (i, j), side, rng);
+                if tracer.escapes(origin, d) {
+                    escaped.push(d);
+                }
             }
         }
+        SkyRays { escaped, rays: side * side }
     }
-    PI * sum / (side * side) as f32
+
+    /// The irradiance sky part `light` gives, per unit of its colour.
+    pub fn irradiance(&self, light: &LightShape) -> f32 {
+        PI * self.escaped.iter().map(|&d| light.sky_weight(d)).sum::<f32>() / self.rays as f32
+    }
 }
 
 /// Stratified points of a patch, jittered by `rng`.
@@ -152,18 +146,17 @@ fn patch_irradiance(
     let mut rng = Rng::new(hash_words(&[seed, 0x6469_7265_6374, g.key.words()[0], g.key.words()[1]]));
     let mut out = Vec::new();
     let points = patch_points(g, side, &mut rng);
-    let sky_points = if scene.lights.iter().any(|l| l.shape.is_sky()) {
+    let sky: Vec<SkyRays> = if scene.lights.iter().any(|l| l.shape.is_sky()) {
         patch_points(g, SKY_POINT_SIDE, &mut rng)
+            .into_iter()
+            .map(|x| SkyRays::cast(tracer, x, g.normal, SKY_DIRECTION_SIDE, &mut rng))
+            .collect()
     } else {
         Vec::new()
     };
     for (li, light) in scene.lights.iter().enumerate() {
         let e = if light.shape.is_sky() {
-            let sum: f32 = sky_points
-                .iter()
-                .map(|&x| sky_irradiance(tracer, &light.shape, x, g.normal, SKY_DIRECTION_SIDE, &mut rng))
-                .sum();
-            sum / sky_points.len() as f32
+            sky.iter().map(|r| r.irradiance(&light.shape)).sum::<f32>() / sky.len() as f32
         } else {
             let sum: f32 =
                 points.iter().map(|&x| punctual_irradiance(tracer, &light.shape, x, g.normal)).sum();
@@ -193,11 +186,8 @@ fn patch_glossy(
         if wr.dot(g.normal) <= 0.0 {
             continue;
         }
-        let e = punctual_irradiance(tracer, light, x, g.normal);
-        if e > 0.0 {
-            if let Some((wi, _, _)) = light.toward(x) {
-                sum += e * glossy_lobe(g.normal, wi, wr, m.exponent, m.theta_bound);
-            }
+        if let Some((wi, e)) = light_at(tracer, light, x, g.normal, g.normal) {
+            sum += e * glossy_lobe(g.normal, wi, wr, m.exponent, m.theta_bound);
         }
     }
     m.specular * (sum / points.len() as f32)
@@ -229,22 +219,22 @@ impl DirectLight {
             + self.colour.capacity() * size_of::<Rgb>()
     }
 
+    /// The lights of element `p` (none without lights).
+    fn of_element(&self, p: u32) -> &[DirectIrradiance] {
+        match self.start.get(p as usize..p as usize + 2) {
+            Some(&[s, e]) => &self.irradiance[s as usize..e as usize],
+            _ => &[],
+        }
+    }
+
     /// Element `p`'s mean irradiance from light `light` per unit of its colour.
     pub fn stored(&self, p: u32, light: u32) -> f32 {
-        if self.start.is_empty() {
-            return 0.0;
-        }
-        let (s, e) = (self.start[p as usize] as usize, self.start[p as usize + 1] as usize);
-        self.irradiance[s..e].iter().find(|d| d.light == light).map_or(0.0, |d| d.g)
+        self.of_element(p).iter().find(|d| d.light == light).map_or(0.0, |d| d.g)
     }
 
     /// Element `p`'s irradiance under the current colours.
     pub fn irradiance_of(&self, p: u32) -> Rgb {
-        if self.start.is_empty() {
-            return Rgb::BLACK;
-        }
-        let (s, e) = (self.start[p as usize] as usize, self.start[p as usize + 1] as usize);
-        self.irradiance[s..e].iter().map(|d| self.colour[d.light as usize] * d.g).sum()
+        self.of_element(p).iter().map(|d| self.colour[d.light as usize] * d.g).sum()
     }
 
     /// Interaction `n`'s direct glossy radiance under the current colours.
@@ -349,9 +339,11 @@ pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<Rgb> {
             let x = p.centroid();
             let mut rng = Rng::new(hash_words(&[0x0069_6e70_7574, i as u64]));
             let mut e = Rgb::BLACK;
+            let mut sky: Option<SkyRays> = None;
             for l in scene.lights.iter().filter(|l| !l.intensity.is_black()) {
                 let g = if l.shape.is_sky() {
-                    sky_irradiance(tracer, &l.shape, x, p.normal, 2, &mut rng)
+                    sky.get_or_insert_with(|| SkyRays::cast(tracer, x, p.normal, WEIGHT_SKY_SIDE, &mut rng))
+                        .irradiance(&l.shape)
                 } else {
                     punctual_irradiance(tracer, &l.shape, x, p.normal)
                 };
