@@ -198,34 +198,35 @@ fn pixel_terms(
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
-    let sky = scene.lights.iter().any(|l| l.shape.is_sky() && !l.intensity.is_black());
     let pass = |side: u32, shadow_side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
         // What the texel at a sample is over its polygon's transport reflectance.
-        let texture = |sp: &SurfacePoint| scene.diffuse_at(&scene.polygons[sp.input as usize], sp.uv).1;
-        // The surface each sample sees, and the element under it.
-        let mut hits: Vec<Option<(SurfacePoint, u32)>> = Vec::with_capacity(n as usize);
-        let mut dirs: Vec<Vec3> = Vec::with_capacity(n as usize);
+        // The surface each sample sees, the element under it and the texel there over the
+        // polygon's transport reflectance; or the direction of a ray that leaves the scene.
+        let mut hits: Vec<Option<(SurfacePoint, u32, Rgb)>> = Vec::with_capacity(n as usize);
+        let mut escaped: Vec<Option<Vec3>> = Vec::with_capacity(n as usize);
         for s in 0..n {
             let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
             let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
             let dir = cam.ray_direction(sx, sy, aspect);
-            dirs.push(dir);
-            hits.push(surface_point(scene, tracer, cam.position, dir).map(|sp| {
+            let (seen, left) = trace_eye_ray(scene, tracer, cam.position, dir);
+            escaped.push(left.then_some(dir));
+            hits.push(seen.map(|sp| {
                 let p = element_at(scene, h, &sp);
-                (sp, p)
+                let texture = scene.diffuse_at(&scene.polygons[sp.input as usize], sp.uv).1;
+                (sp, p, texture)
             }));
         }
-        let first = hits[0].as_ref().map(|(sp, _)| sp.input);
-        let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _)| sp.input) != first);
+        let first = hits[0].as_ref().map(|(sp, _, _)| sp.input);
+        let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _, _)| sp.input) != first);
         let emits =
-            hits.iter().flatten().any(|(sp, _)| !scene.polygons[sp.input as usize].emission.is_black());
+            hits.iter().flatten().any(|(sp, _, _)| !scene.polygons[sp.input as usize].emission.is_black());
         // The samples on one element share its links' point form factors, taken once at their
         // centroid (the form factor varies across a pixel's footprint by far less than across
         // the element); shadow rays stay per sample, stratified over the pixel.
         let mut groups: Vec<ElementSamples> = Vec::new();
-        for (sp, p) in hits.iter().flatten() {
+        for (sp, p, texture) in hits.iter().flatten() {
             if h.rho_d[sp.input as usize].max_channel() <= 0.0 {
                 continue;
             }
@@ -233,18 +234,15 @@ fn pixel_terms(
                 Some(g) => {
                     g.count += 1;
                     g.sum += sp.point;
-                    g.texture += texture(sp);
+                    g.texture += *texture;
                 }
-                None => {
-                    let texture = texture(sp);
-                    groups.push(ElementSamples {
-                        element: *p,
-                        count: 1,
-                        sum: sp.point,
-                        texture,
-                        links: Vec::new(),
-                    })
-                }
+                None => groups.push(ElementSamples {
+                    element: *p,
+                    count: 1,
+                    sum: sp.point,
+                    texture: *texture,
+                    links: Vec::new(),
+                }),
             }
         }
         for g in &mut groups {
@@ -257,18 +255,18 @@ fn pixel_terms(
             }
         }
         for (s, hit) in hits.iter().enumerate() {
-            let Some((sp, p)) = hit else {
-                if sky && tracer.intersect(cam.position, dirs[s], 0.0).is_none() {
-                    sky_terms(scene, dirs[s], terms);
+            let Some((sp, p, tex)) = hit else {
+                if let Some(dir) = escaped[s] {
+                    sky_terms(scene, dir, terms);
                 }
                 continue;
             };
+            let tex = *tex;
             let s = s as u32;
             let mut shadow =
                 ShadowSampler { rng, sample: (s % side, s / side), spp_side: side, ray_side: shadow_side };
             let xs = sp.point + sp.normal * eps;
             let counted = groups.iter().any(|g| g.element == *p);
-            let tex = texture(sp);
             light_terms(scene, tracer, h, sp, *p, counted, tex, cam.position, shadow.rng, terms);
             match groups.iter_mut().find(|g| g.element == *p) {
                 Some(g) => {
@@ -476,19 +474,30 @@ pub fn render_transport(
 }
 
 pub(super) fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
-    let hit = tracer.intersect(origin, dir, 0.0)?;
-    if !hit.front {
-        return None;
+    trace_eye_ray(scene, tracer, origin, dir).0
+}
+
+/// The front face a ray from `origin` along `dir` meets (none for a back face or a miss), and
+/// whether it left the scene.
+fn trace_eye_ray(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> (Option<SurfacePoint>, bool) {
+    match tracer.intersect(origin, dir, 0.0) {
+        None => (None, true),
+        Some(hit) if !hit.front => (None, false),
+        Some(hit) => (Some(front_point(scene, &hit)), false),
     }
+}
+
+/// The surface point of a front-face hit.
+fn front_point(scene: &Scene, hit: &crate::geometry::Hit) -> SurfacePoint {
     let poly = &scene.polygons[hit.polygon as usize];
     let uv = polygon_uv(poly, hit.point);
-    Some(SurfacePoint {
+    SurfacePoint {
         input: hit.polygon,
         uv,
         point: hit.point,
         normal: poly.normal,
         shading: poly.shading_normal(uv),
-    })
+    }
 }
 
 /// Radiance along one eye ray.
