@@ -1,6 +1,5 @@
 //! The `trirad` command line: thin over the library.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -206,18 +205,40 @@ struct ReferenceArgs {
     /// Longest path in bounces (1: direct light only).
     #[arg(long, default_value_t = 64)]
     max_depth: u32,
-    /// Emission override, NAME=R,G,B, as for render; repeatable.
-    #[arg(long = "light")]
-    lights: Vec<String>,
-    /// The sky, as for render.
-    #[arg(long)]
-    sky: Option<String>,
-    /// Exposure of PNG output in stops, as for render.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    exposure: f32,
+    #[command(flatten)]
+    light: LightArgs,
     /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// The light of a render or a reference, the same for both.
+#[derive(clap::Args)]
+struct LightArgs {
+    /// Emission override, NAME=R,G,B (material, node or light name; `sky` for the sky);
+    /// repeatable.
+    #[arg(long = "light")]
+    lights: Vec<String>,
+    /// An environment radiance seen by rays that leave the scene: R,G,B, or ZR,ZG,ZB:HR,HG,HB
+    /// for a zenith and a horizon colour (linear in height between).
+    #[arg(long)]
+    sky: Option<String>,
+    /// Exposure of PNG output in stops (the radiance times 2^STOPS before the clamp to 1);
+    /// EXR output stays linear.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f32,
+}
+
+impl LightArgs {
+    /// `settings` with these lights, sky and exposure.
+    fn apply(&self, settings: RenderSettings) -> Result<RenderSettings, String> {
+        Ok(RenderSettings {
+            lights: self.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?,
+            sky: self.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
+            exposure: self.exposure,
+            ..settings
+        })
+    }
 }
 
 #[derive(clap::Args)]
@@ -253,18 +274,8 @@ struct RenderArgs {
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
-    /// Emission override, NAME=R,G,B (material, node or light name; `sky` for the sky);
-    /// repeatable.
-    #[arg(long = "light")]
-    lights: Vec<String>,
-    /// An environment radiance seen by rays that leave the scene: R,G,B, or ZR,ZG,ZB:HR,HG,HB
-    /// for a zenith and a horizon colour (linear in height between).
-    #[arg(long)]
-    sky: Option<String>,
-    /// Exposure of PNG output in stops (the radiance times 2^STOPS before the clamp to 1);
-    /// EXR output stays linear.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    exposure: f32,
+    #[command(flatten)]
+    light: LightArgs,
     /// Write the statistics as JSON.
     #[arg(long)]
     stats: Option<PathBuf>,
@@ -367,15 +378,8 @@ fn parse_size(s: &str) -> Option<usize> {
 
 fn parse_light(s: &str) -> Result<(String, Rgb), String> {
     let (name, value) = s.split_once('=').ok_or_else(|| format!("--light {s:?}: expected NAME=R,G,B"))?;
-    let parts: Vec<f32> = value
-        .split(',')
-        .map(|v| v.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("--light {s:?}: R,G,B must be numbers"))?;
-    match parts[..] {
-        [r, g, b] => Ok((name.to_string(), Rgb::new(r, g, b))),
-        _ => Err(format!("--light {s:?}: expected three numbers R,G,B")),
-    }
+    let colour = Rgb::parse(value).map_err(|e| format!("--light {s:?}: {e}"))?;
+    Ok((name.to_string(), colour))
 }
 
 struct StderrProgress {
@@ -431,17 +435,14 @@ fn render(a: RenderArgs) -> Result<(), String> {
     if let Some(v) = a.seed {
         params.seed = v;
     }
-    let lights: BTreeMap<String, Rgb> = a.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?;
     let settings = RenderSettings {
         width: a.width,
         height: a.height,
         params,
-        lights,
-        camera: None,
-        sky: a.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
-        exposure: a.exposure,
         mesh: a.mesh.is_some(),
+        ..RenderSettings::default()
     };
+    let settings = a.light.apply(settings)?;
     let progress = StderrProgress { on: a.progress };
     let mut out = render_scene(&scene, &settings, &progress).map_err(|e| e.to_string())?;
     if a.progress {
@@ -471,15 +472,10 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
         return Err("--width and --height must be in 1..=8192".into());
     }
     let mut scene = load_scene(&a.scene)?;
-    let settings = RenderSettings {
-        lights: a.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?,
-        sky: a.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
-        exposure: a.exposure,
-        ..RenderSettings::default()
-    };
+    let settings = a.light.apply(RenderSettings::default())?;
     trirad::pipeline::validate(&settings).map_err(|e| e.to_string())?;
     for name in trirad::pipeline::apply_lights(&mut scene, &settings) {
-        eprintln!("warning: light override {name:?} matches no emitting material, node or light");
+        eprintln!("warning: {}", trirad::pipeline::unmatched_light(&name));
     }
     let tracer = trirad::geometry::Tracer::new(&scene);
     let params = trirad::reference::ReferenceParams {
@@ -491,7 +487,7 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     };
     let img = trirad::reference::render_reference(&scene, &tracer, &params, &|| false).ok_or("cancelled")?;
     for path in &a.out {
-        img.save_exposed(path, a.exposure).map_err(|e| e.to_string())?;
+        img.save_exposed(path, settings.exposure).map_err(|e| e.to_string())?;
     }
     Ok(())
 }

@@ -340,13 +340,14 @@ pub fn render_scene(
     let tracer = Tracer::new(&scene);
     let solved = solve_scene(&scene, &tracer, &settings.params, progress)?;
     let mut out = view_scene(&scene, &tracer, &solved, settings, progress)?;
-    for name in unmatched {
-        out.stats
-            .warnings
-            .push(format!("light override {name:?} matches no emitting material, node or light"));
-    }
+    out.stats.warnings.extend(unmatched.iter().map(|name| unmatched_light(name)));
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     Ok(out)
+}
+
+/// The warning for a light override that names nothing in the scene.
+pub fn unmatched_light(name: &str) -> String {
+    format!("light override {name:?} matches no emitting material, node or light")
 }
 
 /// The render's sky and light overrides applied to `scene` (a sky first, so `lights` may name
@@ -427,8 +428,7 @@ pub fn relight(
 ) -> Result<Solved, RenderError> {
     let t0 = Instant::now();
     let mut hierarchy = solved.hierarchy.clone();
-    hierarchy.emission = scene.polygons.iter().map(|p| p.emission).collect();
-    hierarchy.set_light_colours(&scene.lights);
+    hierarchy.set_emission(scene);
     hierarchy.reset_radiance();
     let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
     let report = SolveReport {

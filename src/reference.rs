@@ -216,11 +216,7 @@ impl<'a> Integrator<'a> {
                         power_heuristic(pb, pl)
                     }
                 };
-                let texel = match self.scene.material_of(poly).emissive_texture {
-                    Some(_) => self.scene.emission_ratio(poly, polygon_uv(poly, hit.point)),
-                    None => Rgb::splat(1.0),
-                };
-                radiance += throughput * poly.emission * texel * weight as f32;
+                radiance += throughput * self.emitted(poly, hit.point) * weight as f32;
             }
             if depth >= self.max_depth {
                 break;
@@ -274,6 +270,14 @@ impl<'a> Integrator<'a> {
             depth += 1;
         }
         radiance
+    }
+
+    /// The radiance emitting polygon `poly` sends from its point `x` (its emissive texel there).
+    fn emitted(&self, poly: &Polygon, x: Vec3) -> Rgb {
+        match self.scene.material_of(poly).emissive_texture {
+            Some(_) => poly.emission * self.scene.emission_ratio(poly, polygon_uv(poly, x)),
+            None => poly.emission,
+        }
     }
 
     /// The sky's radiance along `dir`.
@@ -337,11 +341,7 @@ impl<'a> Integrator<'a> {
             return Rgb::BLACK;
         }
         let w = power_heuristic(pdf_l, pdf_b);
-        let texel = match self.scene.material_of(light).emissive_texture {
-            Some(_) => self.scene.emission_ratio(light, polygon_uv(light, y)),
-            None => Rgb::splat(1.0),
-        };
-        f * light.emission * texel * (w * cos_x / pdf_l) as f32
+        f * self.emitted(light, y) * (w * cos_x / pdf_l) as f32
     }
 }
 

@@ -79,6 +79,24 @@ impl Rgb {
     pub fn abs_sum(self) -> f32 {
         self.r.abs() + self.g.abs() + self.b.abs()
     }
+
+    /// `self / by` per channel, 1 in a channel where `by` is not positive.
+    pub fn ratio(self, by: Rgb) -> Rgb {
+        let f = |x: f32, m: f32| if m > 0.0 { x / m } else { 1.0 };
+        Rgb::new(f(self.r, by.r), f(self.g, by.g), f(self.b, by.b))
+    }
+
+    /// Three comma-separated numbers, `R,G,B` (their range is the caller's to check).
+    pub fn parse(s: &str) -> Result<Rgb, String> {
+        let v: Vec<f32> = s
+            .split(',')
+            .map(|x| x.trim().parse::<f32>().map_err(|_| format!("{x:?} is not a number")))
+            .collect::<Result<_, _>>()?;
+        match v[..] {
+            [r, g, b] => Ok(Rgb::new(r, g, b)),
+            _ => Err(format!("expected three numbers R,G,B, got {s:?}")),
+        }
+    }
 }
 
 impl Add for Rgb {

@@ -166,14 +166,11 @@ impl Sky {
     /// Parse `R,G,B` (uniform) or `ZR,ZG,ZB:HR,HG,HB` (zenith and horizon), the CLI's form.
     pub fn parse(s: &str) -> Result<Sky, String> {
         let colour = |t: &str| -> Result<Rgb, String> {
-            let v: Vec<f32> = t
-                .split(',')
-                .map(|x| x.trim().parse::<f32>().map_err(|_| format!("sky {s:?}: {x:?} is not a number")))
-                .collect::<Result<_, _>>()?;
-            match v[..] {
-                [r, g, b] if [r, g, b].iter().all(|c| c.is_finite() && *c >= 0.0) => Ok(Rgb::new(r, g, b)),
-                [_, _, _] => Err(format!("sky {s:?}: radiances must be finite and non-negative")),
-                _ => Err(format!("sky {s:?}: expected R,G,B or ZR,ZG,ZB:HR,HG,HB")),
+            let c = Rgb::parse(t).map_err(|e| format!("sky {s:?}: {e} (R,G,B or ZR,ZG,ZB:HR,HG,HB)"))?;
+            if c.is_finite() && c.min_channel() >= 0.0 {
+                Ok(c)
+            } else {
+                Err(format!("sky {s:?}: radiances must be finite and non-negative"))
             }
         };
         match s.split_once(':') {

@@ -105,16 +105,10 @@ impl Polygon {
     /// [`Polygon::texcoord`] interpolates coordinates; the geometric normal without them, or
     /// where the interpolation would turn to the back.
     pub fn shading_normal(&self, uv: Vec2) -> Vec3 {
-        let [a, b, c, d] = self.normals;
-        if a == Vec3::ZERO {
+        if self.normals[0] == Vec3::ZERO {
             return self.normal;
         }
-        let n = if self.is_triangle() {
-            a + (b - a) * uv.x + (c - a) * uv.y
-        } else {
-            a.lerp(b, uv.x).lerp(d.lerp(c, uv.x), uv.y)
-        };
-        let n = n.normalize_or_zero();
+        let n = self.interpolate(self.normals, uv).normalize_or_zero();
         if n.dot(self.normal) > 1e-3 {
             n
         } else {
@@ -125,11 +119,19 @@ impl Polygon {
     /// Texture coordinates at the polygon's parameter `uv` (see `geometry::patch::polygon_uv`):
     /// barycentric on a triangle, bilinear on a quad.
     pub fn texcoord(&self, uv: Vec2) -> Vec2 {
-        let [a, b, c, d] = self.texcoords;
+        self.interpolate(self.texcoords, uv)
+    }
+
+    /// Per-corner values at parameter `uv`: barycentric on a triangle, bilinear on a quad.
+    fn interpolate<T>(&self, [a, b, c, d]: [T; 4], uv: Vec2) -> T
+    where
+        T: Copy + std::ops::Add<Output = T> + std::ops::Sub<Output = T> + std::ops::Mul<f32, Output = T>,
+    {
+        let lerp = |p: T, q: T, t: f32| p + (q - p) * t;
         if self.is_triangle() {
             a + (b - a) * uv.x + (c - a) * uv.y
         } else {
-            a.lerp(b, uv.x).lerp(d.lerp(c, uv.x), uv.y)
+            lerp(lerp(a, b, uv.x), lerp(d, c, uv.x), uv.y)
         }
     }
 
@@ -265,15 +267,7 @@ impl Scene {
     /// emission, per channel (1 without an emissive texture).
     pub fn emission_ratio(&self, p: &Polygon, uv: Vec2) -> Rgb {
         match &self.material_of(p).emissive_texture {
-            Some(t) if !p.emission.is_black() => {
-                let (texel, mean, tint) = (t.at(p.texcoord(uv)), t.texture.mean, p.emissive_tint);
-                let ratio = |x: f32, m: f32, k: f32| if m * k > 0.0 { x / (m * k) } else { 1.0 };
-                Rgb::new(
-                    ratio(texel.r, mean.r, tint.r),
-                    ratio(texel.g, mean.g, tint.g),
-                    ratio(texel.b, mean.b, tint.b),
-                )
-            }
+            Some(t) if !p.emission.is_black() => t.at(p.texcoord(uv)).ratio(t.texture.mean * p.emissive_tint),
             _ => Rgb::splat(1.0),
         }
     }
@@ -285,15 +279,7 @@ impl Scene {
         let m = self.material_of(p);
         match &m.base_texture {
             Some(t) if p.emission.is_black() => {
-                let mean = t.texture.mean;
-                let texel = t.at(p.texcoord(uv));
-                let ratio =
-                    |x: f32, mean: f32, tint: f32| if mean * tint > 0.0 { x / (mean * tint) } else { 1.0 };
-                let r = Rgb::new(
-                    ratio(texel.r, mean.r, p.tint.r),
-                    ratio(texel.g, mean.g, p.tint.g),
-                    ratio(texel.b, mean.b, p.tint.b),
-                );
+                let r = t.at(p.texcoord(uv)).ratio(t.texture.mean * p.tint);
                 (self.diffuse_of(p) * r, r)
             }
             _ => (self.diffuse_of(p), Rgb::splat(1.0)),

@@ -543,11 +543,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
             out.stats.timings_s.gather = 0.0;
         }
     }
-    for name in unmatched {
-        out.stats
-            .warnings
-            .push(format!("light override {name:?} matches no emitting material, node or light"));
-    }
+    out.stats.warnings.extend(unmatched.iter().map(|name| crate::pipeline::unmatched_light(name)));
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();
     let enc =
         |e: crate::render::image::ImageError| RenderError::Invalid(format!("image encoding failed: {e}"));

@@ -18,7 +18,7 @@ use crate::brdf::glossy_lobe;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
-use crate::scene::{Light, LightShape, Material, Scene};
+use crate::scene::{LightShape, Material, Scene};
 
 /// One light's irradiance on one element per unit of its colour.
 #[derive(Clone, Copy, Debug)]
@@ -316,9 +316,11 @@ impl Hierarchy {
         e * self.rho_d[self.patches[p as usize].geom.key.input as usize] * (1.0 / PI)
     }
 
-    /// Set the lights' colours (a re-light); gather again afterwards.
-    pub fn set_light_colours(&mut self, lights: &[Light]) {
-        self.direct.colour = lights.iter().map(|l| l.intensity).collect();
+    /// Take `scene`'s emission and light colours (a re-light of the scene that was solved);
+    /// gather again afterwards.
+    pub fn set_emission(&mut self, scene: &Scene) {
+        self.emission = scene.polygons.iter().map(|p| p.emission).collect();
+        self.direct.colour = scene.lights.iter().map(|l| l.intensity).collect();
     }
 }
 

@@ -527,11 +527,7 @@ fn merge_quad(a: &Polygon, b: &Polygon) -> Option<[Vec3; 4]> {
 /// its coordinates (else the quad's bilinear map would bend the texture): `None` keeps the
 /// triangles apart.
 fn quad_texcoords(a: &Polygon, b: &Polygon, q: &[Vec3; 4], textured: bool) -> Option<[Vec2; 4]> {
-    let find = |p: Vec3| {
-        let from = |t: &Polygon| t.corners().iter().position(|&c| c == p).map(|k| t.texcoords[k]);
-        from(a).or_else(|| from(b))
-    };
-    let uv = [find(q[0])?, find(q[1])?, find(q[2])?, find(q[3])?];
+    let uv = quad_corner_values(a, b, q, |p| p.texcoords)?;
     if !textured {
         return Some(uv);
     }
@@ -558,11 +554,16 @@ fn quad_texcoords(a: &Polygon, b: &Polygon, q: &[Vec3; 4], textured: bool) -> Op
     Some(uv)
 }
 
-/// The shading normals of quad `q` merged from triangles `a` and `b`, each corner's from the
-/// triangle that has it.
-fn quad_normals(a: &Polygon, b: &Polygon, q: &[Vec3; 4]) -> Option<[Vec3; 4]> {
+/// Per-corner values (`of` a polygon) of quad `q` merged from triangles `a` and `b`, each
+/// corner's from the triangle that has it.
+fn quad_corner_values<T: Copy>(
+    a: &Polygon,
+    b: &Polygon,
+    q: &[Vec3; 4],
+    of: impl Fn(&Polygon) -> [T; 4],
+) -> Option<[T; 4]> {
     let find = |p: Vec3| {
-        let from = |t: &Polygon| t.corners().iter().position(|&c| c == p).map(|k| t.normals[k]);
+        let from = |t: &Polygon| t.corners().iter().position(|&c| c == p).map(|k| of(t)[k]);
         from(a).or_else(|| from(b))
     };
     Some([find(q[0])?, find(q[1])?, find(q[2])?, find(q[3])?])
@@ -586,10 +587,7 @@ fn footprint_tint(p: &Polygon, t: &BaseTexture) -> Rgb {
             }
         }
     }
-    let mean = sum / (SIDE * SIDE) as f32;
-    let m = t.texture.mean;
-    let ratio = |x: f32, m: f32| if m > 0.0 { x / m } else { 1.0 };
-    Rgb::new(ratio(mean.r, m.r), ratio(mean.g, m.g), ratio(mean.b, m.b))
+    (sum / (SIDE * SIDE) as f32).ratio(t.texture.mean)
 }
 
 /// Every corner turns left about `n` by a clear margin (no reflex or straight corners).
@@ -966,7 +964,7 @@ impl<'a> Importer<'a> {
                     let mut p = Polygon::new(&q, id, emission, node_name.to_string())?;
                     p.texcoords = uv;
                     if a.normals[0] != Vec3::ZERO && b.normals[0] != Vec3::ZERO {
-                        p.normals = quad_normals(&a, &b, &q)?;
+                        p.normals = quad_corner_values(&a, &b, &q, |t| t.normals)?;
                     }
                     Some(p)
                 });
