@@ -50,16 +50,10 @@ fn blender_scenes_agree_with_the_path_tracer() {
         let scene = fixture(name);
         let settings = RenderSettings { width: 96, height: 96, ..RenderSettings::default() };
         let ours = render_scene(&scene, &settings, &Silent).expect("render");
-        let tracer = Tracer::new(&scene);
         let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 5, max_depth: 32 };
-        let (reference, variance) =
-            render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-        let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
-        let ratio = ours.image.mean_luminance() / reference.mean_luminance();
-        eprintln!(
-            "{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
-            relative_rmse(&ours.image, &reference)
-        );
+        let a = common::against_path_tracer(&scene, &ours.image, &params);
+        let (rmse, ratio) = (a.rmse, a.ratio);
+        eprintln!("{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}", a.raw);
         // issue 13's bounds for a Blender scene with a point lamp: 5% in mean, 0.10 RMSE.
         assert!(rmse < 0.10, "{name}: relative RMSE {rmse}");
         assert!((ratio - 1.0).abs() < 0.05, "{name}: mean ratio {ratio}");
@@ -115,12 +109,9 @@ fn the_blender_scene_under_a_sky_agrees_with_the_path_tracer() {
     };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
     assert!(trirad::pipeline::apply_lights(&mut scene, &settings).is_empty(), "the lamp is named Light");
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 8, max_depth: 32 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
-    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let (rmse, ratio) = (a.rmse, a.ratio);
     eprintln!("point.glb under a sky: rel RMSE {rmse:.4}, mean ratio {ratio:.4}");
     assert!(rmse < 0.10, "relative RMSE {rmse}");
     assert!((ratio - 1.0).abs() < 0.05, "mean ratio {ratio}");

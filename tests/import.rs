@@ -642,10 +642,7 @@ fn base_colour_texture_mean_multiplies_the_factor() {
             image::Rgb([0, 0, 0])
         }
     });
-    let mut png = Vec::new();
-    image::DynamicImage::ImageRgb8(img)
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .unwrap();
+    let png = common::png(image::DynamicImage::ImageRgb8(img));
     let mut doc = square();
     doc.materials = material(
         r#""baseColorFactor": [0.8, 0.4, 1, 1], "baseColorTexture": {"index": 0}, "metallicFactor": 0"#,

@@ -6,9 +6,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use trirad::geometry::Tracer;
 use trirad::pipeline::{apply_lights, render_scene, RenderSettings};
-use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::reference::ReferenceParams;
 use trirad::rgb::Rgb;
 use trirad::scene::{load_path, Sky};
 use trirad::solver::{Quality, Silent};
@@ -37,11 +36,9 @@ fn under_sky(path: &Path, quality: Quality, size: u32, spp: u32) -> (f32, Vec<St
     };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
     apply_lights(&mut scene, &settings);
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: size, height: size, spp, seed: 2, max_depth: 16 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let rmse = a.rmse;
     eprintln!("{}: rel RMSE {rmse:.4}", path.display());
     (rmse, ours.stats.warnings)
 }

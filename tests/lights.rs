@@ -9,7 +9,7 @@ use glam::Vec3;
 use serde_json::{json, Value};
 use trirad::geometry::Tracer;
 use trirad::pipeline::{relight, render_scene, solve_scene, view_scene_keeping, RenderSettings};
-use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::reference::ReferenceParams;
 use trirad::render::relative_rmse;
 use trirad::rgb::Rgb;
 use trirad::scene::{load_slice, samples, Light, LightShape, Scene, Sky};
@@ -63,18 +63,12 @@ fn cornell_spot() -> Scene {
 /// Error of a `normal` render at 128x128 against a 512-spp reference with its own noise taken
 /// out, and the ratio of mean luminances.
 fn agreement(what: &str, scene: &Scene) -> (f32, f32) {
-    let tracer = Tracer::new(scene);
     let settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
     let ours = render_scene(scene, &settings, &Silent).expect("render");
     let params = ReferenceParams { width: 128, height: 128, spp: 512, seed: 7, max_depth: 64 };
-    let (reference, variance) =
-        render_reference_with_variance(scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
-    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
-    eprintln!(
-        "{what}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
-        relative_rmse(&ours.image, &reference)
-    );
+    let a = common::against_path_tracer(scene, &ours.image, &params);
+    let (rmse, ratio) = (a.rmse, a.ratio);
+    eprintln!("{what}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}", a.raw);
     (rmse, ratio)
 }
 

@@ -197,18 +197,12 @@ fn output_does_not_depend_on_the_thread_count() {
 
 fn agreement(name: &str, spp: u32) -> (f32, f32) {
     let scene = sample(name);
-    let tracer = Tracer::new(&scene);
     let settings = RenderSettings::default();
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
     let params = ReferenceParams { width: 256, height: 256, spp, seed: 99, max_depth: 64 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
-    let ratio = ours.image.mean_luminance() / reference.mean_luminance();
-    eprintln!(
-        "{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}",
-        trirad::render::relative_rmse(&ours.image, &reference)
-    );
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let (rmse, ratio) = (a.rmse, a.ratio);
+    eprintln!("{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}", a.raw);
     (rmse, ratio)
 }
 

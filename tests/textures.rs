@@ -5,10 +5,8 @@
 mod common;
 
 use serde_json::{json, Value};
-use trirad::geometry::Tracer;
 use trirad::pipeline::{render_scene, RenderSettings};
-use trirad::reference::{render_reference_with_variance, ReferenceParams};
-use trirad::render::relative_rmse;
+use trirad::reference::ReferenceParams;
 use trirad::rgb::Rgb;
 use trirad::scene::{load_slice, Scene, Sky};
 use trirad::solver::Silent;
@@ -22,11 +20,7 @@ fn checker_png(n: u32) -> Vec<u8> {
             image::Rgb([0, 0, 0])
         }
     });
-    let mut png = Vec::new();
-    image::DynamicImage::ImageRgb8(img)
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .expect("PNG encodes");
-    png
+    common::png(image::DynamicImage::ImageRgb8(img))
 }
 
 /// Two floor squares side by side (x in [-1, 0] and [0, 1], z in [-1, 1], facing +Y), each two
@@ -102,11 +96,7 @@ fn floor_with(texture_info: Value, png: &[u8], material: Value) -> Scene {
 fn halves_png() -> Vec<u8> {
     let img =
         image::RgbImage::from_fn(2, 1, |x, _| if x == 0 { image::Rgb([255; 3]) } else { image::Rgb([0; 3]) });
-    let mut png = Vec::new();
-    image::DynamicImage::ImageRgb8(img)
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .expect("PNG");
-    png
+    common::png(image::DynamicImage::ImageRgb8(img))
 }
 
 #[test]
@@ -127,12 +117,10 @@ fn the_image_shows_the_texture_and_agrees_with_the_path_tracer() {
     let scene = floor(json!({"index": 0}), &checker_png(8));
     let settings = RenderSettings { width: 96, height: 96, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 96, height: 96, spp: 256, seed: 3, max_depth: 16 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
-    eprintln!("textured floor: rel RMSE {rmse:.4} (raw {:.4})", relative_rmse(&ours.image, &reference));
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let rmse = a.rmse;
+    eprintln!("textured floor: rel RMSE {rmse:.4} (raw {:.4})", a.raw);
     assert!(rmse < 0.08, "relative RMSE {rmse}");
     // The checker shows (bilinear between texel centres): dark and bright pixels, not one grey.
     let lum: Vec<f32> = ours.image.pixels.iter().map(|p| p.mean()).collect();
@@ -165,10 +153,7 @@ fn a_cut_out_texture_lets_rays_through_its_holes() {
             image::Rgba([255, 255, 255, 0])
         }
     });
-    let mut png = Vec::new();
-    image::DynamicImage::ImageRgba8(img)
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .expect("PNG");
+    let png = common::png(image::DynamicImage::ImageRgba8(img));
     let scene = floor_with(
         json!({"index": 0}),
         &png,
@@ -186,11 +171,9 @@ fn a_cut_out_texture_lets_rays_through_its_holes() {
     let at = |x: u32, y: u32| ours.image.get(x, y).mean();
     assert!((at(16, 32) - 0.3).abs() < 0.05, "floor {}", at(16, 32));
     assert!((at(56, 32) - 1.0).abs() < 0.05, "through the hole {}", at(56, 32));
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 64, height: 64, spp: 256, seed: 4, max_depth: 16 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let rmse = a.rmse;
     eprintln!("cut-out floor: rel RMSE {rmse:.4}");
     assert!(rmse < 0.05, "relative RMSE {rmse}");
 }
@@ -212,11 +195,9 @@ fn an_emissive_texture_glows_only_where_it_is_bright() {
     // The image follows the texel: bright near the white texel's centre, dark near the black's.
     let at = |x: u32, y: u32| ours.image.get(x, y).mean();
     assert!(at(16, 32) > 0.9 && at(48, 32) < 0.3, "white side {}, black side {}", at(16, 32), at(48, 32));
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 64, height: 64, spp: 256, seed: 6, max_depth: 16 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    let rmse = a.rmse;
     eprintln!("emissive floor: rel RMSE {rmse:.4}");
     assert!(rmse < 0.05, "relative RMSE {rmse}");
 }

@@ -116,3 +116,37 @@ pub fn rel_rmse_denoised(image: &Image, reference: &Image, variance: &Image) -> 
     let n = image.pixels.len() as f64;
     (((se - var) / n).max(0.0).sqrt() / (mean / n)) as f32
 }
+
+/// How a render agrees with the path tracer (see [`against_path_tracer`]).
+pub struct Agreement {
+    /// Relative RMSE with the reference's own noise taken out.
+    pub rmse: f32,
+    /// Relative RMSE as measured, noise included.
+    pub raw: f32,
+    /// Mean luminance of the render over the reference's.
+    pub ratio: f32,
+}
+
+/// `image`, a render of `scene`, against the path tracer's render of it under `params`.
+pub fn against_path_tracer(
+    scene: &Scene,
+    image: &Image,
+    params: &trirad::reference::ReferenceParams,
+) -> Agreement {
+    let tracer = trirad::geometry::Tracer::new(scene);
+    let (reference, variance) =
+        trirad::reference::render_reference_with_variance(scene, &tracer, params, &|| false)
+            .expect("reference");
+    Agreement {
+        rmse: rel_rmse_denoised(image, &reference, &variance),
+        raw: trirad::render::relative_rmse(image, &reference),
+        ratio: image.mean_luminance() / reference.mean_luminance(),
+    }
+}
+
+/// `image` encoded as PNG.
+pub fn png(image: image::DynamicImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    image.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png).expect("PNG encodes");
+    out
+}
