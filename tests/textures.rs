@@ -1,4 +1,4 @@
-//! Base colour textures: each polygon's transport reflectance is the texture's mean over its own
+//! Base colour textures: each element's transport reflectance is the texture's mean over its own
 //! texture coordinates, the image and the path tracer read the texel at each point, and
 //! `KHR_texture_transform` and the sampler's wrap modes move the texture as glTF defines.
 
@@ -200,4 +200,94 @@ fn an_emissive_texture_glows_only_where_it_is_bright() {
     let rmse = a.rmse;
     eprintln!("emissive floor: rel RMSE {rmse:.4}");
     assert!(rmse < 0.05, "relative RMSE {rmse}");
+}
+
+/// One floor quad (x, z in [-1, 1], facing +Y) over the whole of texture `png`, a white
+/// ceiling quad at `y = 1` facing down, a narrow spot at `(-0.5, 0.9, 0)` pointing down onto
+/// the floor's left half, and a camera on the floor looking up at the ceiling: all the ceiling
+/// receives is what the floor's lit part reflects.
+fn floor_under_a_spot(png: &[u8]) -> Scene {
+    let positions: [[f32; 3]; 8] = [
+        [-1.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 0.0, -1.0],
+        [-1.0, 0.0, -1.0],
+        [-1.0, 1.0, 1.0],
+        [-1.0, 1.0, -1.0],
+        [1.0, 1.0, -1.0],
+        [1.0, 1.0, 1.0],
+    ];
+    let uvs: [[f32; 2]; 4] = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
+    let indices: [u16; 6] = [0, 1, 2, 0, 2, 3];
+    let mut bin = Vec::new();
+    bin.extend(positions.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    bin.extend(uvs.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    bin.extend(indices.iter().flat_map(|v| v.to_le_bytes()));
+    let png_at = bin.len();
+    bin.extend(png);
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "extensionsUsed": ["KHR_lights_punctual"],
+        "extensions": {"KHR_lights_punctual": {"lights": [{"name": "spot", "type": "spot", "intensity": 20.0,
+            "spot": {"innerConeAngle": 0.3, "outerConeAngle": 0.35}}]}},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1, 2, 3]}],
+        "nodes": [
+            {"name": "floor", "mesh": 0},
+            {"name": "ceiling", "mesh": 1},
+            {"name": "lamp", "translation": [-0.5, 0.9, 0.0], "rotation": [-h, 0.0, 0.0, h],
+             "extensions": {"KHR_lights_punctual": {"light": 0}}},
+            {"name": "camera", "camera": 0, "translation": [0.0, 0.02, 0.0], "rotation": [h, 0.0, 0.0, h]}
+        ],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 1.4, "znear": 0.01}}],
+        "meshes": [
+            {"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]},
+            {"primitives": [{"attributes": {"POSITION": 3}, "indices": 2, "material": 1}]}
+        ],
+        "materials": [
+            {"name": "halves", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
+                "baseColorFactor": [0.9, 0.9, 0.9, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0}},
+            {"name": "white", "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0],
+                "metallicFactor": 0.0, "roughnessFactor": 1.0}}
+        ],
+        "textures": [{"source": 0, "sampler": 0}],
+        "samplers": [{"magFilter": 9728, "wrapS": 33071, "wrapT": 33071}],
+        "images": [{"bufferView": 3, "mimeType": "image/png"}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1.0, 0.0, -1.0], "max": [1.0, 0.0, 1.0]},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"},
+            {"bufferView": 0, "byteOffset": 48, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1.0, 1.0, -1.0], "max": [1.0, 1.0, 1.0]}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 96},
+            {"buffer": 0, "byteOffset": 96, "byteLength": 32},
+            {"buffer": 0, "byteOffset": 128, "byteLength": 12},
+            {"buffer": 0, "byteOffset": png_at, "byteLength": png.len()}
+        ],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads")
+}
+
+#[test]
+fn each_element_reflects_its_own_part_of_the_texture() {
+    // Left half white, right half black, on one polygon: the lit disc is on the white half,
+    // so the floor sends the ceiling twice what the polygon's mean reflectance would.
+    let img = image::RgbImage::from_fn(16, 1, |x, _| image::Rgb([if x < 8 { 255 } else { 0 }; 3]));
+    let scene = floor_under_a_spot(&common::png(image::DynamicImage::ImageRgb8(img)));
+    assert_eq!(scene.polygons.len(), 2, "floor and ceiling, each one quad");
+    let floor = scene.diffuse_of(&scene.polygons[0]);
+    assert!((floor.r - 0.45).abs() < 0.03, "the floor's mean reflectance {floor:?}");
+    let settings = RenderSettings { width: 48, height: 48, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 48, height: 48, spp: 512, seed: 5, max_depth: 16 };
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    eprintln!(
+        "ceiling over a half-white floor: rel RMSE {:.4} (raw {:.4}), mean ratio {:.3}",
+        a.rmse, a.raw, a.ratio
+    );
+    assert!((a.ratio - 1.0).abs() < 0.05, "mean over the path tracer's {}", a.ratio);
+    assert!(a.rmse < 0.08, "relative RMSE {}", a.rmse);
 }

@@ -271,8 +271,8 @@ fn pixel_terms(
             match groups.iter_mut().find(|g| g.element == *p) {
                 Some(g) => {
                     // The element's radiance includes its emission (and a textured polygon
-                    // does not emit, so the texel scales all of it).
-                    terms.push(Term::radiance(*p, u32::MAX, tex));
+                    // does not emit, so the texel over the element's own mean scales all of it).
+                    terms.push(Term::radiance(*p, u32::MAX, tex.ratio(h.tint(*p)[0])));
                     for (k, f, fv) in &mut g.links {
                         let l = &h.detail_links[*k as usize];
                         let v = if l.vis < 1.0 && *f > 0.0 {
@@ -292,8 +292,10 @@ fn pixel_terms(
             }
             let poly = &scene.polygons[sp.input as usize];
             if scene.material_of(poly).emissive_texture.is_some() && !poly.emission.is_black() {
-                // The emissive texel against the polygon's uniform emission (in its radiance).
-                let w = scene.emission_ratio(poly, sp.uv) - Rgb::splat(1.0);
+                // The emissive texel against the emission already counted: the element's
+                // (in its radiance) or, without reflectance, the polygon's.
+                let counted = if counted { h.tint(*p)[1] } else { Rgb::splat(1.0) };
+                let w = scene.emission_ratio(poly, sp.uv) - counted;
                 terms.push(Term { src: sp.input, node: u32::MAX, kind: TermKind::Emission, w });
             }
             glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
@@ -564,7 +566,7 @@ pub(super) fn element_terms(
     terms: &mut Vec<Term>,
 ) {
     terms.push(Term::radiance(p, u32::MAX, scale));
-    let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * scale;
+    let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * h.tint(p)[0] * scale;
     for k in pixel_detail_links(h, p, detail_share) {
         let l = &h.detail_links[k];
         let src = &h.patches[l.src as usize].geom;

@@ -272,6 +272,21 @@ impl Scene {
         }
     }
 
+    /// What the texture that transport reads on polygon `p` (the emissive texture of an
+    /// emitter, the base colour texture of a reflector) averages over a part of it, over its
+    /// mean over the whole polygon: `params` are the part's points as polygon parameters.
+    /// `(reflectance, emission)` ratios, `None` when `p` has no such texture.
+    pub fn part_tint(&self, p: &Polygon, params: impl Iterator<Item = Vec2>) -> Option<(Rgb, Rgb)> {
+        let m = self.material_of(p);
+        if p.emission.is_black() {
+            let t = m.base_texture.as_ref()?;
+            Some((t.mean_over(p, params).ratio(t.texture.mean * p.tint), Rgb::splat(1.0)))
+        } else {
+            let t = m.emissive_texture.as_ref()?;
+            Some((Rgb::splat(1.0), t.mean_over(p, params).ratio(t.texture.mean * p.emissive_tint)))
+        }
+    }
+
     /// The diffuse reflectance at parameter `uv` of polygon `p` (the texel there, for a
     /// textured material), and what it is over the polygon's transport reflectance
     /// ([`Scene::diffuse_of`]), per channel: 1 without a texture.

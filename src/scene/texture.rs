@@ -1,14 +1,15 @@
 //! Base colour textures: decoded once to linear RGB, sampled bilinearly with glTF's wrap modes
 //! through the material's texture transform (`KHR_texture_transform`).
 //!
-//! Transport takes each polygon's mean of the texture over its own part of it (the polygon's
-//! `tint` against the whole texture's mean); the image and the path tracer read the texel at
-//! each hit point.
+//! Transport takes each element's mean of the texture over its own part of it (the polygon's
+//! `tint` against the whole texture's mean, and each element's against its polygon's: see
+//! `Scene::part_tint`); the image and the path tracer read the texel at each hit point.
 
 use std::sync::Arc;
 
 use glam::{Mat3, Vec2};
 
+use super::Polygon;
 use crate::rgb::Rgb;
 
 /// How texture coordinates outside [0, 1] map back into the texture (glTF's sampler modes).
@@ -133,6 +134,20 @@ impl BaseTexture {
         self.texture.sample(self.transform.transform_point2(uv), self.wrap)
     }
 
+    /// The mean colour over the points of polygon `p` at parameters `params` (holes count
+    /// black: they reflect nothing).
+    pub fn mean_over(&self, p: &Polygon, params: impl Iterator<Item = Vec2>) -> Rgb {
+        let (mut sum, mut n) = (Rgb::BLACK, 0u32);
+        for uv in params {
+            let st = p.texcoord(uv);
+            if !self.masked(st) {
+                sum += self.at(st);
+            }
+            n += 1;
+        }
+        sum / n.max(1) as f32
+    }
+
     /// True where the texture cuts a hole at texture coordinates `uv`.
     pub fn masked(&self, uv: Vec2) -> bool {
         match self.cutoff {
@@ -154,6 +169,19 @@ impl BaseTexture {
         let sc = Mat3::from_scale(Vec2::from(scale));
         t * r * sc
     }
+}
+
+/// The centres of a `side` x `side` grid over the unit square as polygon parameters; on a
+/// triangle folded onto it (`u + v <= 1`), so they stay uniform over its area.
+pub fn stratified(side: u32, triangle: bool) -> impl Iterator<Item = Vec2> {
+    (0..side * side).map(move |k| {
+        let (u, v) = (((k % side) as f32 + 0.5) / side as f32, ((k / side) as f32 + 0.5) / side as f32);
+        if triangle && u + v > 1.0 {
+            Vec2::new(1.0 - u, 1.0 - v)
+        } else {
+            Vec2::new(u, v)
+        }
+    })
 }
 
 #[cfg(test)]

@@ -11,8 +11,10 @@ use super::interactions::{Node, Target};
 use super::links::{End, PriorRadiance, Refined, NORMAL_BINS};
 use super::{SolveError, SolverParams};
 use crate::geometry::cluster::ClusterTree;
+use crate::geometry::patch::polygon_uv;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::rgb::Rgb;
+use crate::scene::texture::stratified;
 use crate::scene::Scene;
 
 /// "No index" in the arenas.
@@ -172,6 +174,10 @@ pub struct Hierarchy {
     pub emission: Vec<Rgb>,
     /// Lambertian reflectance of each input polygon.
     pub rho_d: Vec<Rgb>,
+    /// Per patch, what its polygon's texture averages over it against the polygon's mean
+    /// (reflectance, emission): a textured element reflects (or emits) by its own part of the
+    /// texture. Empty when no polygon is textured.
+    pub tints: Vec<[Rgb; 2]>,
     /// Aeps in scene units, as refined.
     pub aeps_abs: f32,
     /// The radiance weight of each input polygon that refinement used (estimated outgoing
@@ -216,6 +222,7 @@ impl Hierarchy {
             tlink_start: Vec::new(),
             emission: scene.polygons.iter().map(|p| p.emission).collect(),
             rho_d: scene.polygons.iter().map(|p| scene.diffuse_of(p)).collect(),
+            tints: Vec::new(),
             aeps_abs,
             input_weights: super::weights::radiance_weights(scene, tracer).radiance,
             gather_weight: Vec::new(),
@@ -323,6 +330,7 @@ impl Hierarchy {
             return Err(SolveError::Limit { what: "elements", limit: params.max_elements });
         }
         h.expand_to_leaves(tracer, params);
+        h.tints = patch_tints(scene, &h.patches);
         h.compute_direct(scene, tracer, params.seed);
         super::check_process_memory()?;
         Ok(h)
@@ -424,8 +432,34 @@ impl Hierarchy {
             + (self.dlink_start.capacity() + self.tlink_start.capacity() + self.roots.capacity()) * 4
             + self.node_roots.capacity() * (size_of::<(u32, u32)>() + 4 + 8)
             + (self.emission.capacity() + self.rho_d.capacity()) * size_of::<Rgb>()
+            + self.tints.capacity() * size_of::<[Rgb; 2]>()
             + self.direct.bytes()
     }
+}
+
+/// [`Hierarchy::tints`]: each patch's part of its polygon's texture, from a stratified grid over
+/// the patch; empty when no polygon has a texture transport reads.
+fn patch_tints(scene: &Scene, patches: &[Patch]) -> Vec<[Rgb; 2]> {
+    use rayon::prelude::*;
+    const SIDE: u32 = 6;
+    let textured: Vec<bool> =
+        scene.polygons.iter().map(|p| scene.part_tint(p, std::iter::empty()).is_some()).collect();
+    if !textured.contains(&true) {
+        return Vec::new();
+    }
+    patches
+        .par_iter()
+        .with_min_len(1024)
+        .map(|patch| {
+            let input = patch.geom.key.input as usize;
+            if !textured[input] || patch.parent == NONE {
+                return [Rgb::splat(1.0); 2];
+            }
+            let poly = &scene.polygons[input];
+            let params = stratified(SIDE, patch.geom.triangle).map(|s| polygon_uv(poly, patch.geom.point(s)));
+            scene.part_tint(poly, params).map_or([Rgb::splat(1.0); 2], |(r, e)| [r, e])
+        })
+        .collect()
 }
 
 /// Compressed-row starts for sorted row indices.

@@ -29,11 +29,25 @@ impl Hierarchy {
         }
     }
 
+    /// The radiance of element `p` that has gathered `gathered` (reflected radiance at its
+    /// polygon's reflectance): its emission and direct light added, its texture applied.
+    #[inline]
+    pub fn leaf_radiance(&self, p: u32, gathered: Rgb) -> Rgb {
+        let e = self.emission[self.patches[p as usize].geom.key.input as usize];
+        let [r, g] = self.tint(p);
+        e * g + (self.direct_radiance(p) + gathered) * r
+    }
+
+    /// [`Hierarchy::tints`] of patch `p`.
+    #[inline]
+    pub fn tint(&self, p: u32) -> [Rgb; 2] {
+        self.tints.get(p as usize).copied().unwrap_or([Rgb::splat(1.0); 2])
+    }
+
     /// Reset radiances to the emission alone (for a new solve over the same links).
     pub fn reset_radiance(&mut self) {
         for p in 0..self.patches.len() {
-            let own = self.emission[self.patches[p].geom.key.input as usize] + self.direct_radiance(p as u32);
-            self.patches[p].b = own;
+            self.patches[p].b = self.leaf_radiance(p as u32, Rgb::BLACK);
             self.patches[p].bg = Rgb::BLACK;
         }
         for n in &mut self.nodes {
@@ -119,7 +133,7 @@ impl Hierarchy {
         let patch = &self.patches[p as usize];
         let area = patch.geom.area;
         if patch.is_leaf() {
-            let new = self.emission[patch.geom.key.input as usize] + self.direct_radiance(p) + here;
+            let new = self.leaf_radiance(p, here);
             let change = ((new - patch.b).abs_sum() * area) as f64;
             let total = (new.abs_sum() * area) as f64;
             self.patches[p as usize].b = new;

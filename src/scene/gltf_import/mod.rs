@@ -570,24 +570,9 @@ fn quad_corner_values<T: Copy>(
 }
 
 /// Polygon `p`'s mean of texture `t` over its own texture coordinates, over the texture's
-/// mean: its tint (stratified points, folded onto a triangle so they stay uniform).
+/// mean: its tint.
 fn footprint_tint(p: &Polygon, t: &BaseTexture) -> Rgb {
-    const SIDE: u32 = 8;
-    let mut sum = Rgb::BLACK;
-    for i in 0..SIDE {
-        for j in 0..SIDE {
-            let (mut u, mut v) = ((i as f32 + 0.5) / SIDE as f32, (j as f32 + 0.5) / SIDE as f32);
-            if p.is_triangle() && u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            // Holes of a cut-out reflect nothing.
-            let uv = p.texcoord(Vec2::new(u, v));
-            if !t.masked(uv) {
-                sum += t.at(uv);
-            }
-        }
-    }
-    (sum / (SIDE * SIDE) as f32).ratio(t.texture.mean)
+    t.mean_over(p, crate::scene::texture::stratified(8, p.is_triangle())).ratio(t.texture.mean)
 }
 
 /// Every corner turns left about `n` by a clear margin (no reflex or straight corners).
