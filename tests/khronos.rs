@@ -74,3 +74,45 @@ fn the_engine_under_a_sky_agrees_with_the_path_tracer_at_draft() {
     assert!(rmse < 0.15, "relative RMSE {rmse}");
     assert!(!warnings.iter().any(|w| w.starts_with("no emitter")), "{warnings:?}");
 }
+
+#[test]
+fn the_other_valid_samples_agree_with_the_path_tracer() {
+    // Every other valid model of the package but ClearCoatTest (18,500 glossy patches: too slow
+    // for the suite), at a small size.
+    for rel in [
+        "BoxBadNormals-glTF-Binary/BoxBadNormals.glb",
+        "BoxTexcoords-glTF/boxTexcoords.gltf",
+        "BoxTextured-glTF-pbrSpecularGlossiness/BoxTextured.gltf",
+        "glTF-Asset-Generator/Mesh_PrimitiveMode/Mesh_PrimitiveMode_04.gltf",
+        "glTF-Asset-Generator/Mesh_PrimitiveMode/Mesh_PrimitiveMode_06.gltf",
+        "glTF-Asset-Generator/Mesh_PrimitiveMode/Mesh_PrimitiveMode_15.gltf",
+        "glTF-Sample-Models/AnimatedMorphCube-glTF/AnimatedMorphCube.gltf",
+        "issue_3269/texcoord_crash.gltf",
+        "simple_skin/simple_skin.gltf",
+    ] {
+        let Some(path) = model(rel) else { return };
+        let (rmse, _) = under_sky(&path, Quality::Normal, 48, 128);
+        assert!(rmse < 0.10, "{rel}: relative RMSE {rmse}");
+    }
+}
+
+#[test]
+fn the_broken_samples_are_refused_naming_the_problem() {
+    for (rel, says) in [
+        ("draco/2CylinderEngine.gltf", "KHR_draco_mesh_compression: compressed meshes are not supported"),
+        ("BoxTextured-glTF-techniqueWebGL/BoxTextured.gltf", "KHR_technique_webgl"),
+        ("BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb", "POSITION"),
+        ("IndexOutOfRange/IndexOutOfRange.gltf", "index 255 past 24 vertices"),
+        ("MissingBin/BoxTextured.gltf", "BoxTextured0.bin"),
+        ("RecursiveNodes/RecursiveNodes.gltf", "node cycle"),
+        ("TestNoRootNode/NoScene.gltf", "scene"),
+        ("glTF-Asset-Generator/Mesh_PrimitiveMode/Mesh_PrimitiveMode_00.gltf", "no surface geometry"),
+        ("wrongTypes/badNumber.gltf", "expected f32"),
+    ] {
+        let Some(path) = model(rel) else { return };
+        match load_path(&path) {
+            Ok(_) => panic!("{rel} loaded"),
+            Err(e) => assert!(e.to_string().contains(says), "{rel}: {e}"),
+        }
+    }
+}

@@ -242,3 +242,62 @@ fn a_point_light_in_a_closed_box_conserves_energy() {
     // Measured 0.7399 against 0.75: what the links lose between the walls, as for area emitters.
     assert!((mean / exact - 1.0).abs() < 0.02, "mean {mean} vs exact {exact}");
 }
+
+/// A grey floor square (x, z in [-1, 1]) and, 0.05 above it, four white panels over its
+/// quadrants with a cross-shaped gap between them, seen from above under a uniform sky.
+fn panels_over_a_floor() -> Scene {
+    let quad =
+        |x0: f32, x1: f32, z0: f32, z1: f32, y: f32| vec![[x0, y, z1], [x1, y, z1], [x1, y, z0], [x0, y, z0]];
+    let mut corners = quad(-1.0, 1.0, -1.0, 1.0, 0.0);
+    for (x0, z0) in [(-1.2, -1.2), (0.2, -1.2), (-1.2, 0.2), (0.2, 0.2)] {
+        corners.extend(quad(x0, x0 + 1.0, z0, z0 + 1.0, 0.05));
+    }
+    let indices: Vec<u16> = (0..5u16).flat_map(|q| [0, 1, 2, 0, 2, 3].map(|i| 4 * q + i)).collect();
+    let mut bin: Vec<u8> = corners.iter().flatten().flat_map(|v: &f32| v.to_le_bytes()).collect();
+    let at = bin.len();
+    bin.extend(indices.iter().flat_map(|i| i.to_le_bytes()));
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"name": "panels", "mesh": 0},
+            {"name": "camera", "camera": 0, "translation": [0.0, 3.0, 0.0], "rotation": [-h, 0.0, 0.0, h]}
+        ],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.01}}],
+        "meshes": [{"primitives": [
+            {"attributes": {"POSITION": 0}, "indices": 1, "material": 0},
+            {"attributes": {"POSITION": 0}, "indices": 2, "material": 1}
+        ]}],
+        "materials": [
+            {"name": "grey", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1.0], "metallicFactor": 0.0}},
+            {"name": "white", "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0], "metallicFactor": 0.0}}
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 20, "type": "VEC3",
+             "min": [-1.2, 0.0, -1.2], "max": [1.2, 0.05, 1.2]},
+            {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"},
+            {"bufferView": 1, "byteOffset": 12, "componentType": 5123, "count": 24, "type": "SCALAR"}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": at},
+            {"buffer": 0, "byteOffset": at, "byteLength": 60}
+        ],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    let mut scene = load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads");
+    scene.set_sky(Some(Sky::Uniform(Rgb::splat(1.0)).lights()));
+    scene
+}
+
+#[test]
+fn a_floor_sees_the_sky_through_a_gap_between_panels() {
+    // The floor is one polygon, its centre open to the sky, most of it under the panels: no
+    // link splits it, so the sky's own test must, or its mean darkens the gap to a fraction.
+    let scene = panels_over_a_floor();
+    assert_eq!(scene.polygons.len(), 5);
+    let (rmse, ratio) = agreement("floor under panels, sky", &scene);
+    assert!(rmse < 0.06, "relative RMSE {rmse}");
+    assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
+}

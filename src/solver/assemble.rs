@@ -303,6 +303,9 @@ impl Hierarchy {
         }
         nl.sort_by_key(|l| receiver_order(&l.dst));
         h.nlinks = nl;
+        for &key in &refined.sky {
+            h.ensure_patch(key);
+        }
         dl.sort_by_key(|l| l.dst);
         tl.sort_by_key(|l| l.dst);
         ctl.sort_by_key(|l| l.dst);

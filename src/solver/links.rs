@@ -148,4 +148,6 @@ pub struct Refined {
     pub near: Vec<NearLink>,
     /// Triples through glossy reflectors.
     pub triples: Vec<TripleLink>,
+    /// Leaves of the receivers the sky's varying visibility splits.
+    pub sky: Vec<PatchKey>,
 }

@@ -137,6 +137,7 @@ fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
     };
     let gltf::Gltf { document, blob } = gltf;
     let root = document.into_json();
+    check_required_extensions(&root)?;
     check_position_accessors(&root)?;
     let document = match catch_unwind(AssertUnwindSafe(|| gltf::Document::from_json(root))) {
         Ok(Ok(document)) => document,
@@ -172,6 +173,29 @@ fn check_glb_header(bytes: &[u8]) -> Result<(), SceneError> {
         return bad(format!("the JSON chunk says {json_length} bytes, past the file's {length}"));
     }
     Ok(())
+}
+
+/// An extension the file requires that trirad cannot read, named with what to do about it
+/// (before validation, which would report the data the extension holds as missing).
+fn check_required_extensions(root: &gltf::json::Root) -> Result<(), SceneError> {
+    let Some(ext) = root
+        .extensions_required
+        .iter()
+        .find(|e| !gltf::json::extensions::ENABLED_EXTENSIONS.contains(&e.as_str()))
+    else {
+        return Ok(());
+    };
+    let advice = match ext.as_str() {
+        "KHR_draco_mesh_compression" | "EXT_meshopt_compression" => {
+            "compressed meshes are not supported; export without mesh compression"
+        }
+        "KHR_mesh_quantization" => "quantized attributes are not supported; export with float attributes",
+        "KHR_technique_webgl" | "KHR_materials_common" => {
+            "glTF 1.0 material techniques are not supported; convert the materials to glTF 2.0 PBR"
+        }
+        _ => "it is not supported; export without it",
+    };
+    Err(SceneError::Format(format!("the file requires the extension {ext}: {advice}")))
 }
 
 /// The validator of gltf-json 1.4 indexes the accessor a primitive's POSITION names before it
@@ -596,6 +620,9 @@ struct Importer<'a> {
     material_ids: HashMap<Option<usize>, MaterialInfo>,
     /// Message label of each material, by [`MaterialId`].
     material_labels: Vec<String>,
+    /// Copies of materials without the textures a primitive has no coordinates for, by
+    /// (material, base texture dropped, emissive texture dropped).
+    untextured: HashMap<(u32, bool, bool), MaterialId>,
     textures: Textures,
     /// Accessor elements still allowed (see [`MAX_ACCESSOR_ELEMENTS`]).
     element_budget: usize,
@@ -619,6 +646,7 @@ impl<'a> Importer<'a> {
             materials: Vec::new(),
             material_ids: HashMap::new(),
             material_labels: Vec::new(),
+            untextured: HashMap::new(),
             textures: Textures { decoded: HashMap::new(), pixel_budget: MAX_TEXTURE_PIXELS },
             element_budget: MAX_ACCESSOR_ELEMENTS,
             primitives: HashMap::new(),
@@ -842,6 +870,27 @@ impl<'a> Importer<'a> {
         self.material_ids.get(&index).ok_or_else(|| invalid("material table".into()))
     }
 
+    /// Material `id` with its base texture (`base`) or emissive texture (`glow`) replaced by
+    /// their means (which its factors already hold), made once per material.
+    fn without_textures(&mut self, id: MaterialId, base: bool, glow: bool) -> MaterialId {
+        let key = (id.0, base, glow);
+        if let Some(&plain) = self.untextured.get(&key) {
+            return plain;
+        }
+        let mut m = self.materials[id.0 as usize].clone();
+        if base {
+            m.base_texture = None;
+        }
+        if glow {
+            m.emissive_texture = None;
+        }
+        let plain = MaterialId(self.materials.len() as u32);
+        self.materials.push(m);
+        self.material_labels.push(self.material_labels[id.0 as usize].clone());
+        self.untextured.insert(key, plain);
+        plain
+    }
+
     fn instance(
         &mut self,
         mesh: &gltf::Mesh,
@@ -882,16 +931,25 @@ impl<'a> Importer<'a> {
         let set = texture.as_ref().or(glow.as_ref()).map(|t| t.tex_coord);
         let uvs = set.and_then(|s| local.texcoords.get(s as usize)).and_then(|t| t.as_ref());
         let glow = glow.filter(|g| Some(g.tex_coord) == set && uvs.is_some());
-        if self.materials[id.0 as usize].emissive_texture.is_some() && glow.is_none() {
+        let lost_glow = self.materials[id.0 as usize].emissive_texture.is_some() && glow.is_none();
+        if lost_glow {
             self.warnings.push(format!(
                 "{what}: its emissive texture has no coordinates of its own set: its mean used"
             ));
         }
-        if texture.is_some() && uvs.is_none() {
+        let lost_texture = texture.is_some() && uvs.is_none();
+        if lost_texture {
             self.warnings.push(format!(
                 "{what}: its material's texture coordinates are missing: the texture's mean used"
             ));
         }
+        // A texture the primitive cannot read is its mean, in the image as in transport.
+        let id =
+            if lost_texture || lost_glow { self.without_textures(id, lost_texture, lost_glow) } else { id };
+        let Some(Some(local)) = self.primitives.get(&key) else {
+            return Ok(());
+        };
+        let uvs = set.and_then(|s| local.texcoords.get(s as usize)).and_then(|t| t.as_ref());
         // Normals go through the inverse transpose; a singular transform keeps them flat.
         let normal_matrix = {
             let m = glam::Mat3::from_mat4(world);

@@ -26,6 +26,7 @@ use crate::scene::Scene;
 mod cluster;
 mod ends;
 mod glossy;
+mod sky;
 mod triples;
 
 /// Per-input-polygon facts the refinement reads often.
@@ -248,6 +249,7 @@ impl<'a> RefineContext<'a> {
             cluster: diffuse.cluster,
             near: diffuse.near,
             triples: triples.into_iter().flatten().collect(),
+            sky: self.refine_sky(),
         })
     }
 
