@@ -202,7 +202,8 @@ fn point_lights_and_the_sky_re_light_from_the_solved_hierarchy() {
     let fast = kept.relit(&relit);
     let fresh = render_scene(&relit_scene, &settings, &Silent).expect("fresh");
     let d = relative_rmse(&fast.image, &fresh.image);
-    assert!(d < 0.01, "re-lit kept view vs fresh render: {d}");
+    // The same links, direct light and per-pixel work: equal to rounding.
+    assert!(d < 1e-3, "re-lit kept view vs fresh render: {d}");
     assert!(relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
 }
 

@@ -14,11 +14,14 @@ use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::direct::light_at;
+use crate::solver::direct::{light_at, SkyRays};
 use crate::solver::Hierarchy;
 
 /// Lobe samples per pixel sample per side for the sky's glossy reflection.
 const SKY_LOBE_SIDE: u32 = 2;
+/// Rays per pixel sample per side for the sky's diffuse light on an element that sees part
+/// of the sky.
+const SKY_PIXEL_SIDE: u32 = 4;
 
 /// The terms of the lights at sample `sp`, seen from `eye`, on element `p` (whose mean of each
 /// light is in its radiance when `element_counted`); `texture` scales the diffuse part (the
@@ -44,18 +47,29 @@ pub(super) fn light_terms(
     let rho_d = h.rho_d[input] * texture * (1.0 / PI);
     let wr = (eye - sp.point).normalize_or_zero();
     let (n, ng) = (sp.shading, sp.normal);
-    // The sky's glossy reflection: one set of lobe samples serves every part of the sky.
+    // The sky's glossy reflection: one set of lobe samples serves every part of the sky; so
+    // does one set of rays its diffuse light where the element sees only part of it.
     let mut lobe: Option<Vec<(Vec3, f32)>> = None;
+    let mut seen: Option<SkyRays> = None;
+    let partly = element_counted && h.direct.sky_partly(p);
     for (li, light) in scene.lights.iter().enumerate() {
         let mean = if element_counted { h.direct.stored(p, li as u32) } else { 0.0 };
         let w = if light.shape.is_sky() {
-            // Diffuse: the element's mean stands (the sky varies slowly over a surface).
+            // Diffuse: the element's mean stands where it sees all of the sky or none.
+            let diffuse = if partly {
+                let rays =
+                    seen.get_or_insert_with(|| SkyRays::cast(tracer, sp.point, ng, SKY_PIXEL_SIDE, rng));
+                rho_d * (rays.irradiance(&light.shape) - mean)
+            } else {
+                Rgb::BLACK
+            };
             if !m.is_glossy() {
-                continue;
+                diffuse
+            } else {
+                let samples = lobe.get_or_insert_with(|| sky_lobe(tracer, m, sp.point, (ng, n), wr, rng));
+                let sum: f32 = samples.iter().map(|&(wi, f)| f * light.shape.sky_weight(wi)).sum();
+                diffuse + m.specular * (sum / (SKY_LOBE_SIDE * SKY_LOBE_SIDE) as f32)
             }
-            let samples = lobe.get_or_insert_with(|| sky_lobe(tracer, m, sp.point, (ng, n), wr, rng));
-            let sum: f32 = samples.iter().map(|&(wi, f)| f * light.shape.sky_weight(wi)).sum();
-            m.specular * (sum / (SKY_LOBE_SIDE * SKY_LOBE_SIDE) as f32)
         } else {
             match light_at(tracer, &light.shape, sp.point, ng, n) {
                 Some((wi, e)) => {

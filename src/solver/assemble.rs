@@ -181,8 +181,8 @@ pub struct Hierarchy {
     /// Aeps in scene units, as refined.
     pub aeps_abs: f32,
     /// The radiance weight of each input polygon that refinement used (estimated outgoing
-    /// radiance; see `solver::radiance_weights`), kept so that the view chooses its
-    /// per-pixel work by the same, emission-independent measure.
+    /// radiance at unit emission; see `solver::radiance_weights`), kept so that the view
+    /// chooses its per-pixel work by the same, emission-independent measure.
     pub input_weights: Vec<f32>,
     /// Per patch, `Σ ff · weight(source)` over its expanded links: the scale against which the
     /// view judges whether one link is worth re-evaluating at a pixel.
@@ -224,7 +224,13 @@ impl Hierarchy {
             rho_d: scene.polygons.iter().map(|p| scene.diffuse_of(p)).collect(),
             tints: Vec::new(),
             aeps_abs,
-            input_weights: super::weights::radiance_weights(scene, tracer).radiance,
+            // The weights refinement used, at unit emission: a re-light chooses the same
+            // per-pixel work as a fresh solve with its light.
+            input_weights: if refined.weights.len() == scene.polygons.len() {
+                refined.weights.clone()
+            } else {
+                super::weights::radiance_weights(scene, tracer).radiance
+            },
             gather_weight: Vec::new(),
             direct: Default::default(),
         };

@@ -89,6 +89,11 @@ pub fn cosine_direction(n: Vec3, (i, j): (u32, u32), side: u32, rng: &mut Rng) -
     (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
+/// `side`² stratified cosine-weighted directions about `n`, jittered by `rng`.
+pub fn cosine_directions(n: Vec3, side: u32, rng: &mut Rng) -> Vec<Vec3> {
+    (0..side * side).map(|s| cosine_direction(n, (s % side, s / side), side, rng)).collect()
+}
+
 /// The sky as point `x` (normal `n`) sees it: `side`² stratified cosine-weighted rays, the
 /// directions of those that leave the scene, and the irradiance per unit of colour of a sky
 /// part along them, `π` times its mean weight over all the rays (so one set of rays serves
@@ -102,15 +107,8 @@ impl SkyRays {
     /// Cast the rays.
     pub fn cast(tracer: &Tracer, x: Vec3, n: Vec3, side: u32, rng: &mut Rng) -> SkyRays {
         let origin = x + n * tracer.epsilon();
-        let mut escaped = Vec::new();
-        for i in 0..side {
-            for j in 0..side {
-                let d = cosine_direction(n, (i, j), side, rng);
-                if tracer.escapes(origin, d) {
-                    escaped.push(d);
-                }
-            }
-        }
+        let escaped =
+            cosine_directions(n, side, rng).into_iter().filter(|&d| tracer.escapes(origin, d)).collect();
         SkyRays { escaped, rays: side * side }
     }
 
@@ -142,7 +140,7 @@ fn patch_irradiance(
     g: &PatchGeom,
     side: u32,
     seed: u64,
-) -> Vec<DirectIrradiance> {
+) -> (Vec<DirectIrradiance>, bool) {
     let mut rng = Rng::new(hash_words(&[seed, 0x6469_7265_6374, g.key.words()[0], g.key.words()[1]]));
     let mut out = Vec::new();
     let points = patch_points(g, side, &mut rng);
@@ -154,6 +152,9 @@ fn patch_irradiance(
     } else {
         Vec::new()
     };
+    // Some of the sky hidden and some seen: the view evaluates it again at each sample.
+    let partly =
+        sky.iter().any(|r| r.escaped.len() as u32 != r.rays) && sky.iter().any(|r| !r.escaped.is_empty());
     for (li, light) in scene.lights.iter().enumerate() {
         let e = if light.shape.is_sky() {
             sky.iter().map(|r| r.irradiance(&light.shape)).sum::<f32>() / sky.len() as f32
@@ -166,7 +167,7 @@ fn patch_irradiance(
             out.push(DirectIrradiance { light: li as u32, g: e });
         }
     }
-    out
+    (out, partly)
 }
 
 /// The glossy radiance a point light sends from patch `g` of material `m` toward `target`,
@@ -207,6 +208,9 @@ pub struct DirectLight {
     pub glossy_start: Vec<u32>,
     /// The current colour of each light.
     pub colour: Vec<Rgb>,
+    /// Per patch, true for an element that sees part of the sky and not all of it: the view
+    /// evaluates the sky again at each of its samples (empty without a sky).
+    pub sky_partly: Vec<bool>,
 }
 
 impl DirectLight {
@@ -217,6 +221,12 @@ impl DirectLight {
             + self.glossy.capacity() * size_of::<DirectGlossy>()
             + (self.start.capacity() + self.glossy_start.capacity()) * 4
             + self.colour.capacity() * size_of::<Rgb>()
+            + self.sky_partly.capacity()
+    }
+
+    /// True when element `p` sees part of the sky and not all of it.
+    pub fn sky_partly(&self, p: u32) -> bool {
+        self.sky_partly.get(p as usize).copied().unwrap_or(false)
     }
 
     /// The lights of element `p` (none without lights).
@@ -254,13 +264,13 @@ impl Hierarchy {
             self.direct = DirectLight::default();
             return;
         }
-        let per_patch: Vec<Vec<DirectIrradiance>> = (0..self.patches.len())
+        let per_patch: Vec<(Vec<DirectIrradiance>, bool)> = (0..self.patches.len())
             .into_par_iter()
             .map(|p| {
                 let patch = &self.patches[p];
                 let input = patch.geom.key.input as usize;
                 if !patch.is_leaf() || !scene.material_of(&scene.polygons[input]).reflects() {
-                    return Vec::new();
+                    return (Vec::new(), false);
                 }
                 patch_irradiance(scene, tracer, &patch.geom, point_side(patch.geom.area, self.aeps_abs), seed)
             })
@@ -294,9 +304,13 @@ impl Hierarchy {
             DirectLight { colour: scene.lights.iter().map(|l| l.intensity).collect(), ..Default::default() };
         d.start = Vec::with_capacity(per_patch.len() + 1);
         d.start.push(0);
-        for v in per_patch {
+        let has_sky = scene.lights.iter().any(|l| l.shape.is_sky());
+        for (v, partly) in per_patch {
             d.irradiance.extend(v);
             d.start.push(d.irradiance.len() as u32);
+            if has_sky {
+                d.sky_partly.push(partly);
+            }
         }
         d.glossy_start = Vec::with_capacity(per_node.len() + 1);
         d.glossy_start.push(0);

@@ -150,4 +150,6 @@ pub struct Refined {
     pub triples: Vec<TripleLink>,
     /// Leaves of the receivers the sky's varying visibility splits.
     pub sky: Vec<PatchKey>,
+    /// The radiance weight of each input polygon that refinement used (at unit emission).
+    pub weights: Vec<f32>,
 }

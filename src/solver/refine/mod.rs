@@ -250,6 +250,7 @@ impl<'a> RefineContext<'a> {
             near: diffuse.near,
             triples: triples.into_iter().flatten().collect(),
             sky: self.refine_sky(),
+            weights: self.weights.radiance.clone(),
         })
     }
 

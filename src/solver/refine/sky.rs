@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use super::RefineContext;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
-use crate::solver::direct::cosine_direction;
+use crate::solver::direct::cosine_directions;
 use crate::solver::estimate::splittable;
 
 /// Directions per side shared by a patch's test points.
@@ -60,10 +60,7 @@ impl RefineContext<'_> {
     fn sky_spread(&self, g: &PatchGeom, weight: &impl Fn(Vec3) -> f32) -> f32 {
         let [a, b] = g.key.words();
         let mut rng = Rng::new(hash_words(&[self.params.seed, 0x736b_7973_706c, a, b]));
-        let side = DIRECTION_SIDE;
-        let dirs: Vec<Vec3> = (0..side * side)
-            .map(|s| cosine_direction(g.normal, (s % side, s / side), side, &mut rng))
-            .collect();
+        let dirs = cosine_directions(g.normal, DIRECTION_SIDE, &mut rng);
         let eps = self.tracer.epsilon();
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for u in POINT_AT {
