@@ -231,17 +231,23 @@ class Scene:
             f.write("\n")
 
 
-def cornell():
+def cornell(floor_glossy=None, tall_glossy=None, filename="cornell.gltf",
+            description="The Cornell box: five Lambertian walls, a ceiling lamp, two white boxes."):
     """The classic Cornell box (the Cornell program's measured data, in metres, simplified to an
-    axis-aligned room): open at z = 0, looked into from +Z."""
+    axis-aligned room): open at z = 0, looked into from +Z. `floor_glossy` and `tall_glossy`
+    (extras.glossy dicts) make the floor and the tall box glossy."""
     s = Scene()
     white = s.lambertian("white", [0.73, 0.73, 0.73])
+    floor = white if floor_glossy is None else s.material(
+        "glossy floor", floor_glossy["diffuse"], glossy=floor_glossy)
+    tall_white = white if tall_glossy is None else s.material(
+        "glossy block", tall_glossy["diffuse"], glossy=tall_glossy)
     red = s.lambertian("red", [0.63, 0.065, 0.05])
     green = s.lambertian("green", [0.14, 0.45, 0.091])
     light = s.material("light", [0.78, 0.78, 0.78], emission=[51.0, 36.0, 12.0])
     w, h, d = 5.56, 5.49, 5.59
     x0, y0 = w / 2, h / 2
-    s.object("floor", [(white, [rect([x0, 0, -d / 2], [x0, 0, 0], [0, 0, d / 2], [0, 1, 0])])])
+    s.object("floor", [(floor, [rect([x0, 0, -d / 2], [x0, 0, 0], [0, 0, d / 2], [0, 1, 0])])])
     s.object("ceiling", [(white, [rect([x0, h, -d / 2], [x0, 0, 0], [0, 0, d / 2], [0, -1, 0])])])
     s.object("back wall", [(white, [rect([x0, y0, -d], [x0, 0, 0], [0, y0, 0], [0, 0, 1])])])
     s.object("left wall", [(red, [rect([0, y0, -d / 2], [0, y0, 0], [0, 0, d / 2], [1, 0, 0])])])
@@ -250,9 +256,19 @@ def cornell():
     short = box(1.65, 1.65, 1.65)
     s.object("short box", [(white, list(short.values()))], translation=[3.7, 0, -1.7], rotation=yaw(-17))
     tall = box(1.65, 3.3, 1.65)
-    s.object("tall box", [(white, list(tall.values()))], translation=[1.85, 0, -3.5], rotation=yaw(17))
+    s.object("tall box", [(tall_white, list(tall.values()))], translation=[1.85, 0, -3.5], rotation=yaw(17))
     s.camera("camera", [x0, y0, 8.0], [x0, y0, 0.0], 39.3)
-    s.write("cornell.gltf", "The Cornell box: five Lambertian walls, a ceiling lamp, two white boxes.")
+    s.write(filename, description)
+
+
+def glossy_suite():
+    """The glossy scenes of tests/glossy.rs (not embedded): glossy rooms where glossy surfaces
+    see each other, for checking against the path tracer."""
+    os.makedirs(os.path.join(HERE, "glossy"), exist_ok=True)
+    cornell(floor_glossy={"exponent": 300, "specular": [0.5, 0.5, 0.5], "diffuse": [0.2, 0.2, 0.2]},
+            tall_glossy={"exponent": 30, "specular": [0.4, 0.4, 0.4], "diffuse": [0.3, 0.3, 0.3]},
+            filename="glossy/cornell-glossy.gltf",
+            description="The Cornell box with a glossy floor (alpha 300) and a glossy tall box (alpha 30).")
 
 
 def fig9(alpha):
@@ -340,3 +356,4 @@ if __name__ == "__main__":
     for k in ("parallel", "perpendicular", "oriented"):
         fig6(k)
     cube_slabs()
+    glossy_suite()
