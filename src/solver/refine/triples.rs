@@ -63,7 +63,8 @@ impl RefineContext<'_> {
             FarGeom::Eye(_) => 1.0,
         };
         for i in 0..self.inputs.len() {
-            if i == j || Some(i) == k || !self.can_send(i) || !self.faces(i, j) {
+            // `i` may be `k` itself: a wall standing on a glossy floor sees its own mirror image.
+            if i == j || !self.can_send(i) || !self.faces(i, j) {
                 continue;
             }
             let pi = self.inputs[i].root;
@@ -319,40 +320,130 @@ impl RefineContext<'_> {
     }
 }
 
-/// Points per side of the quadrature of [`mean_lobe`] on the reflector and on the receiver.
-const LOBE_QUADRATURE_SIDE: u32 = 2;
+/// Points per side on the reflector for [`mean_lobe`], and samples of each strategy per point.
+const LOBE_POINT_SIDE: u32 = 2;
+const LOBE_SAMPLES: u32 = 16;
 
-/// The lobe `S_kji` of a triple toward a patch whose lobe the pair cannot resolve, as its mean
-/// over stratified points of `j` and of `k` (with `i` at its centre), blurred only by the
-/// source's angular size and the quadrature's spacing. Band limiting the lobe to the whole
-/// half-vector cone instead, as section 4.3 does, spreads a sharp lobe over every receiver the
-/// cone holds when the pair is near (a glossy slab and the floor it stands on: α = 500 becomes
-/// about 10) and throws the light beyond them; the mean keeps it where the mirror sends it.
+/// The lobe `S_kji` of a triple toward a patch whose lobe the pair cannot resolve: the mean of
+/// `fg` over the directions from `j` into `k`, weighted by their cosine,
+/// `∫_k fg cos dω / ∫_k cos dω`, at stratified points of `j` lit by points of `i`. The
+/// numerator combines, by the balance heuristic, directions sampled from the lobe itself (half
+/// vectors from `cos^α θm`; those that miss `k`'s polygon count nothing) with points sampled on
+/// `k`: the first finds a sharp lobe inside a large `k`, the second a broad lobe over a small one.
+/// The denominator is `π` times the exact point-to-polygon form factor. So a triple carries what
+/// the lobe sends into `k` whatever `α` and however near the patches are; a lobe blurred to the
+/// pair's angular size instead sent a sharp lobe's light to every patch the blur reached in
+/// proportion to its form factor, and near a contact line (a box on a glossy floor) the
+/// adjacent face got it as from a diffuse reflector.
 fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
+    use crate::geometry::form_factor::form_factor_point_polygon;
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
     let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
-    let side = LOBE_QUADRATURE_SIDE;
-    let angle = |r: f32, d: f32| (r / d.max(1e-12)).min(1.0).asin();
-    let source = angle(i.radius, (i.center - j.center).length());
-    let spacing = angle((j.radius + k.radius) / side as f32, (k.center - j.center).length());
-    let alpha = band_limited_exponent(info.alpha, 0.5 * source.max(spacing));
-    let strata = |rng: &mut Rng, s: u32| {
+    let side = LOBE_POINT_SIDE;
+    let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
+    let cb = theta_bound.cos().max(0.0);
+    let n = j.normal;
+    // A frame from the patch's own edge: the samples turn with the scene under a rigid motion.
+    let t = (j.corners[1] - j.corners[0]).normalize_or_zero();
+    let b = n.cross(t);
+    // The lobe's density of reflected direction `wo` for incidence `wi`.
+    let lobe_pdf = |wi: Vec3, wo: Vec3| {
+        let h = (wi + wo).normalize_or_zero();
+        let c = wi.dot(h);
+        if c <= 0.0 {
+            0.0
+        } else {
+            (alpha + 1.0) / (2.0 * PI) * n.dot(h).max(0.0).powf(alpha) / (4.0 * c)
+        }
+    };
+    // The density of direction `wo` toward point `z` of `k` when `k` is sampled by area.
+    let area_pdf = |y: Vec3, z: Vec3, wo: Vec3| {
+        let cz = -k.normal.dot(wo);
+        if cz <= 0.0 {
+            0.0
+        } else {
+            (z - y).length_squared() / (k.area.max(f32::MIN_POSITIVE) * cz)
+        }
+    };
+    // A 4 x (LOBE_SAMPLES / 4) grid over a patch's parameter square.
+    let rows = (LOBE_SAMPLES / 4).max(1);
+    let stratum = |rng: &mut Rng, s: u32| {
         Vec2::new(
-            ((s % side) as f32 + rng.next_f32()) / side as f32,
-            ((s / side) as f32 + rng.next_f32()) / side as f32,
+            ((s % 4) as f32 + rng.next_f32()) / 4.0,
+            ((s / 4 % rows) as f32 + rng.next_f32()) / rows as f32,
         )
     };
-    let n = side * side;
-    let mut sum = 0.0;
-    for a in 0..n {
-        let y = j.point(strata(&mut rng, a));
-        let wi = (i.center - y).normalize_or_zero();
-        for b in 0..n {
-            let z = k.point(strata(&mut rng, b));
-            sum += glossy_lobe(j.normal, wi, (z - y).normalize_or_zero(), alpha, info.theta_bound);
+    let (mut lobe, mut proj) = (0.0f32, 0.0f32);
+    for a in 0..side * side {
+        let y = j.point(Vec2::new(
+            ((a % side) as f32 + rng.next_f32()) / side as f32,
+            ((a / side) as f32 + rng.next_f32()) / side as f32,
+        ));
+        proj += PI * form_factor_point_polygon(y, n, k.vertices(), k.normal);
+        // Points of `i` weighed by the form-factor kernel cos θi cos θx / r², so that the mean
+        // is over the light arriving from `i`, not over its area.
+        let (mut sum, mut kernel) = (0.0f32, 0.0f32);
+        for s in 0..LOBE_SAMPLES {
+            let x = i.point(stratum(&mut rng, s));
+            let d = x - y;
+            let r2 = d.length_squared().max(f32::MIN_POSITIVE);
+            let wi = d / r2.sqrt();
+            let (ci, cx) = (n.dot(wi), -i.normal.dot(wi));
+            if ci <= 0.0 || cx <= 0.0 {
+                continue;
+            }
+            let w = ci * cx / r2;
+            kernel += w;
+            if ci <= cb {
+                continue;
+            }
+            let f = |wo: Vec3| glossy_lobe(n, wi, wo, alpha, theta_bound) * n.dot(wo).max(0.0);
+            // From the lobe.
+            let cos_m = rng.next_f32().powf(1.0 / (alpha + 1.0));
+            let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
+            let phi = 2.0 * PI * rng.next_f32();
+            let h = (t * (sin_m * phi.cos()) + b * (sin_m * phi.sin()) + n * cos_m).normalize_or_zero();
+            let c = wi.dot(h);
+            if c > 0.0 {
+                let wo = 2.0 * c * h - wi;
+                if let Some(z) = meets(y, wo, k) {
+                    let p = lobe_pdf(wi, wo) + area_pdf(y, z, wo);
+                    if p > 0.0 {
+                        sum += w * f(wo) / p;
+                    }
+                }
+            }
+            // From `k`'s area (where its front faces `y`).
+            let z = k.point(stratum(&mut rng, s));
+            let wo = (z - y).normalize_or_zero();
+            let pa = area_pdf(y, z, wo);
+            if pa > 0.0 {
+                sum += w * f(wo) / (lobe_pdf(wi, wo) + pa);
+            }
+        }
+        if kernel > 0.0 {
+            lobe += sum / kernel;
         }
     }
-    sum / (n * n) as f32
+    if proj <= 0.0 {
+        return 0.0;
+    }
+    lobe / proj
+}
+
+/// Where the ray from `y` along `d` meets the front of planar convex patch `k`, if it does.
+fn meets(y: Vec3, d: Vec3, k: &PatchGeom) -> Option<Vec3> {
+    let den = d.dot(k.normal);
+    if den >= 0.0 {
+        return None;
+    }
+    let t = (k.center - y).dot(k.normal) / den;
+    if t <= 0.0 {
+        return None;
+    }
+    let p = y + d * t;
+    let v = k.vertices();
+    (0..v.len()).all(|e| (v[(e + 1) % v.len()] - v[e]).cross(p - v[e]).dot(k.normal) >= 0.0).then_some(p)
 }
 
 /// One recursive call of the triple refinement: `(i, j, k, vis_ij, vis_jk)`.

@@ -1,0 +1,53 @@
+//! Glossy rooms against the path tracer: the scenes of `scenes/glossy/` (written by
+//! `scenes/make_scenes.py`), where glossy surfaces see each other and stand on one another.
+
+mod common;
+
+use std::path::Path;
+
+use trirad::geometry::Tracer;
+use trirad::pipeline::{render_scene, RenderSettings};
+use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::render::Image;
+use trirad::scene::load_path;
+use trirad::solver::Silent;
+
+/// Mean of the pixels `x0..x1`, `y0..y1` of `image`.
+fn region_mean(image: &Image, (x0, y0, x1, y1): (u32, u32, u32, u32)) -> f32 {
+    let mut sum = 0.0;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            sum += image.get(x, y).mean();
+        }
+    }
+    sum / ((x1 - x0) * (y1 - y0)) as f32
+}
+
+#[test]
+fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
+    // The Cornell box with a glossy floor (α = 300) and a glossy tall box (α = 30). The short
+    // box's front face sees, in the floor, the open front of the room and its own mirror image.
+    // Near the contact line no refinement resolves the floor's lobe; blurring the lobe to the
+    // patches' size there made the floor reflect into the face like a diffuse reflector of
+    // albedo ρs (the face came out 1.63 times the path tracer's at `normal` and at `high`), and
+    // leaving out the triples from the face to itself lost its own mirror image. Before, the
+    // whole image erred 0.095 against the path tracer.
+    let scene =
+        load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/cornell-glossy.gltf")))
+            .expect("the scene loads");
+    let settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 128, height: 128, spp: 256, seed: 3, max_depth: 32 };
+    let (reference, variance) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let face = (66, 88, 96, 108);
+    let ratio = region_mean(&ours.image, face) / region_mean(&reference, face);
+    let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
+    eprintln!("cornell-glossy: rel RMSE {rmse:.4}, short box face over the path tracer's {ratio:.3}");
+    // Measured 1.30 here (1.16 against 2048 spp): the lobe estimate at the contact line is
+    // noisy with 16 samples a point; with 64 it converges to 0.90.
+    assert!(ratio > 0.7 && ratio < 1.45, "the short box's face over the path tracer's {ratio}");
+    // Measured 0.053 (0.095 before).
+    assert!(rmse < 0.07, "relative RMSE {rmse}");
+}
