@@ -52,7 +52,7 @@ impl View {
         params: &SolverParams,
         progress: &dyn Progress,
     ) -> Result<View, SolveError> {
-        let ctx = RefineContext::new(scene, &h.clusters, tracer, params);
+        let ctx = RefineContext::new(scene, &h.clusters, tracer, params).with_progress(progress);
         let mut raw = ctx.refine_eye(camera.position, progress)?;
         raw.sort_by_key(|l| l.j);
         let mut links = Vec::with_capacity(raw.len());

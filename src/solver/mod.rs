@@ -134,7 +134,7 @@ pub fn refine(
     // new light would refine. (Emitters of very different brightness are weighed alike.)
     let unit = unit_emission(scene);
     let tree = Arc::new(ClusterTree::new(scene));
-    let ctx = RefineContext::new(&unit, &tree, tracer, params);
+    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_progress(progress);
     let refined = ctx.refine_all(progress)?;
     if params.refine_passes < 2 {
         return Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined);
@@ -146,7 +146,7 @@ pub fn refine(
     first.iterate(params.max_iterations, params.tolerance, progress)?;
     let prior = first.prior_radiance();
     drop(first);
-    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_prior(&prior);
+    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_prior(&prior).with_progress(progress);
     let refined = ctx.refine_all(progress)?;
     Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
 }

@@ -60,6 +60,9 @@ pub struct RefineContext<'a> {
     links: AtomicUsize,
     over_limit: AtomicBool,
     over_process: AtomicBool,
+    /// Whose cancellation stops the refinement inside its recursions, not only between pairs
+    /// (a pair of a large glossy room can take seconds).
+    progress: Option<&'a dyn Progress>,
 }
 
 /// Links between checks of the process's heap against its budget.
@@ -106,7 +109,15 @@ impl<'a> RefineContext<'a> {
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
             over_process: AtomicBool::new(false),
+            progress: None,
         }
+    }
+
+    /// Stop the recursions as soon as `progress` is cancelled (every caller checks
+    /// cancellation before it reports a limit).
+    pub fn with_progress(mut self, progress: &'a dyn Progress) -> RefineContext<'a> {
+        self.progress = Some(progress);
+        self
     }
 
     /// Weigh each source by its radiance in `first`, a solution of the same scene (the
@@ -165,7 +176,7 @@ impl<'a> RefineContext<'a> {
     }
 
     fn stopped(&self) -> bool {
-        self.over_limit.load(Ordering::Relaxed)
+        self.over_limit.load(Ordering::Relaxed) || self.progress.is_some_and(|p| p.cancelled())
     }
 
     /// Most links that fit in `max_memory_mb`: each is held once as it is made and once more
