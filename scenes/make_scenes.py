@@ -231,7 +231,7 @@ class Scene:
             f.write("\n")
 
 
-def cornell(floor_glossy=None, tall_glossy=None, filename="cornell.gltf",
+def cornell(floor_glossy=None, tall_glossy=None, walls_glossy=None, filename="cornell.gltf",
             description="The Cornell box: five Lambertian walls, a ceiling lamp, two white boxes."):
     """The classic Cornell box (the Cornell program's measured data, in metres, simplified to an
     axis-aligned room): open at z = 0, looked into from +Z. `floor_glossy` and `tall_glossy`
@@ -244,6 +244,9 @@ def cornell(floor_glossy=None, tall_glossy=None, filename="cornell.gltf",
         "glossy block", tall_glossy["diffuse"], glossy=tall_glossy)
     red = s.lambertian("red", [0.63, 0.065, 0.05])
     green = s.lambertian("green", [0.14, 0.45, 0.091])
+    if walls_glossy is not None:
+        red = s.material("glossy red", [0.3, 0.03, 0.02], glossy=dict(walls_glossy, diffuse=[0.3, 0.03, 0.02]))
+        green = s.material("glossy green", [0.07, 0.22, 0.05], glossy=dict(walls_glossy, diffuse=[0.07, 0.22, 0.05]))
     light = s.material("light", [0.78, 0.78, 0.78], emission=[51.0, 36.0, 12.0])
     w, h, d = 5.56, 5.49, 5.59
     x0, y0 = w / 2, h / 2
@@ -269,6 +272,9 @@ def glossy_suite():
             tall_glossy={"exponent": 30, "specular": [0.4, 0.4, 0.4], "diffuse": [0.3, 0.3, 0.3]},
             filename="glossy/cornell-glossy.gltf",
             description="The Cornell box with a glossy floor (alpha 300) and a glossy tall box (alpha 30).")
+    cornell(walls_glossy={"exponent": 200, "specular": [0.5, 0.5, 0.5]},
+            filename="glossy/facing-walls.gltf",
+            description="The Cornell box with its red and green walls glossy (alpha 200), facing each other.")
 
 
 def fig9(alpha):

@@ -51,3 +51,18 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
     // Measured 0.053 (0.095 before).
     assert!(rmse < 0.07, "relative RMSE {rmse}");
 }
+
+#[test]
+fn two_glossy_walls_facing_each_other_agree_with_the_path_tracer() {
+    // The Cornell box with its red and green walls glossy (α = 200): each wall reflects the
+    // other, and itself through the other, the interreflection the triples must carry.
+    let scene = load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/facing-walls.gltf")))
+        .expect("the scene loads");
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 4, max_depth: 32 };
+    let a = common::against_path_tracer(&scene, &ours.image, &params);
+    eprintln!("facing-walls: rel RMSE {:.4} (raw {:.4}), mean ratio {:.3}", a.rmse, a.raw, a.ratio);
+    assert!(a.rmse < 0.09, "relative RMSE {}", a.rmse);
+    assert!((a.ratio - 1.0).abs() < 0.04, "mean ratio {}", a.ratio);
+}
