@@ -272,19 +272,24 @@ impl Scene {
         }
     }
 
-    /// What the texture that transport reads on polygon `p` (the emissive texture of an
-    /// emitter, the base colour texture of a reflector) averages over a part of it, over its
-    /// mean over the whole polygon: `params` are the part's points as polygon parameters.
-    /// `(reflectance, emission)` ratios, `None` when `p` has no such texture.
-    pub fn part_tint(&self, p: &Polygon, params: impl Iterator<Item = Vec2>) -> Option<(Rgb, Rgb)> {
+    /// The texture transport reads on polygon `p`, if any: the emissive texture of an emitter
+    /// (`true`), the base colour texture of a reflector (`false`); with the polygon's tint of it.
+    pub fn transport_texture(&self, p: &Polygon) -> Option<(&texture::BaseTexture, Rgb, bool)> {
         let m = self.material_of(p);
         if p.emission.is_black() {
-            let t = m.base_texture.as_ref()?;
-            Some((t.mean_over(p, params).ratio(t.texture.mean * p.tint), Rgb::splat(1.0)))
+            m.base_texture.as_ref().map(|t| (t, p.tint, false))
         } else {
-            let t = m.emissive_texture.as_ref()?;
-            Some((Rgb::splat(1.0), t.mean_over(p, params).ratio(t.texture.mean * p.emissive_tint)))
+            m.emissive_texture.as_ref().map(|t| (t, p.emissive_tint, true))
         }
+    }
+
+    /// What the [transport texture](Scene::transport_texture) of polygon `p` averages over a
+    /// part of it, over its mean over the whole polygon: `params` are the part's points as
+    /// polygon parameters (not read when `p` has none). `(reflectance, emission)` ratios.
+    pub fn part_tint(&self, p: &Polygon, params: impl Iterator<Item = Vec2>) -> Option<(Rgb, Rgb)> {
+        let (t, tint, emits) = self.transport_texture(p)?;
+        let r = t.mean_over(p, params).ratio(t.texture.mean * tint);
+        Some(if emits { (Rgb::splat(1.0), r) } else { (r, Rgb::splat(1.0)) })
     }
 
     /// The diffuse reflectance at parameter `uv` of polygon `p` (the texel there, for a

@@ -226,11 +226,7 @@ impl Hierarchy {
             aeps_abs,
             // The weights refinement used, at unit emission: a re-light chooses the same
             // per-pixel work as a fresh solve with its light.
-            input_weights: if refined.weights.len() == scene.polygons.len() {
-                refined.weights.clone()
-            } else {
-                super::weights::radiance_weights(scene, tracer).radiance
-            },
+            input_weights: refined.weights.clone(),
             gather_weight: Vec::new(),
             direct: Default::default(),
         };
@@ -451,20 +447,18 @@ impl Hierarchy {
 fn patch_tints(scene: &Scene, patches: &[Patch]) -> Vec<[Rgb; 2]> {
     use rayon::prelude::*;
     const SIDE: u32 = 6;
-    let textured: Vec<bool> =
-        scene.polygons.iter().map(|p| scene.part_tint(p, std::iter::empty()).is_some()).collect();
-    if !textured.contains(&true) {
+    if !scene.polygons.iter().any(|p| scene.transport_texture(p).is_some()) {
         return Vec::new();
     }
     patches
         .par_iter()
         .with_min_len(1024)
         .map(|patch| {
-            let input = patch.geom.key.input as usize;
-            if !textured[input] || patch.parent == NONE {
+            if patch.parent == NONE {
                 return [Rgb::splat(1.0); 2];
             }
-            let poly = &scene.polygons[input];
+            let poly = &scene.polygons[patch.geom.key.input as usize];
+            // Lazy: the points are mapped only for a textured polygon.
             let params = stratified(SIDE, patch.geom.triangle).map(|s| polygon_uv(poly, patch.geom.point(s)));
             scene.part_tint(poly, params).map_or([Rgb::splat(1.0); 2], |(r, e)| [r, e])
         })

@@ -398,6 +398,13 @@ struct LocalPrimitive {
     normals: Option<Vec<Vec3>>,
 }
 
+impl LocalPrimitive {
+    /// Texture coordinate set `set`, if there is one and the primitive has it.
+    fn texcoord_set(&self, set: Option<u32>) -> Option<&Vec<Vec2>> {
+        set.and_then(|s| self.texcoords.get(s as usize)).and_then(|t| t.as_ref())
+    }
+}
+
 /// Texture coordinate set `set` of a primitive (float, or normalised unsigned bytes or shorts).
 fn read_texcoords(
     prim: &gltf::Primitive,
@@ -919,9 +926,6 @@ impl<'a> Importer<'a> {
         }
         let info = self.material(&prim.material())?;
         let (id, emission, double_sided) = (info.id, info.emission, info.double_sided);
-        let Some(Some(local)) = self.primitives.get(&key) else {
-            return Ok(());
-        };
         // Only the corners of triangles are transformed: the work is bounded by MAX_TRIANGLES
         // whatever the vertex count.
         let mirrored = world.determinant() < 0.0;
@@ -929,15 +933,18 @@ impl<'a> Importer<'a> {
         let glow = self.materials[id.0 as usize].emissive_texture.clone();
         // The corners carry one set of coordinates: the base texture's, else the emissive one's.
         let set = texture.as_ref().or(glow.as_ref()).map(|t| t.tex_coord);
-        let uvs = set.and_then(|s| local.texcoords.get(s as usize)).and_then(|t| t.as_ref());
-        let glow = glow.filter(|g| Some(g.tex_coord) == set && uvs.is_some());
+        let Some(Some(local)) = self.primitives.get(&key) else {
+            return Ok(());
+        };
+        let has_uvs = local.texcoord_set(set).is_some();
+        let glow = glow.filter(|g| Some(g.tex_coord) == set && has_uvs);
         let lost_glow = self.materials[id.0 as usize].emissive_texture.is_some() && glow.is_none();
         if lost_glow {
             self.warnings.push(format!(
                 "{what}: its emissive texture has no coordinates of its own set: its mean used"
             ));
         }
-        let lost_texture = texture.is_some() && uvs.is_none();
+        let lost_texture = texture.is_some() && !has_uvs;
         if lost_texture {
             self.warnings.push(format!(
                 "{what}: its material's texture coordinates are missing: the texture's mean used"
@@ -946,10 +953,11 @@ impl<'a> Importer<'a> {
         // A texture the primitive cannot read is its mean, in the image as in transport.
         let id =
             if lost_texture || lost_glow { self.without_textures(id, lost_texture, lost_glow) } else { id };
+        // Again: `without_textures` needed the importer mutably.
         let Some(Some(local)) = self.primitives.get(&key) else {
             return Ok(());
         };
-        let uvs = set.and_then(|s| local.texcoords.get(s as usize)).and_then(|t| t.as_ref());
+        let uvs = local.texcoord_set(set);
         // Normals go through the inverse transpose; a singular transform keeps them flat.
         let normal_matrix = {
             let m = glam::Mat3::from_mat4(world);

@@ -207,7 +207,7 @@ impl<'a> RefineContext<'a> {
     /// with the view). A scene without an emitter has no light to carry: no links at all.
     pub fn refine_all(&self, progress: &dyn Progress) -> Result<Refined, SolveError> {
         if !self.scene.has_emitter() {
-            return Ok(Refined::default());
+            return Ok(Refined { weights: self.weights.radiance.clone(), ..Refined::default() });
         }
         let clusters = self.cluster_infos();
         let diffuse = self.refine_links(&clusters, progress)?;
