@@ -5,7 +5,7 @@
 
 use std::f32::consts::PI;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 /// The glossy lobe `fg` of section 4.1 for unit directions `wi` (towards the light) and `wr`
 /// (towards the viewer) about unit normal `n`; zero past `theta_bound` or below the horizon.
@@ -19,6 +19,52 @@ pub fn glossy_lobe(n: Vec3, wi: Vec3, wr: Vec3, exponent: f32, theta_bound: f32)
     let h = (wi + wr).normalize_or_zero();
     let cm = n.dot(h).max(0.0);
     (exponent + 2.0) / (8.0 * PI) * cm.powf(exponent) / (ci * cr)
+}
+
+/// The Blinn half-vector distribution `(α + 1) / 2π cos^α θm` about normal `n` (in the frame
+/// `t, b, n`): how the glossy lobe is importance sampled.
+pub struct HalfVectorLobe {
+    n: Vec3,
+    t: Vec3,
+    b: Vec3,
+    alpha: f32,
+}
+
+impl HalfVectorLobe {
+    /// The distribution about unit normal `n`, with tangents `t` and `b`, of exponent `alpha`.
+    pub fn new(n: Vec3, (t, b): (Vec3, Vec3), alpha: f32) -> HalfVectorLobe {
+        HalfVectorLobe { n, t, b, alpha: alpha.max(0.0) }
+    }
+
+    /// Direction `w` reflected about the half vector drawn for `u` (uniform in the unit
+    /// square), and the density of the reflected direction; `None` where that half vector
+    /// faces away from `w`.
+    pub fn reflect(&self, w: Vec3, u: Vec2) -> Option<(Vec3, f32)> {
+        let cos_m = u.x.powf(1.0 / (self.alpha + 1.0));
+        let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
+        let phi = 2.0 * PI * u.y;
+        let h = (self.t * (sin_m * phi.cos()) + self.b * (sin_m * phi.sin()) + self.n * cos_m)
+            .normalize_or_zero();
+        let c = w.dot(h);
+        (c > 0.0).then(|| (2.0 * c * h - w, self.density(cos_m, c)))
+    }
+
+    /// The density of reflected direction `wo` for direction `w`.
+    pub fn pdf(&self, w: Vec3, wo: Vec3) -> f32 {
+        let h = (w + wo).normalize_or_zero();
+        let c = w.dot(h);
+        if c <= 0.0 {
+            0.0
+        } else {
+            self.density(self.n.dot(h).max(0.0), c)
+        }
+    }
+
+    /// `(α + 1) / 2π cos^α θm / (4 w·h)`: the half vector's density over the reflection's
+    /// Jacobian.
+    fn density(&self, cos_m: f32, w_dot_h: f32) -> f32 {
+        (self.alpha + 1.0) / (2.0 * PI) * cos_m.powf(self.alpha) / (4.0 * w_dot_h)
+    }
 }
 
 /// Directional albedo of `fg` alone, `∫ fg(θi, wr) cos θr dwr`, for incidence `theta_i`.

@@ -6,10 +6,10 @@
 
 use std::f32::consts::PI;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use super::view::{SurfacePoint, Term, TermKind};
-use crate::brdf::glossy_lobe;
+use crate::brdf::{glossy_lobe, HalfVectorLobe};
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
@@ -110,8 +110,7 @@ fn sky_lobe(
     wr: Vec3,
     rng: &mut Rng,
 ) -> Vec<(Vec3, f32)> {
-    let alpha = m.exponent.max(0.0);
-    let (t, b) = n.any_orthonormal_pair();
+    let lobe = HalfVectorLobe::new(n, n.any_orthonormal_pair(), m.exponent);
     let origin = x + ng * tracer.epsilon();
     let side = SKY_LOBE_SIDE;
     let mut out = Vec::new();
@@ -119,20 +118,13 @@ fn sky_lobe(
         for j in 0..side {
             let u1 = (i as f32 + rng.next_f32()) / side as f32;
             let u2 = (j as f32 + rng.next_f32()) / side as f32;
-            let cos_m = u1.powf(1.0 / (alpha + 1.0));
-            let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
-            let phi = 2.0 * PI * u2;
-            let wm = (t * (sin_m * phi.cos()) + b * (sin_m * phi.sin()) + n * cos_m).normalize();
-            let c = wr.dot(wm);
-            if c <= 0.0 {
+            let Some((wi, pdf)) = lobe.reflect(wr, Vec2::new(u1, u2)) else {
                 continue;
-            }
-            let wi = 2.0 * c * wm - wr;
+            };
             let cos_i = n.dot(wi);
             if cos_i <= 0.0 || ng.dot(wi) <= 0.0 {
                 continue;
             }
-            let pdf = (alpha + 1.0) / (2.0 * PI) * cos_m.powf(alpha) / (4.0 * c);
             if pdf > 0.0 && tracer.escapes(origin, wi) {
                 out.push((wi, glossy_lobe(n, wi, wr, m.exponent, m.theta_bound) * cos_i / pdf));
             }

@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::{InputInfo, RefineContext, ROOT_VISIBILITY_RAYS};
-use crate::brdf::{band_limited_exponent, glossy_lobe};
+use crate::brdf::{band_limited_exponent, glossy_lobe, HalfVectorLobe};
 use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
@@ -346,16 +346,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
     // A frame from the patch's own edge: the samples turn with the scene under a rigid motion.
     let t = (j.corners[1] - j.corners[0]).normalize_or_zero();
     let b = n.cross(t);
-    // The lobe's density of reflected direction `wo` for incidence `wi`.
-    let lobe_pdf = |wi: Vec3, wo: Vec3| {
-        let h = (wi + wo).normalize_or_zero();
-        let c = wi.dot(h);
-        if c <= 0.0 {
-            0.0
-        } else {
-            (alpha + 1.0) / (2.0 * PI) * n.dot(h).max(0.0).powf(alpha) / (4.0 * c)
-        }
-    };
+    let half = HalfVectorLobe::new(n, (t, b), alpha);
     // The density of direction `wo` toward point `z` of `k` when `k` is sampled by area.
     let area_pdf = |y: Vec3, z: Vec3, wo: Vec3| {
         let cz = -k.normal.dot(wo);
@@ -399,15 +390,10 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
             }
             let f = |wo: Vec3| glossy_lobe(n, wi, wo, alpha, theta_bound) * n.dot(wo).max(0.0);
             // From the lobe.
-            let cos_m = rng.next_f32().powf(1.0 / (alpha + 1.0));
-            let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
-            let phi = 2.0 * PI * rng.next_f32();
-            let h = (t * (sin_m * phi.cos()) + b * (sin_m * phi.sin()) + n * cos_m).normalize_or_zero();
-            let c = wi.dot(h);
-            if c > 0.0 {
-                let wo = 2.0 * c * h - wi;
+            let u = Vec2::new(rng.next_f32(), rng.next_f32());
+            if let Some((wo, pl)) = half.reflect(wi, u) {
                 if let Some(z) = meets(y, wo, k) {
-                    let p = lobe_pdf(wi, wo) + area_pdf(y, z, wo);
+                    let p = pl + area_pdf(y, z, wo);
                     if p > 0.0 {
                         sum += w * f(wo) / p;
                     }
@@ -418,7 +404,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
             let wo = (z - y).normalize_or_zero();
             let pa = area_pdf(y, z, wo);
             if pa > 0.0 {
-                sum += w * f(wo) / (lobe_pdf(wi, wo) + pa);
+                sum += w * f(wo) / (half.pdf(wi, wo) + pa);
             }
         }
         if kernel > 0.0 {
