@@ -8,20 +8,8 @@ use std::path::Path;
 use trirad::geometry::Tracer;
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::reference::{render_reference_with_variance, ReferenceParams};
-use trirad::render::Image;
 use trirad::scene::load_path;
 use trirad::solver::Silent;
-
-/// Mean of the pixels `x0..x1`, `y0..y1` of `image`.
-fn region_mean(image: &Image, (x0, y0, x1, y1): (u32, u32, u32, u32)) -> f32 {
-    let mut sum = 0.0;
-    for y in y0..y1 {
-        for x in x0..x1 {
-            sum += image.get(x, y).mean();
-        }
-    }
-    sum / ((x1 - x0) * (y1 - y0)) as f32
-}
 
 #[test]
 fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
@@ -41,11 +29,12 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
     let params = ReferenceParams { width: 128, height: 128, spp: 256, seed: 3, max_depth: 32 };
     let (reference, variance) =
         render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
-    let face = (66, 88, 96, 108);
-    let ratio = region_mean(&ours.image, face) / region_mean(&reference, face);
+    // As `trirad compare --region 66,88,96,108`.
+    let face = |image: &trirad::render::Image| image.crop((66, 88), (96, 108)).mean_luminance();
+    let ratio = face(&ours.image) / face(&reference);
     let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
     eprintln!("cornell-glossy: rel RMSE {rmse:.4}, short box face over the path tracer's {ratio:.3}");
-    // Measured 1.30 here (1.16 against 2048 spp): the lobe estimate at the contact line is
+    // Measured 1.18 here (1.16 against 2048 spp): the lobe estimate at the contact line is
     // noisy with 16 samples a point; with 64 it converges to 0.90.
     assert!(ratio > 0.7 && ratio < 1.45, "the short box's face over the path tracer's {ratio}");
     // Measured 0.053 (0.095 before).

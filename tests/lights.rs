@@ -254,9 +254,6 @@ fn panels_over_a_floor() -> Scene {
         corners.extend(quad(x0, x0 + 1.0, z0, z0 + 1.0, 0.05));
     }
     let indices: Vec<u16> = (0..5u16).flat_map(|q| [0, 1, 2, 0, 2, 3].map(|i| 4 * q + i)).collect();
-    let mut bin: Vec<u8> = corners.iter().flatten().flat_map(|v: &f32| v.to_le_bytes()).collect();
-    let at = bin.len();
-    bin.extend(indices.iter().flat_map(|i| i.to_le_bytes()));
     let h = std::f32::consts::FRAC_1_SQRT_2;
     let doc = json!({
         "asset": {"version": "2.0"},
@@ -280,14 +277,11 @@ fn panels_over_a_floor() -> Scene {
              "min": [-1.2, 0.0, -1.2], "max": [1.2, 0.05, 1.2]},
             {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"},
             {"bufferView": 1, "byteOffset": 12, "componentType": 5123, "count": 24, "type": "SCALAR"}
-        ],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": at},
-            {"buffer": 0, "byteOffset": at, "byteLength": 60}
-        ],
-        "buffers": [{"byteLength": bin.len()}]
+        ]
     });
-    let mut scene = load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads");
+    let views =
+        [common::bytes(corners.as_flattened(), f32::to_le_bytes), common::bytes(&indices, u16::to_le_bytes)];
+    let mut scene = load_slice(&common::glb_with_views(doc, &views)).expect("loads");
     scene.set_sky(Some(Sky::Uniform(Rgb::splat(1.0)).lights()));
     scene
 }

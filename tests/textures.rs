@@ -42,14 +42,8 @@ fn floor_with(texture_info: Value, png: &[u8], material: Value) -> Scene {
     ];
     let uvs: [[f32; 2]; 6] = [[0.0, 1.0], [0.5, 1.0], [0.5, 0.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0]];
     let indices: [u16; 12] = [0, 1, 2, 0, 2, 3, 1, 4, 5, 1, 5, 2];
-    let mut bin = Vec::new();
-    bin.extend(positions.iter().flatten().flat_map(|v| v.to_le_bytes()));
-    bin.extend(uvs.iter().flatten().flat_map(|v| v.to_le_bytes()));
-    bin.extend(indices.iter().flat_map(|v| v.to_le_bytes()));
-    let png_at = bin.len();
     let h = std::f32::consts::FRAC_1_SQRT_2;
-    bin.extend(png);
-    let doc = json!({
+    let mut doc = json!({
         "asset": {"version": "2.0"},
         "extensionsUsed": ["KHR_texture_transform"],
         "scene": 0,
@@ -69,16 +63,8 @@ fn floor_with(texture_info: Value, png: &[u8], material: Value) -> Scene {
             {"bufferView": 0, "componentType": 5126, "count": 6, "type": "VEC3", "min": [-1.0, 0.0, -1.0], "max": [1.0, 0.0, 1.0]},
             {"bufferView": 1, "componentType": 5126, "count": 6, "type": "VEC2"},
             {"bufferView": 2, "componentType": 5123, "count": 12, "type": "SCALAR"}
-        ],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": 72},
-            {"buffer": 0, "byteOffset": 72, "byteLength": 48},
-            {"buffer": 0, "byteOffset": 120, "byteLength": 24},
-            {"buffer": 0, "byteOffset": png_at, "byteLength": png.len()}
-        ],
-        "buffers": [{"byteLength": bin.len()}]
+        ]
     });
-    let mut doc = doc;
     let m = &mut doc["materials"][0];
     for (k, v) in material.as_object().expect("an object") {
         if k == "baseColorFactor" {
@@ -87,7 +73,14 @@ fn floor_with(texture_info: Value, png: &[u8], material: Value) -> Scene {
             m[k] = v.clone();
         }
     }
-    let mut scene = load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads");
+    let views = [
+        common::bytes(positions.as_flattened(), f32::to_le_bytes),
+        common::bytes(uvs.as_flattened(), f32::to_le_bytes),
+        common::bytes(&indices, u16::to_le_bytes),
+        png.to_vec(),
+    ];
+    let glb = common::glb_with_views(doc, &views);
+    let mut scene = load_slice(&glb).expect("loads");
     scene.set_sky(Some(Sky::Uniform(Rgb::splat(1.0)).lights()));
     scene
 }
@@ -219,12 +212,6 @@ fn floor_under_a_spot(png: &[u8]) -> Scene {
     ];
     let uvs: [[f32; 2]; 4] = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
     let indices: [u16; 6] = [0, 1, 2, 0, 2, 3];
-    let mut bin = Vec::new();
-    bin.extend(positions.iter().flatten().flat_map(|v| v.to_le_bytes()));
-    bin.extend(uvs.iter().flatten().flat_map(|v| v.to_le_bytes()));
-    bin.extend(indices.iter().flat_map(|v| v.to_le_bytes()));
-    let png_at = bin.len();
-    bin.extend(png);
     let h = std::f32::consts::FRAC_1_SQRT_2;
     let doc = json!({
         "asset": {"version": "2.0"},
@@ -259,16 +246,15 @@ fn floor_under_a_spot(png: &[u8]) -> Scene {
             {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
             {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"},
             {"bufferView": 0, "byteOffset": 48, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1.0, 1.0, -1.0], "max": [1.0, 1.0, 1.0]}
-        ],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": 96},
-            {"buffer": 0, "byteOffset": 96, "byteLength": 32},
-            {"buffer": 0, "byteOffset": 128, "byteLength": 12},
-            {"buffer": 0, "byteOffset": png_at, "byteLength": png.len()}
-        ],
-        "buffers": [{"byteLength": bin.len()}]
+        ]
     });
-    load_slice(&common::glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)).expect("loads")
+    let views = [
+        common::bytes(positions.as_flattened(), f32::to_le_bytes),
+        common::bytes(uvs.as_flattened(), f32::to_le_bytes),
+        common::bytes(&indices, u16::to_le_bytes),
+        png.to_vec(),
+    ];
+    load_slice(&common::glb_with_views(doc, &views)).expect("loads")
 }
 
 #[test]

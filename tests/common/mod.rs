@@ -88,6 +88,28 @@ pub fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
     out
 }
 
+/// A GLB of glTF document `doc` whose buffer views are `views`, in order, each starting on four
+/// bytes: `doc`'s `bufferViews` and `buffers` are written here, so accessors name views by
+/// index and no offset is counted by hand.
+pub fn glb_with_views(mut doc: serde_json::Value, views: &[impl AsRef<[u8]>]) -> Vec<u8> {
+    let mut bin = Vec::new();
+    let mut table = Vec::new();
+    for view in views {
+        bin.resize(bin.len().next_multiple_of(4), 0);
+        let view = view.as_ref();
+        table.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": view.len()}));
+        bin.extend_from_slice(view);
+    }
+    doc["bufferViews"] = serde_json::Value::Array(table);
+    doc["buffers"] = serde_json::json!([{"byteLength": bin.len()}]);
+    glb(&serde_json::to_vec(&doc).expect("JSON"), &bin)
+}
+
+/// Little-endian bytes of `values` (vertex and index data for [`glb_with_views`]).
+pub fn bytes<T: Copy, const N: usize>(values: &[T], to_le: impl Fn(T) -> [u8; N]) -> Vec<u8> {
+    values.iter().flat_map(|&v| to_le(v)).collect()
+}
+
 /// Peak resident set size of this process in MB (`VmHWM` of /proc/self/status), where Linux
 /// reports it.
 pub fn peak_rss_mb() -> Option<f64> {
