@@ -13,6 +13,9 @@ COPY openapi.yaml ./
 # The stub's artefacts are older than the sources; touch so cargo rebuilds the crate itself.
 RUN touch src/lib.rs src/main.rs && cargo build --release --locked --bin trirad
 
+# The runtime stage. Without Docker, .ci/container applies these lines to a debootstrapped root
+# of the same suite and runs the CMD there; a kind of line it does not know yet (WORKDIR, ADD,
+# ENTRYPOINT, ...) fails it until it is taught that line.
 FROM debian:bookworm-slim
 RUN useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin trirad
 COPY --from=builder /build/target/release/trirad /usr/local/bin/trirad
