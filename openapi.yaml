@@ -57,6 +57,70 @@ paths:
           content:
             application/yaml:
               schema: {type: object}
+  /:
+    parameters:
+      - {name: If-None-Match, in: header, required: false, schema: {type: string}}
+    get:
+      operationId: viewer
+      summary: The browser viewer (HTML; its scripts and style under /viewer/).
+      description: |
+        Pick or upload a scene, render it with live progress, re-light it with a slider per
+        light and orbit its camera from the cache, compare two renders, download PNG, EXR and
+        stats. Files are embedded in the binary and sent with `Cache-Control: no-cache` and an
+        `ETag` of their content.
+      responses:
+        '200':
+          description: The page.
+          headers:
+            ETag: {schema: {type: string}}
+            Cache-Control: {schema: {type: string}}
+          content:
+            text/html:
+              schema: {type: string}
+        '304': {$ref: '#/components/responses/NotModified'}
+  /viewer/{file}:
+    parameters:
+      - {name: file, in: path, required: true, schema: {type: string, enum: [app.js, api.js, orbit.js, style.css]}}
+      - {name: If-None-Match, in: header, required: false, schema: {type: string}}
+    get:
+      operationId: viewerFile
+      summary: A script (JavaScript module) or the style sheet of the viewer.
+      responses:
+        '200':
+          description: The file.
+          headers:
+            ETag: {schema: {type: string}}
+            Cache-Control: {schema: {type: string}}
+          content:
+            text/javascript:
+              schema: {type: string}
+            text/css:
+              schema: {type: string}
+        '304': {$ref: '#/components/responses/NotModified'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /viewer/scenes/{id}/camera:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      operationId: viewerCamera
+      summary: A scene's default camera as a look-at, the viewer's start for orbiting.
+      description: |
+        `target` is on the view axis at the depth of the scene's centre; the object fits a
+        render's `camera` as it is.
+      responses:
+        '200':
+          description: The camera.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [position, target, up, yfov_deg]
+                properties:
+                  position: {$ref: '#/components/schemas/Vec3'}
+                  target: {$ref: '#/components/schemas/Vec3'}
+                  up: {$ref: '#/components/schemas/Vec3'}
+                  yfov_deg: {type: number, minimum: 0, maximum: 180}
+        '404': {$ref: '#/components/responses/NotFound'}
   /v1/scenes:
     get:
       operationId: listScenes

@@ -13,6 +13,7 @@ mod metrics;
 mod renders;
 mod request;
 mod scenes;
+mod viewer;
 
 use std::future::Future;
 use std::ops::Deref;
@@ -127,6 +128,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/renders/{id}/image.exr", get(renders::exr))
         .route("/v1/renders/{id}/mesh.png", get(renders::mesh))
         .route("/v1/renders/{id}/events", get(renders::events))
+        .merge(viewer::routes())
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
         .layer(RequestBodyLimitLayer::new(limit))
