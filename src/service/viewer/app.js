@@ -61,6 +61,12 @@ class Latest {
   soon(body) {
     this.pending = body;
     this.kick();
+    this.busy();
+  }
+
+  /** Say on the images whether a render is on its way (assistive technology and tests read it). */
+  busy() {
+    $('views').setAttribute('aria-busy', String(Boolean(this.inflight || this.pending || this.timer)));
   }
 
   kick() {
@@ -90,9 +96,11 @@ class Latest {
         if (this.inflight === p) {
           this.inflight = null;
           this.kick();
+          this.busy();
         }
       });
     this.inflight = p;
+    this.busy();
   }
 }
 
