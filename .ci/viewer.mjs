@@ -1,0 +1,217 @@
+// The viewer at GET / driven in headless Chromium (run by .ci/viewer, which starts the service):
+// open, upload a scene, render it, re-light with a slider, orbit, overlay the mesh, pin, download,
+// and show an API error. Every step asserts what it must see and leaves a screenshot.
+//
+// Environment: TRIRAD_URL (the service), PLAYWRIGHT_DIR (where playwright-core is installed),
+// SCENE (a .gltf to upload), ARTEFACTS (folder for screenshots and downloads).
+
+import assert from 'node:assert/strict';
+import { mkdtempSync, mkdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { createRequire } from 'node:module';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+
+const { TRIRAD_URL: base, PLAYWRIGHT_DIR, SCENE, ARTEFACTS } = process.env;
+const { chromium } = createRequire(import.meta.url)(PLAYWRIGHT_DIR);
+const STEP_MS = 30_000;
+
+mkdirSync(ARTEFACTS, { recursive: true });
+const profile = mkdtempSync(join(tmpdir(), 'trirad-viewer-chromium-'));
+const context = await chromium.launchPersistentContext(profile, {
+  executablePath: '/usr/bin/chromium',
+  headless: true,
+  acceptDownloads: true,
+  viewport: { width: 1280, height: 900 },
+  // The network here is closed: without these Chromium waits on services it cannot reach.
+  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+    '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+});
+const page = context.pages()[0] ?? await context.newPage();
+page.setDefaultTimeout(STEP_MS);
+
+const problems = [];
+page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
+page.on('console', (m) => { if (m.type() === 'error') problems.push(`console: ${m.text()}`); });
+// Every render the page submits (body and answered id) and every event stream it opens.
+const posts = [];
+const streams = [];
+page.on('request', (r) => {
+  if (r.url().endsWith('/events')) streams.push(r.url());
+});
+page.on('response', async (r) => {
+  if (r.status() >= 400) problems.push(`${r.status()} ${r.request().method()} ${new URL(r.url()).pathname}`);
+  if (r.request().method() === 'POST' && r.url().endsWith('/v1/renders')) {
+    posts.push({ body: JSON.parse(r.request().postData()), status: r.status(), id: (await r.json()).id });
+  }
+});
+
+let shot = 0;
+const t0 = Date.now();
+async function step(name, fn) {
+  const t = Date.now();
+  try {
+    await fn();
+  } finally {
+    shot += 1;
+    await page.screenshot({ path: join(ARTEFACTS, `${String(shot).padStart(2, '0')}-${name}.png`), fullPage: true });
+  }
+  console.log(`ok ${shot} ${name} (${Date.now() - t} ms)`);
+}
+
+/** The render on screen: its id (from the PNG link), its stats and its PNG bytes. */
+async function shown() {
+  const href = await page.getAttribute('#dl-png', 'href');
+  const stats = JSON.parse(await page.textContent('#stats'));
+  const png = await (await page.request.get(new URL(href, base).href)).body();
+  return { id: href.split('/')[3], stats, png };
+}
+
+/**
+ * Wait until the page shows a render other than `previous` and has none on its way, then check
+ * that the one shown is the last one submitted: no stale answer replaced it.
+ */
+async function settled(previous) {
+  await page.waitForFunction((prev) => {
+    const href = document.getElementById('dl-png').getAttribute('href') || '';
+    return href && !href.includes(`/${prev}/`) && document.getElementById('views').ariaBusy === 'false';
+  }, previous);
+  const now = await shown();
+  assert.equal(now.id, posts.at(-1).id, 'the render shown is the last one submitted');
+  return now;
+}
+
+try {
+  await step('open', async () => {
+    await page.goto(base);
+    await page.waitForFunction(() => [...document.querySelectorAll('#scene option')].some((o) => o.value === 'cornell'));
+    assert.equal(await page.title(), 'trirad viewer');
+  });
+
+  let scene;
+  await step('upload', async () => {
+    await page.setInputFiles('#file', SCENE);
+    await page.waitForFunction(() => /^uploaded cornell\.gltf as scene-/.test(document.getElementById('status').textContent));
+    scene = await page.inputValue('#scene');
+    assert.match(scene, /^scene-/);
+    assert.ok(await page.locator('#lights input[type=range]').count() >= 1, 'a slider per light');
+    assert.match(await page.textContent('#scene-info'), /input patches/);
+  });
+
+  let first;
+  await step('render', async () => {
+    await page.selectOption('#quality', 'draft');
+    await page.fill('#width', '128');
+    await page.fill('#height', '128');
+    // A bound equal to the draft preset's: the request carries it, the hierarchy is the same.
+    await page.click('#controls details summary');
+    await page.fill('#max-iterations', '100');
+    await page.click('#render');
+    first = await settled('none');
+    assert.equal(posts.length, 1);
+    const { body } = posts[0];
+    assert.deepEqual([body.scene, body.quality, body.width, body.height, body.solver],
+      [scene, 'draft', 128, 128, { max_iterations: 100 }]);
+    assert.ok(streams.some((u) => u.includes(`/v1/renders/${first.id}/events`)), 'progress came from the event stream');
+    assert.equal(first.stats.cache, 'miss');
+    assert.deepEqual(await page.$eval('#image', (i) => [i.naturalWidth, i.naturalHeight]), [128, 128]);
+    // Pinned beside the renders that follow, for comparison.
+    await page.click('#pin');
+    assert.equal(await page.isVisible('#pinned-image'), true);
+  });
+
+  let relit;
+  await step('relight', async () => {
+    const slider = page.locator('#lights input[type=range]').first();
+    const box = await slider.boundingBox();
+    const before = posts.length;
+    const y = box.y + box.height / 2;
+    // Drag the thumb from x1 (a quarter of the way) to about x2.5.
+    await page.mouse.move(box.x + box.width / 4, y);
+    await page.mouse.down();
+    for (let i = 1; i <= 12; i += 1) {
+      await page.mouse.move(box.x + box.width / 4 + (i * box.width) / 32, y);
+      await page.waitForTimeout(40);
+    }
+    await page.mouse.up();
+    relit = await settled(first.id);
+    const sent = posts.length - before;
+    assert.ok(sent >= 1 && sent < 12, `throttled: ${sent} renders for 12 moves`);
+    const scale = Number(await slider.inputValue());
+    assert.ok(scale > 1.5, `slider at ${scale}`);
+    const name = await slider.getAttribute('data-light');
+    const lights = posts.at(-1).body.lights[name];
+    assert.ok(lights.every((c) => c > 0), JSON.stringify(lights));
+    assert.equal(relit.stats.cache, 'hit', 're-lit from the cached hierarchy');
+    assert.equal(relit.stats.timings_s.refine, 0);
+    assert.notDeepEqual(relit.png, first.png, 'the image changed');
+  });
+
+  let orbited;
+  await step('orbit', async () => {
+    const box = await page.locator('#image').boundingBox();
+    const [x, y] = [box.x + box.width / 2, box.y + box.height / 2];
+    await page.mouse.move(x, y);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i += 1) await page.mouse.move(x + 10 * i, y + 3 * i);
+    await page.mouse.up();
+    orbited = await settled(relit.id);
+    const cam = posts.at(-1).body.camera;
+    assert.ok(cam && cam.position.length === 3 && cam.target.length === 3, JSON.stringify(cam));
+    assert.equal(orbited.stats.cache, 'hit', 're-viewed from the cached hierarchy');
+    assert.notDeepEqual(orbited.png, relit.png, 'the view changed');
+  });
+
+  await step('mesh-overlay', async () => {
+    const [current, pinned] = await page.$$eval('figure img', (imgs) => imgs.map((i) => i.src));
+    assert.ok(pinned.includes(`/${first.id}/`) && current.includes(`/${orbited.id}/`), 'the pinned render stays');
+    await page.check('#mesh');
+    await page.waitForFunction(() => {
+      const i = document.getElementById('image');
+      return i.src.endsWith('/mesh.png') && i.complete && i.naturalWidth === 128;
+    });
+    await page.uncheck('#mesh');
+    await page.waitForFunction(() => document.getElementById('image').src.endsWith('/image.png'));
+  });
+
+  await step('download', async () => {
+    for (const [link, magic] of [['#dl-png', '89504e470d0a1a0a'], ['#dl-exr', '762f3101']]) {
+      const [download] = await Promise.all([page.waitForEvent('download'), page.click(link)]);
+      const file = join(ARTEFACTS, download.suggestedFilename());
+      await download.saveAs(file);
+      const bytes = readFileSync(file);
+      assert.equal(bytes.subarray(0, magic.length / 2).toString('hex'), magic, `${link} signature`);
+      if (link === '#dl-png') assert.deepEqual(bytes, orbited.png);
+    }
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click('#dl-stats')]);
+    const stats = JSON.parse(readFileSync(await download.path(), 'utf8'));
+    assert.equal(stats.id, orbited.id);
+    assert.equal(stats.stats.cache, 'hit');
+  });
+
+  await step('drop', async () => {
+    // What a drop from the desktop delivers: a DataTransfer holding the file.
+    await page.evaluate(([name, text]) => {
+      const data = new DataTransfer();
+      data.items.add(new File([text], name, { type: 'model/gltf+json' }));
+      document.getElementById('drop').dispatchEvent(new DragEvent('drop', { dataTransfer: data, bubbles: true, cancelable: true }));
+    }, ['dropped.gltf', readFileSync(SCENE, 'utf8')]);
+    await page.waitForFunction(() => /^uploaded dropped\.gltf as scene-/.test(document.getElementById('status').textContent));
+    const dropped = await page.inputValue('#scene');
+    assert.ok(dropped !== scene && /^scene-/.test(dropped), `${dropped} chosen after ${scene}`);
+  });
+
+  await step('error', async () => {
+    await page.setInputFiles('#file', { name: 'broken.gltf', mimeType: 'model/gltf+json', buffer: Buffer.from('{"asset": {}}') });
+    await page.waitForSelector('#error:not([hidden])');
+    assert.match(await page.textContent('#error'), /^broken\.gltf: glTF import failed/);
+  });
+
+  // The broken upload's 400 (Chromium logs it as a failed resource too) is the one expected.
+  const unexpected = problems.filter((p) => p !== '400 POST /v1/scenes' && !/status of 400/.test(p));
+  assert.deepEqual(unexpected, [], 'no script errors');
+  writeFileSync(join(ARTEFACTS, 'renders.json'), JSON.stringify(posts, null, 2));
+  console.log(`viewer: ${shot} steps passed in ${((Date.now() - t0) / 1000).toFixed(1)} s, ${posts.length} renders submitted`);
+} finally {
+  await context.close();
+  rmSync(profile, { recursive: true, force: true });
+}
