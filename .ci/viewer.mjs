@@ -169,11 +169,11 @@ try {
       const i = document.getElementById('image');
       return i.src.endsWith('/mesh.png') && i.complete && i.naturalWidth === 128;
     });
-    await page.uncheck('#mesh');
-    await page.waitForFunction(() => document.getElementById('image').src.endsWith('/image.png'));
   });
 
   await step('download', async () => {
+    await page.uncheck('#mesh');
+    await page.waitForFunction(() => document.getElementById('image').src.endsWith('/image.png'));
     for (const [link, magic] of [['#dl-png', '89504e470d0a1a0a'], ['#dl-exr', '762f3101']]) {
       const [download] = await Promise.all([page.waitForEvent('download'), page.click(link)]);
       const file = join(ARTEFACTS, download.suggestedFilename());
