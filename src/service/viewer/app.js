@@ -153,7 +153,7 @@ async function show(render, isStale) {
   const s = status.stats;
   $('caption').textContent = `${status.id} (${status.scene}, ${render.body.width}x${render.body.height}, `
     + `${render.body.quality}): ${s.elements} elements, ${s.triples} triples, cache ${s.cache}, `
-    + `${s.timings_s.total.toFixed(2)} s`;
+    + `${s.timings_s.total.toFixed(2)} s${s.warnings.length ? `. Warnings: ${s.warnings.join(' ')}` : ''}`;
   $('stats').textContent = JSON.stringify(s, null, 2);
   setStatus(`done in ${s.timings_s.total.toFixed(2)} s (cache ${s.cache})`, 1);
   showError('');
