@@ -170,6 +170,7 @@ paths:
           links:
             status: {operationId: getRender, parameters: {id: '$response.body#/id'}}
             cancel: {operationId: cancelRender, parameters: {id: '$response.body#/id'}}
+            postCancel: {operationId: postCancelRender, parameters: {id: '$response.body#/id'}}
             png: {operationId: getImagePng, parameters: {id: '$response.body#/id'}}
             exr: {operationId: getImageExr, parameters: {id: '$response.body#/id'}}
             mesh: {operationId: getMeshPng, parameters: {id: '$response.body#/id'}}
@@ -207,7 +208,27 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: cancelRender
-      summary: Cancel a job (it stops within a second); a finished job is left as it is.
+      summary: Cancel a job, as `POST /v1/renders/{id}/cancel` does; the record stays readable.
+      description: |
+        A queued job is cancelled at once, a running one stops within a second; a finished job
+        is left as it is. The cancelled job is not deleted: `GET` answers its status
+        (`cancelled`, with the reason in `error`) until it expires like any finished job.
+      responses:
+        '200':
+          description: The status after the request.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/renders/{id}/cancel:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      operationId: postCancelRender
+      summary: Cancel a job, keeping its record (what `DELETE /v1/renders/{id}` does too).
+      description: |
+        A queued job is cancelled at once, a running one stops within a second; a finished job
+        is left as it is. No body is read. The job stays readable until it expires.
       responses:
         '200':
           description: The status after the request.

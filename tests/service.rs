@@ -237,6 +237,61 @@ fn a_cancelled_job_stops_within_seconds() {
 }
 
 #[test]
+fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
+    let running = submit_ok(&c, base, &slow);
+    let queued = submit_ok(&c, base, &slow);
+    let t0 = Instant::now();
+    while status(&c, base, &running)["status"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let cancel = |id: &str| {
+        checked(
+            "/v1/renders/{id}/cancel",
+            "POST",
+            c.post(format!("{base}/v1/renders/{id}/cancel")).send().unwrap(),
+        )
+    };
+    // A queued job is cancelled at once: the answer already says so.
+    let (s, v) = cancel(&queued);
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(v.unwrap()["status"], "cancelled");
+    let t0 = Instant::now();
+    assert_eq!(cancel(&running).0, StatusCode::OK);
+    let v = wait(&c, base, &running, Duration::from_secs(5));
+    assert!(t0.elapsed() < Duration::from_secs(3), "cancel took {:?}", t0.elapsed());
+    for id in [&running, &queued] {
+        // The record stays: GET answers the cancelled status and the reason, the list shows it.
+        let (s, v) = get_checked(&c, base, "/v1/renders/{id}", &format!("/v1/renders/{id}"));
+        assert_eq!(s, StatusCode::OK);
+        let v = v.unwrap();
+        assert_eq!(v["status"], "cancelled", "{v}");
+        assert_eq!(v["error"], "cancelled by the client", "{v}");
+        let list: Value = c.get(format!("{base}/v1/renders")).send().unwrap().json().unwrap();
+        assert!(list["renders"].as_array().unwrap().iter().any(|r| r["id"] == id.as_str()), "{list}");
+        let r = c.get(format!("{base}/v1/renders/{id}/image.png")).send().unwrap();
+        assert_problem(r, StatusCode::CONFLICT, "cancelled");
+    }
+    assert_eq!(v["status"], "cancelled");
+    // Cancelling a finished job leaves it as it is.
+    let quick =
+        submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(30))["status"], "done");
+    let (s, v) = cancel(&quick);
+    assert_eq!((s, v.unwrap()["status"].clone()), (StatusCode::OK, json!("done")));
+    assert_eq!(
+        c.get(format!("{base}/v1/renders/{quick}/image.png")).send().unwrap().status(),
+        StatusCode::OK
+    );
+    let (s, _) = cancel("nope");
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    healthy(&c, base);
+}
+
+#[test]
 fn bad_input_is_a_problem_naming_it() {
     let (c, base) = (client(), shared());
     let up = |body: &'static str| {

@@ -24,7 +24,7 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
@@ -123,6 +123,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/scenes/{id}", get(scenes::get).delete(scenes::delete))
         .route("/v1/renders", get(renders::list).post(renders::create))
         .route("/v1/renders/{id}", get(renders::get).delete(renders::cancel))
+        .route("/v1/renders/{id}/cancel", post(renders::cancel))
         .route("/v1/renders/{id}/image.png", get(renders::png))
         .route("/v1/renders/{id}/image.exr", get(renders::exr))
         .route("/v1/renders/{id}/mesh.png", get(renders::mesh))

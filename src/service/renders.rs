@@ -78,7 +78,9 @@ pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Resul
     Ok(Json(find(&state, &id)?.view()))
 }
 
-/// `DELETE /v1/renders/{id}`: cancel (a finished job is left as it is); answers the status.
+/// `POST /v1/renders/{id}/cancel`, and `DELETE /v1/renders/{id}` (DESIGN.md: it cancels too):
+/// cancel a queued or running job, keeping its record readable until it expires (a finished
+/// job is left as it is); answers the status.
 pub async fn cancel(
     State(state): State<AppState>,
     Path(id): Path<String>,
