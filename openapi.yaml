@@ -127,11 +127,16 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: deleteScene
-      summary: Forget a scene (sample scenes too); submitted renders keep their copy.
+      summary: Forget a scene (sample scenes too); finished renders keep their copy.
       responses:
         '204':
           description: Deleted.
         '404': {$ref: '#/components/responses/NotFound'}
+        '409':
+          description: A queued or running render uses the scene; the detail names the renders.
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
   /v1/renders:
     get:
       operationId: listRenders

@@ -468,6 +468,53 @@ fn scenes_can_be_uploaded_listed_and_deleted() {
 }
 
 #[test]
+fn a_scene_a_queued_or_running_render_uses_cannot_be_deleted() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let r = c
+        .post(format!("{base}/v1/scenes"))
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("cornell").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let quick = submit_ok(&c, base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(30))["status"], "done");
+    // Tens of seconds: it runs until cancelled.
+    let slow = json!({"scene": scene, "width": 512, "height": 512, "quality": "high"});
+    let running = submit_ok(&c, base, &slow);
+    let queued = submit_ok(&c, base, &slow);
+    let delete = || {
+        checked("/v1/scenes/{id}", "DELETE", c.delete(format!("{base}/v1/scenes/{scene}")).send().unwrap())
+    };
+    let (s, problem) = delete();
+    assert_eq!(s, StatusCode::CONFLICT);
+    let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains(&running) && detail.contains(&queued), "{detail}");
+    assert!(!detail.contains(&quick), "a finished render does not hold the scene: {detail}");
+    assert_eq!(c.get(format!("{base}/v1/scenes/{scene}")).send().unwrap().status(), StatusCode::OK);
+    // The queued one cancelled first (so it never runs and loads the machine): the running one
+    // alone still holds the scene.
+    c.post(format!("{base}/v1/renders/{queued}/cancel")).send().unwrap();
+    assert_eq!(status(&c, base, &queued)["status"], "cancelled");
+    let (s, problem) = delete();
+    assert_eq!(s, StatusCode::CONFLICT);
+    let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains(&running) && !detail.contains(&queued), "{detail}");
+    c.delete(format!("{base}/v1/renders/{running}")).send().unwrap();
+    assert_eq!(wait(&c, base, &running, Duration::from_secs(5))["status"], "cancelled");
+    assert_eq!(delete().0, StatusCode::NO_CONTENT);
+    assert_eq!(delete().0, StatusCode::NOT_FOUND);
+    // The finished render keeps its copy and its images.
+    assert_eq!(
+        c.get(format!("{base}/v1/renders/{quick}/image.png")).send().unwrap().status(),
+        StatusCode::OK
+    );
+    assert_problem(submit(&c, base, &slow), StatusCode::UNPROCESSABLE_ENTITY, &scene);
+}
+
+#[test]
 fn every_documented_route_answers_a_documented_status() {
     let (c, base) = (client(), shared());
     let served = c.get(format!("{base}/openapi.yaml")).send().unwrap().text().unwrap();

@@ -355,6 +355,19 @@ impl Jobs {
         self.map.lock().values().filter(|j| !j.state.borrow().status.is_terminal()).cloned().collect()
     }
 
+    /// Ids of the queued and running jobs of scene `scene`, sorted.
+    pub fn using_scene(&self, scene: &str) -> Vec<String> {
+        let mut ids: Vec<String> = self
+            .map
+            .lock()
+            .values()
+            .filter(|j| j.scene.id == scene && !j.state.borrow().status.is_terminal())
+            .map(|j| j.id.clone())
+            .collect();
+        ids.sort();
+        ids
+    }
+
     /// Jobs per state.
     pub fn counts(&self) -> Vec<(&'static str, usize)> {
         let views: Vec<Status> = self.map.lock().values().map(|j| j.state.borrow().status).collect();

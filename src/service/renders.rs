@@ -41,8 +41,10 @@ pub async fn create(
     })?;
     let settings = req.settings(&state.config.limits, &entry.scene.camera)?;
     state.jobs.prune();
-    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry, settings));
-    state.jobs.insert(job.clone());
+    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry.clone(), settings));
+    state.scenes.with_scene(&entry, || state.jobs.insert(job.clone())).ok_or_else(|| {
+        ApiError::Unprocessable(format!("no scene with id {:?}: it was just deleted", req.scene))
+    })?;
     if let Err(refused) = state.queue.push(job.clone()) {
         state.jobs.remove(&job.id);
         state.metrics.rejected.fetch_add(1, Ordering::Relaxed);

@@ -208,6 +208,14 @@ impl Scenes {
         self.map.read().get(id).cloned()
     }
 
+    /// Run `register` with the scene `id` while holding the registry, unless the scene is gone:
+    /// a render registered by `register` is seen by a `DELETE` of the scene.
+    pub fn with_scene<T>(&self, entry: &Arc<SceneEntry>, register: impl FnOnce() -> T) -> Option<T> {
+        let map = self.map.read();
+        let current = map.get(&entry.id)?;
+        Arc::ptr_eq(current, entry).then(register)
+    }
+
     /// Register (or replace) a scene.
     pub fn insert(&self, entry: Arc<SceneEntry>) {
         self.map.write().insert(entry.id.clone(), entry);
@@ -283,11 +291,35 @@ pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Resul
     Ok(Json(entry.info()))
 }
 
-/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; renders already submitted keep
-/// their scene.
+/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; finished renders keep their
+/// copy. A scene a queued or running render uses is refused with `409` naming the renders.
 pub async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
-    state.scenes.map.write().remove(&id).ok_or_else(|| not_found(&id))?;
+    // The write lock orders this against [`Scenes::with_scene`]: a render either was
+    // registered before the check (and is named here) or finds the scene gone.
+    let mut map = state.scenes.map.write();
+    if !map.contains_key(&id) {
+        return Err(not_found(&id));
+    }
+    let busy = state.jobs.using_scene(&id);
+    if !busy.is_empty() {
+        return Err(ApiError::Conflict(in_use(&id, &busy)));
+    }
+    map.remove(&id);
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// The `409` of deleting a scene that `renders` (queued or running) use.
+fn in_use(id: &str, renders: &[String]) -> String {
+    const SHOWN: usize = 10;
+    let mut names = renders.iter().take(SHOWN).map(|r| format!("{r:?}")).collect::<Vec<_>>().join(", ");
+    if renders.len() > SHOWN {
+        names.push_str(&format!(" and {} more", renders.len() - SHOWN));
+    }
+    let what = if renders.len() == 1 { "render" } else { "renders" };
+    format!(
+        "scene {id:?} is in use by the queued or running {what} {names}: cancel them \
+         (POST /v1/renders/{{id}}/cancel) or wait until they finish"
+    )
 }
 
 fn not_found(id: &str) -> ApiError {
