@@ -15,7 +15,9 @@ info:
     time per render, queue length, image side, finished renders) is the service's default here
     and may be lowered by its operator (`trirad serve --help`); a request over a limit gets a
     problem naming it. On SIGTERM queued renders are cancelled, running ones get a grace period
-    to finish and are then cancelled, and new renders are refused with `503`.
+    to finish and are then cancelled, and new renders are refused with `503`. With a data folder
+    (`trirad serve --data-dir`) uploaded scenes and renders survive a restart; a render cut off
+    by one comes back `failed`.
 paths:
   /healthz:
     get:
@@ -112,6 +114,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/scenes/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -327,7 +330,9 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     NotDone:
-      description: The render is queued, running, failed or cancelled.
+      description: >-
+        The render is queued, running, failed or cancelled (for mesh.png also: restored after a
+        restart whose scene was deleted, so the mesh cannot be drawn).
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -342,7 +347,9 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unavailable:
-      description: The service is shutting down, or the work passed the time limit; retry later (elsewhere).
+      description: >-
+        The service is shutting down, the work passed the time limit, or (with a data folder)
+        the scene or render could not be written to disk; retry later (elsewhere).
       headers:
         Retry-After:
           description: Seconds to wait.

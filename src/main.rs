@@ -88,6 +88,10 @@ struct ServeArgs {
     /// renders are cancelled at once).
     #[arg(long, env = "TRIRAD_SHUTDOWN_GRACE_S", default_value_t = 10.0, value_parser = non_negative_seconds)]
     shutdown_grace_s: f64,
+    /// Keep uploaded scenes and renders in DIR across restarts (made if missing) [default:
+    /// none, all in memory]. Renders cut off by a stop come back failed.
+    #[arg(long, env = "TRIRAD_DATA_DIR", value_name = "DIR")]
+    data_dir: Option<PathBuf>,
 }
 
 /// `trirad` with no subcommand: `serve` with its defaults and environment.
@@ -715,6 +719,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         cache_mb: a.cache_mb,
         shutdown_grace: Duration::from_secs_f64(a.shutdown_grace_s),
         limits,
+        data_dir: a.data_dir,
     };
     trirad::service::serve(config)
 }

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::Tracer;
 use crate::render::{render_mesh, render_transport, Image, View, ViewTransport};
@@ -52,7 +52,7 @@ impl Default for RenderSettings {
 pub const MAX_EXPOSURE: f32 = 40.0;
 
 /// Links counted by the kind of reflector they run through.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct LinksByKind {
     /// Triples through glossy reflectors (toward patches and toward the eye).
     pub glossy: usize,
@@ -61,7 +61,7 @@ pub struct LinksByKind {
 }
 
 /// Seconds per phase.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Timings {
     /// Importing the scene (filled in by the caller that loaded it).
     pub load: f64,
@@ -76,7 +76,10 @@ pub struct Timings {
 }
 
 /// The statistics contract of DESIGN.md (the `--stats` file and the service's render status).
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+///
+/// Read back from the service's render records: a key a record lacks takes its default.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(default)]
 pub struct Stats {
     /// Input patches (k).
     pub input_patches: usize,

@@ -2,6 +2,7 @@
 //! on what one client may ask for. `trirad serve` fills it from flags and `TRIRAD_*` variables
 //! (README, "The service"); tests build it directly.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// Bounds on what one client can ask for, and on what the service keeps.
@@ -101,6 +102,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     /// Request and job limits.
     pub limits: Limits,
+    /// Where uploaded scenes and renders are kept across restarts; `None` keeps them in memory.
+    pub data_dir: Option<PathBuf>,
 }
 
 /// Three quarters of the machine's memory, in MB (16384 when it cannot be read).
@@ -146,6 +149,7 @@ impl Default for Config {
             cache_mb: 512,
             shutdown_grace: Duration::from_secs(10),
             limits: Limits::default(),
+            data_dir: None,
         }
     }
 }

@@ -7,24 +7,26 @@ use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use axum::body::Bytes;
 use parking_lot::{Condvar, Mutex};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tokio::sync::watch;
 
 use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
+use super::records::{self, Images};
 use super::scenes::{lights_hash, SceneEntry};
+use super::store::Store;
 use crate::pipeline::{
     apply_lights, relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats,
 };
-use crate::scene::Camera;
+use crate::scene::{Camera, Scene};
 use crate::solver::{Phase, Progress, SolveError};
 
 /// Where a job is in its life.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
     /// Waiting for a worker.
@@ -62,7 +64,7 @@ impl Status {
 }
 
 /// Progress of the current phase.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProgressView {
     /// Current phase.
     pub phase: Phase,
@@ -70,8 +72,9 @@ pub struct ProgressView {
     pub fraction: f32,
 }
 
-/// The status body of `GET /v1/renders/{id}` (and of each server-sent event).
-#[derive(Clone, Debug, Serialize)]
+/// The status body of `GET /v1/renders/{id}` (and of each server-sent event, and of a render
+/// record on disk).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JobView {
     /// Render id.
     pub id: String,
@@ -96,40 +99,69 @@ pub struct JobOutput {
     /// PNG of the element mesh over the image, drawn on its first request
     /// ([`super::mesh`]): most clients never ask for it, so jobs do not pay for it.
     pub mesh_png: tokio::sync::OnceCell<Bytes>,
-    /// The hierarchy the image was made from (to find it again in the cache).
+    /// What the image was made from; `None` for a render restored from disk (its hierarchy
+    /// and view are no longer cached).
+    pub made_from: Option<MadeFrom>,
+}
+
+/// The hierarchy and view an image was made from, to find them again in the cache.
+pub struct MadeFrom {
+    /// The hierarchy.
     pub key: CacheKey,
-    /// The kept view the image was made from.
+    /// The kept view.
     pub view_key: ViewKey,
     /// The camera of the view.
     pub camera: Camera,
 }
 
 impl JobOutput {
+    /// The images of a render restored from disk.
+    pub fn restored(png: Bytes, exr: Bytes, mesh_png: Option<Bytes>) -> JobOutput {
+        let cell = tokio::sync::OnceCell::new_with(mesh_png);
+        JobOutput { png, exr, mesh_png: cell, made_from: None }
+    }
+
     /// Bytes of encoded images held.
     pub fn bytes(&self) -> u64 {
         (self.png.len() + self.exr.len() + self.mesh_png.get().map_or(0, Bytes::len)) as u64
     }
 }
 
+/// What a job renders: the scene (held even if it is deleted meanwhile) and the settings.
+pub struct Source {
+    /// The scene.
+    pub scene: Arc<SceneEntry>,
+    /// What to render.
+    pub settings: RenderSettings,
+}
+
 /// One render job.
 pub struct Job {
     /// Render id.
     pub id: String,
-    /// The scene, held even if it is deleted meanwhile.
-    pub scene: Arc<SceneEntry>,
-    /// What to render.
-    pub settings: RenderSettings,
+    /// What it renders; `None` only for a render restored from disk whose scene is gone (or
+    /// whose request today's limits refuse): its images stay, its mesh cannot be drawn.
+    pub source: Option<Source>,
+    /// The request as submitted, kept in the render's record.
+    pub request: Option<serde_json::Value>,
     cancel: AtomicBool,
     cancel_reason: OnceLock<String>,
     state: watch::Sender<JobView>,
     /// Images, once done.
     pub output: OnceLock<JobOutput>,
-    finished_at: Mutex<Option<Instant>>,
+    /// When it reached a terminal state, by the monotonic clock (for expiry) and the wall
+    /// clock (for the record).
+    finished_at: Mutex<Option<(Instant, SystemTime)>>,
 }
 
 impl Job {
-    /// A queued job.
-    pub fn new(id: String, scene: Arc<SceneEntry>, settings: RenderSettings) -> Job {
+    /// A queued job of `request`.
+    pub fn new(
+        id: String,
+        scene: Arc<SceneEntry>,
+        settings: RenderSettings,
+        request: Option<serde_json::Value>,
+    ) -> Job {
         let view = JobView {
             id: id.clone(),
             scene: scene.id.clone(),
@@ -140,13 +172,37 @@ impl Job {
         };
         Job {
             id,
-            scene,
-            settings,
+            source: Some(Source { scene, settings }),
+            request,
             cancel: AtomicBool::new(false),
             cancel_reason: OnceLock::new(),
             state: watch::channel(view).0,
             output: OnceLock::new(),
             finished_at: Mutex::new(None),
+        }
+    }
+
+    /// A finished job read back from its record ([`records`]), finished at `finished`.
+    pub fn restored(
+        view: JobView,
+        source: Option<Source>,
+        request: Option<serde_json::Value>,
+        output: Option<JobOutput>,
+        finished: (Instant, SystemTime),
+    ) -> Job {
+        let cell = OnceLock::new();
+        if let Some(out) = output {
+            let _ = cell.set(out);
+        }
+        Job {
+            id: view.id.clone(),
+            source,
+            request,
+            cancel: AtomicBool::new(false),
+            cancel_reason: OnceLock::new(),
+            state: watch::channel(view).0,
+            output: cell,
+            finished_at: Mutex::new(Some(finished)),
         }
     }
 
@@ -177,29 +233,66 @@ impl Job {
     }
 
     /// Move to a terminal state unless already in one; returns whether it did.
-    pub fn finish(&self, status: Status, stats: Option<Stats>, error: Option<String>) -> bool {
+    fn finish(&self, status: Status, stats: Option<Stats>, error: Option<String>) -> bool {
         let changed = self.state.send_if_modified(|v| {
             if v.status.is_terminal() {
                 return false;
             }
-            v.status = status;
-            v.stats = stats;
-            v.error = error;
-            if status == Status::Done {
-                v.progress.fraction = 1.0;
-            }
+            terminate(v, status, stats, error);
             true
         });
         if changed {
-            *self.finished_at.lock() = Some(Instant::now());
+            *self.finished_at.lock() = Some((Instant::now(), SystemTime::now()));
         }
         changed
     }
 
     /// When the job reached a terminal state.
     pub fn finished_at(&self) -> Option<Instant> {
-        *self.finished_at.lock()
+        self.finished_at.lock().map(|f| f.0)
     }
+
+    /// When the job reached a terminal state, by the wall clock.
+    pub fn finished_wall(&self) -> Option<SystemTime> {
+        self.finished_at.lock().map(|f| f.1)
+    }
+}
+
+/// `v` in the terminal state `status`.
+fn terminate(v: &mut JobView, status: Status, stats: Option<Stats>, error: Option<String>) {
+    v.status = status;
+    v.stats = stats;
+    v.error = error;
+    if status == Status::Done {
+        v.progress.fraction = 1.0;
+    }
+}
+
+/// Move `job` to a terminal state (with `output` once done) unless it is in one; returns
+/// whether it did. Its record is written first: a state a client has seen survives a restart.
+/// Only the job's owner of the moment calls this (its worker, or whoever took it off the
+/// queue), so no other state can slip in between the record and the change.
+pub fn settle(
+    job: &Job,
+    store: &Store,
+    status: Status,
+    stats: Option<Stats>,
+    error: Option<String>,
+    output: Option<JobOutput>,
+) -> bool {
+    let mut view = job.view();
+    if view.status.is_terminal() {
+        return false;
+    }
+    terminate(&mut view, status, stats.clone(), error.clone());
+    let images = output.as_ref().map(Images::of);
+    if let Err(e) = records::save_render(store, job, &view, images.as_ref()) {
+        tracing::error!(render = %job.id, "the render's record is not kept: {e}");
+    }
+    if let Some(out) = output {
+        let _ = job.output.set(out);
+    }
+    job.finish(status, stats, error)
 }
 
 /// The solver's view of a job: progress into the watch channel, cancellation from the flag or
@@ -321,6 +414,11 @@ impl Jobs {
         Jobs { map: Mutex::new(HashMap::new()), next: AtomicU64::new(0), ttl, max_finished, max_bytes }
     }
 
+    /// Start fresh ids past `n` (the highest number of a kept record).
+    pub fn continue_after(&self, n: u64) {
+        self.next.fetch_max(n, Ordering::Relaxed);
+    }
+
     /// A new, unique render id.
     pub fn fresh_id(&self) -> String {
         let n = self.next.fetch_add(1, Ordering::Relaxed) + 1;
@@ -361,7 +459,10 @@ impl Jobs {
             .map
             .lock()
             .values()
-            .filter(|j| j.scene.id == scene && !j.state.borrow().status.is_terminal())
+            .filter(|j| {
+                let v = j.state.borrow();
+                v.scene == scene && !v.status.is_terminal()
+            })
             .map(|j| j.id.clone())
             .collect();
         ids.sort();
@@ -374,11 +475,19 @@ impl Jobs {
         Status::ALL.iter().map(|s| (s.name(), views.iter().filter(|v| *v == s).count())).collect()
     }
 
-    /// Drop finished jobs past their time, then the oldest beyond the count and byte bounds.
-    pub fn prune(&self) {
+    /// Drop finished jobs past their time, then the oldest beyond the count and byte bounds;
+    /// returns the ids dropped.
+    pub fn prune(&self) -> Vec<String> {
         let now = Instant::now();
         let mut map = self.map.lock();
-        map.retain(|_, j| j.finished_at().is_none_or(|t| now.duration_since(t) < self.ttl));
+        let mut dropped = Vec::new();
+        map.retain(|id, j| {
+            let keep = j.finished_at().is_none_or(|t| now.duration_since(t) < self.ttl);
+            if !keep {
+                dropped.push(id.clone());
+            }
+            keep
+        });
         let mut finished: Vec<(Instant, String, u64)> = map
             .values()
             .filter_map(|j| {
@@ -394,9 +503,11 @@ impl Jobs {
                 break;
             }
             map.remove(id);
+            dropped.push(id.clone());
             count -= 1;
             bytes -= b;
         }
+        dropped
     }
 
     /// Bytes of images the finished jobs hold.
@@ -415,6 +526,8 @@ pub struct WorkerContext {
     pub metrics: Arc<Metrics>,
     /// Most time a job may run.
     pub job_timeout: Duration,
+    /// Where finished jobs are kept.
+    pub store: Arc<Store>,
 }
 
 /// Start `n` worker threads.
@@ -463,8 +576,9 @@ pub fn time_limit_message(limit: Duration) -> String {
 
 /// Run one job to a terminal state; a panic fails the job, not the worker.
 fn run(job: &Job, ctx: &WorkerContext) {
+    let store = &ctx.store;
     if job.cancel_requested() {
-        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+        settle(job, store, Status::Cancelled, None, Some(job.cancel_reason()), None);
         return;
     }
     job.state.send_modify(|v| v.status = Status::Running);
@@ -472,17 +586,16 @@ fn run(job: &Job, ctx: &WorkerContext) {
     let result = catch_unwind(AssertUnwindSafe(|| render(job, ctx, &progress)));
     match result {
         Ok(Ok((stats, output))) => {
-            let _ = job.output.set(output);
-            job.finish(Status::Done, Some(stats), None);
+            settle(job, store, Status::Done, Some(stats), None, Some(output));
         }
         Ok(Err(RenderError::Solve(SolveError::Cancelled))) if job.cancel_requested() => {
-            job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+            settle(job, store, Status::Cancelled, None, Some(job.cancel_reason()), None);
         }
         Ok(Err(RenderError::Solve(SolveError::Cancelled))) => {
-            job.finish(Status::Failed, None, Some(time_limit_message(ctx.job_timeout)));
+            settle(job, store, Status::Failed, None, Some(time_limit_message(ctx.job_timeout)), None);
         }
         Ok(Err(e)) => {
-            job.finish(Status::Failed, None, Some(failure(&e)));
+            settle(job, store, Status::Failed, None, Some(failure(&e)), None);
         }
         Err(panic) => {
             let what = panic
@@ -491,7 +604,8 @@ fn run(job: &Job, ctx: &WorkerContext) {
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
             tracing::error!(job = %job.id, panic = %what, "render panicked");
-            job.finish(Status::Failed, None, Some("internal error: the render panicked".into()));
+            let error = Some("internal error: the render panicked".to_string());
+            settle(job, store, Status::Failed, None, error, None);
         }
     }
 }
@@ -499,14 +613,14 @@ fn run(job: &Job, ctx: &WorkerContext) {
 /// The render itself: the cached (or fresh) solve, a relight when the emission differs, the view.
 fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Stats, JobOutput), RenderError> {
     let t0 = Instant::now();
-    let settings = &job.settings;
-    let entry = &job.scene;
+    let Source { scene: entry, settings } =
+        job.source.as_ref().ok_or_else(|| RenderError::Invalid("the render has no scene".into()))?;
     let mut scene = entry.scene.clone();
     let unmatched = apply_lights(&mut scene, settings);
     let tracer = entry.tracer();
     let emission: Vec<_> =
         scene.polygons.iter().map(|p| p.emission).chain(scene.lights.iter().map(|l| l.intensity)).collect();
-    let key = CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(&scene), &settings.params);
+    let key = cache_key(entry, &scene, settings);
     let mut miss = false;
     let cached = loop {
         let res = ctx.cache.get_or_solve(key.clone(), || {
@@ -564,9 +678,13 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
         png: Bytes::from(out.image.exposed(settings.exposure).png_bytes().map_err(enc)?),
         exr: Bytes::from(out.image.exr_bytes().map_err(enc)?),
         mesh_png: tokio::sync::OnceCell::new(),
-        key,
-        view_key,
-        camera,
+        made_from: Some(MadeFrom { key, view_key, camera }),
     };
     Ok((out.stats, output))
+}
+
+/// The cache key of a render of `entry` under `settings`, `lit` the scene with the render's
+/// lights applied.
+pub fn cache_key(entry: &SceneEntry, lit: &Scene, settings: &RenderSettings) -> CacheKey {
+    CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(lit), &settings.params)
 }

@@ -5,7 +5,8 @@
 //! are still cached, drawing the mesh costs one ray per pixel. When the hierarchy was evicted,
 //! it is solved again under the same parameters and the eye triples are refined again: that
 //! costs about what the job did, and under other light the re-solved mesh may differ a little
-//! from the one the image was made with (refinement is radiance weighted).
+//! from the one the image was made with (refinement is radiance weighted). A render restored
+//! from disk is drawn so too, while its scene is still there; the picture is kept in its record.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
@@ -13,7 +14,8 @@ use std::time::Instant;
 
 use axum::body::Bytes;
 
-use super::jobs::{time_limit_message, Job, JobOutput, WorkerContext};
+use super::jobs::{cache_key, time_limit_message, Job, JobOutput, Source, WorkerContext};
+use super::records::{save_render, Images};
 use super::ApiError;
 use crate::pipeline::{mesh_picture, solve_scene, RenderError};
 use crate::render::Image;
@@ -39,6 +41,13 @@ pub async fn picture(
     let Some(out) = job.output.get() else {
         return Err(ApiError::Conflict(format!("render {:?} has no image yet", job.id)));
     };
+    if out.mesh_png.get().is_none() && job.source.is_none() {
+        return Err(ApiError::Conflict(format!(
+            "render {:?} was restored after a restart without its scene (deleted since): its mesh \
+             picture cannot be drawn",
+            job.id
+        )));
+    }
     let bytes = out
         .mesh_png
         .get_or_try_init(|| async {
@@ -50,7 +59,11 @@ pub async fn picture(
             let timeout = ctx.job_timeout;
             let metrics = ctx.metrics.clone();
             let drawn = tokio::task::spawn_blocking(move || {
-                catch_unwind(AssertUnwindSafe(|| draw(&job, &ctx).map(Bytes::from)))
+                catch_unwind(AssertUnwindSafe(|| {
+                    let png = draw(&job, &ctx).map(Bytes::from)?;
+                    keep(&job, &ctx, &png);
+                    Ok(png)
+                }))
             })
             .await
             .map_err(|e| ApiError::Internal(format!("mesh task: {e}")))?;
@@ -70,33 +83,43 @@ pub async fn picture(
     Ok(bytes.clone())
 }
 
+/// Keep the drawn picture in the job's record (a failure is logged: the picture is still
+/// served, and drawn again after a restart).
+fn keep(job: &Job, ctx: &WorkerContext, png: &Bytes) {
+    let Some(out) = job.output.get() else { return };
+    let images = Images { png: out.png.clone(), exr: out.exr.clone(), mesh: Some(png.clone()) };
+    if let Err(e) = save_render(&ctx.store, job, &job.view(), Some(&images)) {
+        tracing::warn!(render = %job.id, "the mesh picture is not kept: {e}");
+    }
+}
+
 /// Find (or re-make) the hierarchy and view of the job's image and draw the mesh over it.
 fn draw(job: &Job, ctx: &WorkerContext) -> Result<Vec<u8>, RenderError> {
     let out: &JobOutput = job.output.get().ok_or_else(|| RenderError::Invalid("no image".into()))?;
+    let Source { scene: entry, settings } =
+        job.source.as_ref().ok_or_else(|| RenderError::Invalid("the render has no scene".into()))?;
     let progress = Deadline(Instant::now() + ctx.job_timeout);
-    let entry = &job.scene;
     let mut scene = entry.scene.clone();
-    crate::pipeline::apply_lights(&mut scene, &job.settings);
+    crate::pipeline::apply_lights(&mut scene, settings);
     let tracer = entry.tracer();
-    let params = &job.settings.params;
+    let params = &settings.params;
+    // A restored render's hierarchy and view are no longer cached: solve again, view afresh.
+    let (key, view_key, camera) = match &out.made_from {
+        Some(m) => (m.key.clone(), Some(&m.view_key), m.camera.clone()),
+        None => {
+            let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+            (cache_key(entry, &scene, settings), None, camera)
+        }
+    };
     let emission: Vec<Rgb> = scene.polygons.iter().map(|p| p.emission).collect();
     let cached = ctx
         .cache
-        .get_or_solve(out.key.clone(), || Ok((solve_scene(&scene, tracer, params, &progress)?, emission)))
+        .get_or_solve(key, || Ok((solve_scene(&scene, tracer, params, &progress)?, emission)))
         .map_err(|e| (*e).clone())?;
-    let kept =
-        (cached.generation == out.view_key.generation()).then(|| ctx.cache.view(&out.view_key)).flatten();
+    let kept = view_key.filter(|k| cached.generation == k.generation()).and_then(|k| ctx.cache.view(k));
     let image = decode_exr(&out.exr)?;
-    let mesh = mesh_picture(
-        &scene,
-        tracer,
-        &cached.solved,
-        kept.as_deref(),
-        &out.camera,
-        params,
-        &image,
-        &progress,
-    )?;
+    let mesh =
+        mesh_picture(&scene, tracer, &cached.solved, kept.as_deref(), &camera, params, &image, &progress)?;
     mesh.png_bytes().map_err(|e| RenderError::Invalid(format!("image encoding failed: {e}")))
 }
 

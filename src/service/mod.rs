@@ -10,9 +10,11 @@ mod error;
 mod jobs;
 mod mesh;
 mod metrics;
+mod records;
 mod renders;
 mod request;
 mod scenes;
+mod store;
 
 use std::future::Future;
 use std::ops::Deref;
@@ -34,9 +36,10 @@ pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
 
 use cache::HierarchyCache;
-use jobs::{Jobs, Queue, WorkerContext};
+use jobs::{settle, Jobs, Queue, WorkerContext};
 use metrics::{Gauges, Metrics};
 use scenes::Scenes;
+use store::{Kind, Store};
 
 /// The OpenAPI description served at `GET /openapi.yaml`.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
@@ -85,6 +88,23 @@ impl AppState {
         );
         config.limits.max_job_memory_mb = per_job;
         crate::memory::set_process_budget(Some(config.limits.max_memory_mb.saturating_mul(1_000_000)));
+        let store = Arc::new(match &config.data_dir {
+            Some(dir) => Store::open(dir)?,
+            None => Store::memory(),
+        });
+        let l = &config.limits;
+        let scenes = Scenes::with_samples();
+        let jobs = Jobs::new(l.finished_ttl, l.max_finished, l.finished_bytes);
+        if store.is_persistent() {
+            scenes.continue_after(records::highest_id(&store, Kind::Scene, "scene-"));
+            jobs.continue_after(records::highest_id(&store, Kind::Render, "r"));
+            let kept_scenes = records::restore_scenes(&store, &scenes);
+            let kept_renders = records::restore_renders(&store, &jobs, &scenes, l);
+            for id in jobs.prune() {
+                store.delete(Kind::Render, &id);
+            }
+            tracing::info!(scenes = kept_scenes, renders = kept_renders, "restored from the data folder");
+        }
         let metrics = Arc::new(Metrics::default());
         let cache = Arc::new(HierarchyCache::new(config.cache_mb.saturating_mul(1 << 20), metrics.clone()));
         let queue = Arc::new(Queue::new(config.limits.max_queue));
@@ -93,13 +113,12 @@ impl AppState {
             cache: cache.clone(),
             metrics: metrics.clone(),
             job_timeout: config.limits.job_timeout,
+            store,
         });
         jobs::spawn_workers(config.workers, workers.clone())?;
-        let l = &config.limits;
-        let jobs = Jobs::new(l.finished_ttl, l.max_finished, l.finished_bytes);
         let mesh_permits = Arc::new(tokio::sync::Semaphore::new(config.workers));
         Ok(AppState(Arc::new(Shared {
-            scenes: Scenes::with_samples(),
+            scenes,
             jobs,
             queue,
             cache,
@@ -148,7 +167,7 @@ pub async fn run(
         let mut tick = tokio::time::interval(Duration::from_secs(30));
         loop {
             tick.tick().await;
-            pruner.jobs.prune();
+            prune(&pruner).await;
         }
     });
     let (drained_tx, drained_rx) = tokio::sync::oneshot::channel::<()>();
@@ -183,9 +202,15 @@ pub async fn run(
 pub async fn drain(state: &AppState) {
     state.draining.store(true, Ordering::SeqCst);
     let queued = state.queue.close();
-    for job in &queued {
-        job.request_cancel("cancelled: the service is shutting down");
-        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+    let (cancel, store) = (queued.clone(), state.workers.store.clone());
+    let settled = tokio::task::spawn_blocking(move || {
+        for job in &cancel {
+            job.request_cancel("cancelled: the service is shutting down");
+            settle(job, &store, Status::Cancelled, None, Some(job.cancel_reason()), None);
+        }
+    });
+    if let Err(e) = settled.await {
+        tracing::error!("cancelling the queued jobs: {e}");
     }
     let running = state.jobs.unfinished().len();
     tracing::info!(queued = queued.len(), running, "shutting down: queued jobs cancelled");
@@ -214,6 +239,23 @@ pub async fn drain(state: &AppState) {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     tracing::info!("shut down: no job left running");
+}
+
+/// Forget finished jobs past their time or beyond the bounds, and delete their records.
+async fn prune(state: &AppState) {
+    let dropped = state.jobs.prune();
+    if dropped.is_empty() || !state.workers.store.is_persistent() {
+        return;
+    }
+    let store = state.workers.store.clone();
+    let deleted = tokio::task::spawn_blocking(move || {
+        for id in &dropped {
+            store.delete(Kind::Render, id);
+        }
+    });
+    if let Err(e) = deleted.await {
+        tracing::error!("deleting expired render records: {e}");
+    }
 }
 
 /// Start the service on `config.addr` and serve until Ctrl-C or SIGTERM.

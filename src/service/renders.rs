@@ -12,8 +12,10 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 
-use super::jobs::{Job, JobView, Refused, Status};
+use super::jobs::{settle, Job, JobView, Refused, Status};
+use super::records::save_render;
 use super::request::RenderRequest;
+use super::store::Kind as RecordKind;
 use super::{ApiError, AppState};
 
 /// `POST /v1/renders`: validate, queue, answer `202` with the status.
@@ -40,13 +42,32 @@ pub async fn create(
         ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
     })?;
     let settings = req.settings(&state.config.limits, &entry.scene.camera)?;
-    state.jobs.prune();
-    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry.clone(), settings));
+    super::prune(&state).await;
+    let store = state.workers.store.clone();
+    // The request is kept with the render's record (its mesh can be drawn after a restart).
+    let request = if store.is_persistent() { serde_json::from_slice(&body).ok() } else { None };
+    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry.clone(), settings, request));
     state.scenes.with_scene(&entry, || state.jobs.insert(job.clone())).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: it was just deleted", req.scene))
     })?;
+    if store.is_persistent() {
+        // Written before the job can run, so that its terminal record is the last word.
+        let queued = job.clone();
+        let saved = tokio::task::spawn_blocking(move || save_render(&store, &queued, &queued.view(), None))
+            .await
+            .map_err(|e| e.to_string())
+            .and_then(|r| r);
+        if let Err(e) = saved {
+            state.jobs.remove(&job.id);
+            tracing::error!(render = %job.id, "cannot keep the render's record: {e}");
+            return Err(ApiError::Unavailable(
+                "the render cannot be kept on the service's disk (--data-dir): retry later".into(),
+            ));
+        }
+    }
     if let Err(refused) = state.queue.push(job.clone()) {
         state.jobs.remove(&job.id);
+        state.workers.store.delete(RecordKind::Render, &job.id);
         state.metrics.rejected.fetch_add(1, Ordering::Relaxed);
         return Err(match refused {
             Refused::Full(len) => ApiError::QueueFull(len),
@@ -90,7 +111,13 @@ pub async fn cancel(
     let job = find(&state, &id)?;
     job.request_cancel("cancelled by the client");
     if state.queue.remove(&id) {
-        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+        // Taken off the queue, the job is ours to settle; its record is written first.
+        let (queued, store) = (job.clone(), state.workers.store.clone());
+        tokio::task::spawn_blocking(move || {
+            settle(&queued, &store, Status::Cancelled, None, Some(queued.cancel_reason()), None)
+        })
+        .await
+        .map_err(|e| ApiError::Internal(format!("cancel task: {e}")))?;
     }
     Ok(Json(job.view()))
 }

@@ -15,6 +15,9 @@ use axum::Json;
 use parking_lot::RwLock;
 use serde::Serialize;
 
+use super::jobs::Jobs;
+use super::records::save_scene;
+use super::store::Kind;
 use super::{ApiError, AppState};
 use crate::geometry::Tracer;
 use crate::scene::{load_slice, samples, LightShape, Scene};
@@ -226,6 +229,27 @@ impl Scenes {
         self.map.read().len()
     }
 
+    /// Forget scene `id` unless a queued or running job uses it (`409` naming them).
+    fn remove_unused(&self, id: &str, jobs: &Jobs) -> Result<(), ApiError> {
+        // The write lock orders this against [`Scenes::with_scene`]: a render either was
+        // registered before the check (and is named here) or finds the scene gone.
+        let mut map = self.map.write();
+        if !map.contains_key(id) {
+            return Err(not_found(id));
+        }
+        let busy = jobs.using_scene(id);
+        if !busy.is_empty() {
+            return Err(ApiError::Conflict(in_use(id, &busy)));
+        }
+        map.remove(id);
+        Ok(())
+    }
+
+    /// Start fresh ids past `scene-{n}` (the highest of a kept record).
+    pub fn continue_after(&self, n: u64) {
+        self.next.fetch_max(n, Ordering::Relaxed);
+    }
+
     fn fresh_id(&self) -> String {
         let n = self.next.fetch_add(1, Ordering::Relaxed);
         format!("scene-{}", n + 1)
@@ -252,7 +276,8 @@ pub async fn upload(
     if body.is_empty() {
         return Err(ApiError::BadRequest("empty body: expected a glTF 2.0 file".into()));
     }
-    let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&body))))
+    let file = body.clone();
+    let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&file))))
         .await
         .map_err(|e| ApiError::Internal(format!("import task: {e}")))?;
     let scene = match imported {
@@ -268,6 +293,20 @@ pub async fn upload(
         )));
     }
     let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false));
+    let store = state.workers.store.clone();
+    if store.is_persistent() {
+        let id = entry.id.clone();
+        let saved = tokio::task::spawn_blocking(move || save_scene(&store, &id, &body))
+            .await
+            .map_err(|e| e.to_string())
+            .and_then(|r| r);
+        if let Err(e) = saved {
+            tracing::error!(scene = %entry.id, "cannot keep the scene: {e}");
+            return Err(ApiError::Unavailable(
+                "the scene cannot be kept on the service's disk (--data-dir): retry later".into(),
+            ));
+        }
+    }
     state.scenes.insert(entry.clone());
     let location = format!("/v1/scenes/{}", entry.id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(entry.info())).into_response())
@@ -294,17 +333,13 @@ pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Resul
 /// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; finished renders keep their
 /// copy. A scene a queued or running render uses is refused with `409` naming the renders.
 pub async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
-    // The write lock orders this against [`Scenes::with_scene`]: a render either was
-    // registered before the check (and is named here) or finds the scene gone.
-    let mut map = state.scenes.map.write();
-    if !map.contains_key(&id) {
-        return Err(not_found(&id));
+    state.scenes.remove_unused(&id, &state.jobs)?;
+    let store = state.workers.store.clone();
+    if store.is_persistent() {
+        tokio::task::spawn_blocking(move || store.delete(Kind::Scene, &id))
+            .await
+            .map_err(|e| ApiError::Internal(format!("scene deletion task: {e}")))?;
     }
-    let busy = state.jobs.using_scene(&id);
-    if !busy.is_empty() {
-        return Err(ApiError::Conflict(in_use(&id, &busy)));
-    }
-    map.remove(&id);
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -30,10 +30,10 @@ pub use params::{Quality, SolverParams};
 pub use refine::RefineContext;
 pub use weights::radiance_weights;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The phases a render goes through, for progress reports.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Phase {
     /// Importing the scene.

@@ -14,6 +14,8 @@ use serde_json::Value;
 pub struct Server {
     pub child: Child,
     pub base: String,
+    /// The lines logged before the address.
+    pub startup_log: Vec<String>,
     log: Receiver<String>,
 }
 
@@ -42,8 +44,10 @@ impl Server {
             });
         }
         let t0 = Instant::now();
+        let mut startup_log = Vec::new();
         let base = loop {
             let line = log.recv_timeout(Duration::from_secs(30)).expect("the server logs its address");
+            startup_log.push(line.clone());
             if let Some(at) = line.find("listening on http://") {
                 let url: String = line[at + "listening on ".len()..]
                     .chars()
@@ -53,7 +57,13 @@ impl Server {
             }
             assert!(t0.elapsed() < Duration::from_secs(30), "no address logged");
         };
-        Server { child, base, log }
+        Server { child, base, startup_log, log }
+    }
+
+    /// Stop the process at once (SIGKILL: no drain, no flush) and reap it.
+    pub fn kill9(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
     }
 
     /// Send SIGTERM.
