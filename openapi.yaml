@@ -17,12 +17,21 @@ info:
     problem naming it. On SIGTERM queued renders are cancelled, running ones get a grace period
     to finish and are then cancelled, and new renders are refused with `503`. With a data folder
     (`trirad serve --data-dir`) uploaded scenes and renders survive a restart; a render cut off
-    by one comes back `failed`.
+    by one comes back `failed`. With API keys (`trirad serve --api-keys-file`) every route but
+    `/healthz` wants `Authorization: Bearer KEY` (or `X-Api-Key: KEY`) and answers `401`
+    without a valid one; each key sees only the scenes and renders it made (another key's id
+    answers `404` as an unknown one does), and the sample scenes, which it may not delete (`403`).
+    Without keys (the default) no credentials are needed.
+security:
+  - {}
+  - bearerKey: []
+  - headerKey: []
 paths:
   /healthz:
     get:
       operationId: health
-      summary: Liveness check.
+      summary: Liveness check (never wants a key).
+      security: []
       responses:
         '200':
           description: The service is up.
@@ -44,6 +53,7 @@ paths:
         trirad_views_reused_total and the
         trirad_solve_seconds histogram.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Metrics.
           content:
@@ -54,6 +64,7 @@ paths:
       operationId: openapi
       summary: This description.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The OpenAPI document, YAML text (a mapping once parsed).
           content:
@@ -64,6 +75,7 @@ paths:
       operationId: listScenes
       summary: List registered scenes.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Every scene, sorted by id.
           content:
@@ -99,6 +111,7 @@ paths:
           application/octet-stream:
             schema: {type: string, format: binary}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: Imported.
           headers:
@@ -122,6 +135,7 @@ paths:
       operationId: getScene
       summary: Describe a scene, with the light names renders may override.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The scene.
           content:
@@ -132,9 +146,15 @@ paths:
       operationId: deleteScene
       summary: Forget a scene (sample scenes too); finished renders keep their copy.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '204':
           description: Deleted.
         '404': {$ref: '#/components/responses/NotFound'}
+        '403':
+          description: API keys are configured and the scene is shared by every key (a sample scene).
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
         '409':
           description: A queued or running render uses the scene; the detail names the renders.
           content:
@@ -145,6 +165,7 @@ paths:
       operationId: listRenders
       summary: List known render jobs.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Every job not yet expired.
           content:
@@ -166,6 +187,7 @@ paths:
             schema: {$ref: '#/components/schemas/RenderRequest'}
             example: {scene: cornell, width: 32, height: 32, quality: draft}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '202':
           description: Queued.
           headers:
@@ -208,6 +230,7 @@ paths:
       operationId: getRender
       summary: Status, progress and (once done) statistics of a job.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The status.
           content:
@@ -222,6 +245,7 @@ paths:
         is left as it is. The cancelled job is not deleted: `GET` answers its status
         (`cancelled`, with the reason in `error`) until it expires like any finished job.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The status after the request.
           content:
@@ -238,6 +262,7 @@ paths:
         A queued job is cancelled at once, a running one stops within a second; a finished job
         is left as it is. No body is read. The job stays readable until it expires.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The status after the request.
           content:
@@ -252,6 +277,7 @@ paths:
       operationId: getImagePng
       summary: The image, sRGB 8-bit PNG.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200': {$ref: '#/components/responses/Png'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -264,6 +290,7 @@ paths:
       operationId: getImageExr
       summary: The image, linear radiance, 32-bit float OpenEXR.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The image.
           headers:
@@ -287,6 +314,7 @@ paths:
         evicted, the hierarchy is solved again (as long as the render took), bounded by the time
         limit per render.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200': {$ref: '#/components/responses/Png'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -302,6 +330,7 @@ paths:
         One `status` event (data: a RenderStatus as JSON) at once and one per change (phase,
         1% of progress, state); the stream ends after the terminal state.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The event stream.
           content:
@@ -318,7 +347,26 @@ paths:
                     contentSchema: {$ref: '#/components/schemas/RenderStatus'}
         '404': {$ref: '#/components/responses/NotFound'}
 components:
+  securitySchemes:
+    bearerKey:
+      type: http
+      scheme: bearer
+      description: 'An API key of `--api-keys-file`, as `Authorization: Bearer KEY`.'
+    headerKey:
+      type: apiKey
+      in: header
+      name: X-Api-Key
+      description: 'The same key, as `X-Api-Key: KEY`.'
   responses:
+    Unauthorized:
+      description: API keys are configured and the request has none, or one that is not valid.
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="trirad"`'
+          schema: {type: string}
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
     BadRequest:
       description: Malformed JSON, an unknown field, a parameter out of range or a broken glTF file; the detail names it.
       content:

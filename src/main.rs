@@ -92,6 +92,11 @@ struct ServeArgs {
     /// none, all in memory]. Renders cut off by a stop come back failed.
     #[arg(long, env = "TRIRAD_DATA_DIR", value_name = "DIR")]
     data_dir: Option<PathBuf>,
+    /// Require an API key on every route but /healthz (`Authorization: Bearer KEY` or
+    /// `X-Api-Key: KEY`): FILE holds one key a line (`sha256:<hex>` for a key's hash, `#`
+    /// comments); each key sees only its own scenes and renders, and the samples [default: open].
+    #[arg(long, env = "TRIRAD_API_KEYS_FILE", value_name = "FILE")]
+    api_keys_file: Option<PathBuf>,
 }
 
 /// `trirad` with no subcommand: `serve` with its defaults and environment.
@@ -720,6 +725,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         shutdown_grace: Duration::from_secs_f64(a.shutdown_grace_s),
         limits,
         data_dir: a.data_dir,
+        api_keys: a.api_keys_file.as_deref().map(trirad::service::ApiKeys::load).transpose()?,
     };
     trirad::service::serve(config)
 }

@@ -207,3 +207,30 @@ fn a_damaged_record_is_skipped_with_a_warning_and_the_service_still_starts() {
     let again = submit(&c, &base, &json!({"scene": kept, "width": 8, "height": 8, "quality": "draft"}));
     wait_done(&c, &base, &again);
 }
+
+#[test]
+fn what_a_key_uploaded_stays_its_own_after_a_restart() {
+    let dir = TempDir::new("owners");
+    let keys = dir.0.join("keys");
+    std::fs::write(&keys, "# tenants\nkey-one-0123456789\nkey-two-0123456789\n").unwrap();
+    let keyed = ["--api-keys-file", keys.to_str().unwrap()];
+    let c = client();
+    let mut first = serve(&dir, &keyed);
+    let r = c
+        .post(format!("{}/v1/scenes", first.base))
+        .bearer_auth("key-one-0123456789")
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("fig9-alpha25").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    first.kill9();
+    let second = serve(&dir, &keyed);
+    let get = |key: &str| {
+        c.get(format!("{}/v1/scenes/{scene}", second.base)).bearer_auth(key).send().unwrap().status()
+    };
+    assert_eq!(get("key-one-0123456789"), StatusCode::OK);
+    assert_eq!(get("key-two-0123456789"), StatusCode::NOT_FOUND);
+    assert_eq!(get("key-three"), StatusCode::UNAUTHORIZED);
+}

@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::render::{relative_rmse, Image};
 use trirad::scene::{load_slice, samples};
-use trirad::service::{drain, run, AppState, Config, Limits};
+use trirad::service::{drain, run, ApiKeys, AppState, Config, Limits};
 use trirad::solver::{Quality, Silent};
 use trirad::Rgb;
 
@@ -925,4 +925,125 @@ fn a_sky_is_part_of_the_hierarchy_and_its_colour_re_lights_from_the_cache() {
     // A bad sky is a 400 naming it.
     let r = c.post(format!("{base}/v1/renders")).json(&body(json!([1.0, -1.0, 0.0]), 24)).send().unwrap();
     assert_problem(r, StatusCode::BAD_REQUEST, "sky");
+}
+
+const KEY_A: &str = "key-alpha-0123456789";
+const KEY_B: &str = "key-beta-9876543210";
+
+/// A service with two API keys, the second given in the keys file by its SHA-256.
+fn keyed() -> &'static str {
+    static URL: OnceLock<String> = OnceLock::new();
+    URL.get_or_init(|| {
+        use sha2::Digest;
+        let hashed: String = sha2::Sha256::digest(KEY_B).iter().map(|b| format!("{b:02x}")).collect();
+        let file = format!("# two tenants\n{KEY_A}\n\n  sha256:{hashed}  \n");
+        start(Config { workers: 1, api_keys: Some(ApiKeys::parse(&file).unwrap()), ..Config::default() })
+    })
+}
+
+#[test]
+fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
+    let (c, base) = (client(), keyed());
+    healthy(&c, base);
+    for (path, method) in spec().operations() {
+        if path == "/healthz" {
+            continue;
+        }
+        let url = format!("{base}{}", path.replace("{id}", "cornell"));
+        let request = |auth: Option<(&str, &str)>| {
+            let mut r = match method.as_str() {
+                "GET" => c.get(&url),
+                "POST" => c.post(&url).header("content-type", "application/json").body("{}"),
+                "DELETE" => c.delete(&url),
+                m => panic!("{m} {path}: a method this test does not drive"),
+            };
+            if let Some((name, value)) = auth {
+                r = r.header(name, value);
+            }
+            r.send().unwrap()
+        };
+        let wrong = format!("Bearer {KEY_A}x");
+        for auth in [None, Some(("authorization", wrong.as_str())), Some(("x-api-key", "key-alpha"))] {
+            let r = request(auth);
+            let challenge = r.headers().get("www-authenticate").map(|v| v.to_str().unwrap().to_string());
+            assert!(challenge.is_some_and(|v| v.starts_with("Bearer")), "{method} {path} {auth:?}");
+            let (s, problem) = checked(&path, &method, r);
+            assert_eq!(s, StatusCode::UNAUTHORIZED, "{method} {path} with {auth:?}");
+            let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+            let needle = if auth.is_none() { "API key is required" } else { "not valid" };
+            assert!(detail.contains(needle), "{detail}");
+        }
+    }
+    assert_eq!(c.get(format!("{base}/no/such/route")).send().unwrap().status(), StatusCode::UNAUTHORIZED);
+    // Either header, the scheme in any case; a stored hash matches its key.
+    let ok = [
+        c.get(format!("{base}/v1/scenes")).bearer_auth(KEY_A).send().unwrap(),
+        c.get(format!("{base}/v1/scenes")).header("authorization", format!("bearer {KEY_B}")).send().unwrap(),
+        c.get(format!("{base}/v1/scenes")).header("x-api-key", KEY_B).send().unwrap(),
+        c.get(format!("{base}/metrics")).bearer_auth(KEY_A).send().unwrap(),
+    ];
+    for r in ok {
+        assert_eq!(r.status(), StatusCode::OK);
+    }
+}
+
+#[test]
+fn each_api_key_sees_only_its_own_scenes_and_renders_and_the_samples() {
+    let (c, base) = (client(), keyed());
+    let get = |key: &str, path: &str| c.get(format!("{base}{path}")).bearer_auth(key).send().unwrap();
+    let r = c
+        .post(format!("{base}/v1/scenes"))
+        .bearer_auth(KEY_A)
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("fig9-alpha25").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let body = json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"});
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_A).json(&body).send().unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let render = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let t0 = Instant::now();
+    while get(KEY_A, &format!("/v1/renders/{render}")).json::<Value>().unwrap()["status"] != "done" {
+        assert!(t0.elapsed() < Duration::from_secs(30), "render {render} not done");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ids = |v: Value, key: &str| -> Vec<String> {
+        v[key].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap().to_string()).collect()
+    };
+    // Another key's scene is as absent as an unknown one: the same status and the same words.
+    let theirs = get(KEY_B, &format!("/v1/scenes/{scene}"));
+    assert_problem(theirs, StatusCode::NOT_FOUND, &format!("no scene with id {scene:?}"));
+    let b_scenes = ids(get(KEY_B, "/v1/scenes").json().unwrap(), "scenes");
+    assert!(b_scenes.contains(&"cornell".to_string()) && !b_scenes.contains(&scene), "{b_scenes:?}");
+    assert!(ids(get(KEY_A, "/v1/scenes").json().unwrap(), "scenes").contains(&scene));
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_B).json(&body).send().unwrap();
+    assert_problem(r, StatusCode::UNPROCESSABLE_ENTITY, &format!("no scene with id {scene:?}"));
+    // And so is another key's render, on every route.
+    let unknown = format!("no render with id {render:?}");
+    for path in ["", "/image.png", "/image.exr", "/mesh.png", "/events"] {
+        assert_problem(get(KEY_B, &format!("/v1/renders/{render}{path}")), StatusCode::NOT_FOUND, &unknown);
+    }
+    let r = c.post(format!("{base}/v1/renders/{render}/cancel")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &unknown);
+    let r = c.delete(format!("{base}/v1/renders/{render}")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &unknown);
+    let r = c.delete(format!("{base}/v1/scenes/{scene}")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &format!("no scene with id {scene:?}"));
+    assert!(!ids(get(KEY_B, "/v1/renders").json().unwrap(), "renders").contains(&render));
+    assert!(ids(get(KEY_A, "/v1/renders").json().unwrap(), "renders").contains(&render));
+    assert_eq!(get(KEY_A, &format!("/v1/renders/{render}/image.png")).status(), StatusCode::OK);
+    // The samples are everyone's: each key renders them, none deletes them.
+    let sample = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"});
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_B).json(&sample).send().unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let b_render = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    assert_eq!(get(KEY_A, &format!("/v1/renders/{b_render}")).status(), StatusCode::NOT_FOUND);
+    let r = c.delete(format!("{base}/v1/scenes/cornell")).bearer_auth(KEY_B).send().unwrap();
+    let (s, _) = checked("/v1/scenes/{id}", "DELETE", r);
+    assert_eq!(s, StatusCode::FORBIDDEN);
+    assert_eq!(get(KEY_A, "/v1/scenes/cornell").status(), StatusCode::OK);
+    let r = c.delete(format!("{base}/v1/scenes/{scene}")).bearer_auth(KEY_A).send().unwrap();
+    assert_eq!(r.status(), StatusCode::NO_CONTENT);
 }

@@ -5,6 +5,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use super::auth::ApiKeys;
+
 /// Bounds on what one client can ask for, and on what the service keeps.
 #[derive(Clone, Debug)]
 pub struct Limits {
@@ -104,6 +106,8 @@ pub struct Config {
     pub limits: Limits,
     /// Where uploaded scenes and renders are kept across restarts; `None` keeps them in memory.
     pub data_dir: Option<PathBuf>,
+    /// The API keys every route but `/healthz` wants; `None` leaves the service open.
+    pub api_keys: Option<ApiKeys>,
 }
 
 /// Three quarters of the machine's memory, in MB (16384 when it cannot be read).
@@ -150,6 +154,7 @@ impl Default for Config {
             shutdown_grace: Duration::from_secs(10),
             limits: Limits::default(),
             data_dir: None,
+            api_keys: None,
         }
     }
 }

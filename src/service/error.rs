@@ -14,6 +14,15 @@ pub enum ApiError {
     /// Malformed JSON, a parameter out of range, a broken glTF file.
     #[error("{0}")]
     BadRequest(String),
+    /// API keys are configured and the request has no valid one.
+    #[error("{}", if *presented { "the API key is not valid" } else { "an API key is required: send Authorization: Bearer KEY (or X-Api-Key: KEY)" })]
+    Unauthorized {
+        /// Whether the request sent a key at all.
+        presented: bool,
+    },
+    /// Shared and read-only for this caller (a sample scene while API keys are configured).
+    #[error("{0}")]
+    Forbidden(String),
     /// No such scene or render.
     #[error("{0}")]
     NotFound(String),
@@ -67,6 +76,8 @@ impl ApiError {
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
+            ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
@@ -87,6 +98,14 @@ impl IntoResponse for ApiError {
         let mut resp = problem(self.status(), &self.to_string());
         if let ApiError::QueueFull(_) | ApiError::Unavailable(_) = self {
             resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_S));
+        }
+        if let ApiError::Unauthorized { presented } = self {
+            let challenge = if presented {
+                "Bearer realm=\"trirad\", error=\"invalid_token\""
+            } else {
+                "Bearer realm=\"trirad\""
+            };
+            resp.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(challenge));
         }
         resp
     }

@@ -14,6 +14,7 @@ use parking_lot::{Condvar, Mutex};
 use serde::{Deserialize, Serialize};
 use tokio::sync::watch;
 
+use super::auth::Owner;
 use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
 use super::records::{self, Images};
@@ -139,6 +140,8 @@ pub struct Source {
 pub struct Job {
     /// Render id.
     pub id: String,
+    /// The key that submitted it; `None` on an open service.
+    pub owner: Option<Owner>,
     /// What it renders; `None` only for a render restored from disk whose scene is gone (or
     /// whose request today's limits refuse): its images stay, its mesh cannot be drawn.
     pub source: Option<Source>,
@@ -158,6 +161,7 @@ impl Job {
     /// A queued job of `request`.
     pub fn new(
         id: String,
+        owner: Option<Owner>,
         scene: Arc<SceneEntry>,
         settings: RenderSettings,
         request: Option<serde_json::Value>,
@@ -172,6 +176,7 @@ impl Job {
         };
         Job {
             id,
+            owner,
             source: Some(Source { scene, settings }),
             request,
             cancel: AtomicBool::new(false),
@@ -185,6 +190,7 @@ impl Job {
     /// A finished job read back from its record ([`records`]), finished at `finished`.
     pub fn restored(
         view: JobView,
+        owner: Option<Owner>,
         source: Option<Source>,
         request: Option<serde_json::Value>,
         output: Option<JobOutput>,
@@ -196,6 +202,7 @@ impl Job {
         }
         Job {
             id: view.id.clone(),
+            owner,
             source,
             request,
             cancel: AtomicBool::new(false),

@@ -4,6 +4,7 @@
 //! [`app`] builds the router over an [`AppState`] so tests can drive it; [`run`] serves it on a
 //! listener; [`serve`] is the CLI's entry point.
 
+mod auth;
 mod cache;
 mod config;
 mod error;
@@ -31,6 +32,7 @@ use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
+pub use auth::ApiKeys;
 pub use config::{default_memory_mb, default_workers, Config, Limits, MAX_IMAGE_SIDE};
 pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
@@ -79,6 +81,9 @@ impl AppState {
         }
         config.limits.validate()?;
         let per_job = config.job_memory_mb()?;
+        if let Some(keys) = &config.api_keys {
+            tracing::info!(keys = keys.len(), "API keys required on every route but /healthz");
+        }
         tracing::info!(
             service_mb = config.limits.max_memory_mb,
             per_render_mb = per_job,
@@ -151,6 +156,7 @@ pub fn app(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(limit))
         .layer(RequestBodyLimitLayer::new(limit))
         .layer(axum::middleware::map_response_with_state(state.clone(), problemize))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::authenticate))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }

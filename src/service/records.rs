@@ -14,6 +14,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use axum::body::Bytes;
 use serde::{Deserialize, Serialize};
 
+use super::auth::Owner;
 use super::jobs::{Job, JobOutput, JobView, Jobs, Source, Status};
 use super::request::RenderRequest;
 use super::scenes::{SceneEntry, Scenes};
@@ -29,17 +30,23 @@ pub fn unix_ms(t: SystemTime) -> u64 {
 #[derive(Serialize, Deserialize)]
 struct SceneHeader {
     id: String,
+    #[serde(default)]
+    owner: Option<Owner>,
 }
 
-/// Keep an uploaded scene: its id and the file as sent.
-pub fn save_scene(store: &Store, id: &str, file: &[u8]) -> Result<(), String> {
-    let header = serde_json::to_vec(&SceneHeader { id: id.to_string() }).map_err(|e| e.to_string())?;
+/// Keep an uploaded scene: its id, its owner and the file as sent.
+pub fn save_scene(store: &Store, id: &str, owner: Option<Owner>, file: &[u8]) -> Result<(), String> {
+    let header = SceneHeader { id: id.to_string(), owner };
+    let header = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
     store.save(Kind::Scene, id, &[&header, file])
 }
 
 #[derive(Serialize, Deserialize)]
 struct RenderHeader {
     view: JobView,
+    /// The key that submitted it.
+    #[serde(default)]
+    owner: Option<Owner>,
     /// The request as submitted (a record without one restores without its mesh picture).
     #[serde(default)]
     request: Option<serde_json::Value>,
@@ -55,7 +62,12 @@ pub fn save_render(store: &Store, job: &Job, view: &JobView, images: Option<&Ima
     }
     let finished_unix_ms =
         view.status.is_terminal().then(|| unix_ms(job.finished_wall().unwrap_or_else(SystemTime::now)));
-    let header = RenderHeader { view: view.clone(), request: job.request.clone(), finished_unix_ms };
+    let header = RenderHeader {
+        view: view.clone(),
+        owner: job.owner.clone(),
+        request: job.request.clone(),
+        finished_unix_ms,
+    };
     let header = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
     let empty: &[u8] = &[];
     let (png, exr, mesh) = images
@@ -116,7 +128,7 @@ fn scene_of(id: &str, parts: &[Vec<u8>]) -> Result<SceneEntry, String> {
     let imported =
         std::panic::catch_unwind(|| load_slice(file)).map_err(|_| "the import panicked".to_string())?;
     let scene = imported.map_err(|e| format!("glTF import failed: {e}"))?;
-    Ok(SceneEntry::new(id.to_string(), scene, false))
+    Ok(SceneEntry::new(id.to_string(), scene, false, header.owner))
 }
 
 /// Bring back every kept render into `jobs`, with its scene from `scenes` when it is still
@@ -187,7 +199,7 @@ fn job_of(
     };
     let source = source_of(&view.scene, header.request.as_ref(), scenes, limits);
     let finished = (now.checked_sub(age).unwrap_or(now), wall.checked_sub(age).unwrap_or(wall));
-    let job = Job::restored(view, source, header.request, output, finished);
+    let job = Job::restored(view, header.owner, source, header.request, output, finished);
     Ok(Some((Arc::new(job), cut_off)))
 }
 

@@ -12,6 +12,7 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 
+use super::auth::Caller;
 use super::jobs::{settle, Job, JobView, Refused, Status};
 use super::records::save_render;
 use super::request::RenderRequest;
@@ -21,6 +22,7 @@ use super::{ApiError, AppState};
 /// `POST /v1/renders`: validate, queue, answer `202` with the status.
 pub async fn create(
     State(state): State<AppState>,
+    caller: Caller,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
@@ -38,7 +40,7 @@ pub async fn create(
     let body = body.map_err(|e| super::body_error(&state, e))?;
     let req: RenderRequest = serde_json::from_slice(&body)
         .map_err(|e| ApiError::BadRequest(format!("invalid render request: {e}")))?;
-    let entry = state.scenes.get(&req.scene).ok_or_else(|| {
+    let entry = state.scenes.get_for(&req.scene, &caller).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
     })?;
     let settings = req.settings(&state.config.limits, &entry.scene.camera)?;
@@ -46,7 +48,7 @@ pub async fn create(
     let store = state.workers.store.clone();
     // The request is kept with the render's record (its mesh can be drawn after a restart).
     let request = if store.is_persistent() { serde_json::from_slice(&body).ok() } else { None };
-    let job = Arc::new(Job::new(state.jobs.fresh_id(), entry.clone(), settings, request));
+    let job = Arc::new(Job::new(state.jobs.fresh_id(), caller.owner(), entry.clone(), settings, request));
     state.scenes.with_scene(&entry, || state.jobs.insert(job.clone())).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: it was just deleted", req.scene))
     })?;
@@ -82,23 +84,30 @@ fn shutting_down() -> ApiError {
     ApiError::Unavailable("the service is shutting down: no new renders are accepted".into())
 }
 
-fn find(state: &AppState, id: &str) -> Result<Arc<Job>, ApiError> {
+/// The job `id` if `caller` may see it: another key's job is as absent as an unknown one.
+fn find(state: &AppState, caller: &Caller, id: &str) -> Result<Arc<Job>, ApiError> {
     state
         .jobs
         .get(id)
+        .filter(|j| caller.sees(j.owner.as_ref()))
         .ok_or_else(|| ApiError::NotFound(format!("no render with id {id:?} (finished renders expire)")))
 }
 
-/// `GET /v1/renders`: every known job's status.
-pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
-    let mut views: Vec<JobView> = state.jobs.all().iter().map(|j| j.view()).collect();
+/// `GET /v1/renders`: the status of every known job the caller may see.
+pub async fn list(State(state): State<AppState>, caller: Caller) -> Json<serde_json::Value> {
+    let mut views: Vec<JobView> =
+        state.jobs.all().iter().filter(|j| caller.sees(j.owner.as_ref())).map(|j| j.view()).collect();
     views.sort_by(|a, b| a.id.cmp(&b.id));
     Json(serde_json::json!({ "renders": views }))
 }
 
 /// `GET /v1/renders/{id}`.
-pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobView>, ApiError> {
-    Ok(Json(find(&state, &id)?.view()))
+pub async fn get(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<JobView>, ApiError> {
+    Ok(Json(find(&state, &caller, &id)?.view()))
 }
 
 /// `POST /v1/renders/{id}/cancel`, and `DELETE /v1/renders/{id}` (DESIGN.md: it cancels too):
@@ -106,9 +115,10 @@ pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Resul
 /// job is left as it is); answers the status.
 pub async fn cancel(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
-    let job = find(&state, &id)?;
+    let job = find(&state, &caller, &id)?;
     job.request_cancel("cancelled by the client");
     if state.queue.remove(&id) {
         // Taken off the queue, the job is ours to settle; its record is written first.
@@ -130,8 +140,14 @@ enum Kind {
     Mesh,
 }
 
-async fn image(state: AppState, id: String, headers: HeaderMap, kind: Kind) -> Result<Response, ApiError> {
-    let job = find(&state, &id)?;
+async fn image(
+    state: AppState,
+    caller: Caller,
+    id: String,
+    headers: HeaderMap,
+    kind: Kind,
+) -> Result<Response, ApiError> {
+    let job = find(&state, &caller, &id)?;
     let Some(out) = job.output.get() else {
         let v = job.view();
         return Err(ApiError::Conflict(format!("render {id:?} is {}: no image yet", v.status.name())));
@@ -173,34 +189,41 @@ async fn image(state: AppState, id: String, headers: HeaderMap, kind: Kind) -> R
 /// `GET /v1/renders/{id}/image.png`.
 pub async fn png(
     State(s): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     h: HeaderMap,
 ) -> Result<Response, ApiError> {
-    image(s, id, h, Kind::Png).await
+    image(s, caller, id, h, Kind::Png).await
 }
 
 /// `GET /v1/renders/{id}/image.exr`.
 pub async fn exr(
     State(s): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     h: HeaderMap,
 ) -> Result<Response, ApiError> {
-    image(s, id, h, Kind::Exr).await
+    image(s, caller, id, h, Kind::Exr).await
 }
 
 /// `GET /v1/renders/{id}/mesh.png`.
 pub async fn mesh(
     State(s): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     h: HeaderMap,
 ) -> Result<Response, ApiError> {
-    image(s, id, h, Kind::Mesh).await
+    image(s, caller, id, h, Kind::Mesh).await
 }
 
 /// `GET /v1/renders/{id}/events`: the status as server-sent `status` events, one per change,
 /// ending after the terminal state.
-pub async fn events(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    let rx = find(&state, &id)?.subscribe();
+pub async fn events(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let rx = find(&state, &caller, &id)?.subscribe();
     let stream = futures_util::stream::unfold((rx, true, false), |(mut rx, first, done)| async move {
         if done {
             return None;

@@ -15,6 +15,7 @@ use axum::Json;
 use parking_lot::RwLock;
 use serde::Serialize;
 
+use super::auth::{Caller, Owner};
 use super::jobs::Jobs;
 use super::records::save_scene;
 use super::store::Kind;
@@ -33,14 +34,16 @@ pub struct SceneEntry {
     pub content_hash: u64,
     /// True for the built-in sample scenes.
     pub sample: bool,
+    /// The key that uploaded it; `None` for the samples and for uploads to an open service.
+    pub owner: Option<Owner>,
     tracer: OnceLock<Tracer>,
 }
 
 impl SceneEntry {
     /// Wrap an imported scene.
-    pub fn new(id: String, scene: Scene, sample: bool) -> SceneEntry {
+    pub fn new(id: String, scene: Scene, sample: bool, owner: Option<Owner>) -> SceneEntry {
         let content_hash = content_hash(&scene);
-        SceneEntry { id, scene, content_hash, sample, tracer: OnceLock::new() }
+        SceneEntry { id, scene, content_hash, sample, owner, tracer: OnceLock::new() }
     }
 
     /// The ray tracer over the scene's polygons (emission overrides do not change geometry, so
@@ -199,7 +202,7 @@ impl Scenes {
         for name in samples::names() {
             let Some(bytes) = samples::get(name) else { continue };
             match load_slice(bytes) {
-                Ok(scene) => scenes.insert(Arc::new(SceneEntry::new(name.to_string(), scene, true))),
+                Ok(scene) => scenes.insert(Arc::new(SceneEntry::new(name.to_string(), scene, true, None))),
                 Err(e) => tracing::warn!("sample scene {name}: {e}"),
             }
         }
@@ -209,6 +212,11 @@ impl Scenes {
     /// Look a scene up.
     pub fn get(&self, id: &str) -> Option<Arc<SceneEntry>> {
         self.map.read().get(id).cloned()
+    }
+
+    /// Look up a scene `caller` may see: another key's scene is as absent as an unknown one.
+    pub fn get_for(&self, id: &str, caller: &Caller) -> Option<Arc<SceneEntry>> {
+        self.get(id).filter(|e| caller.sees(e.owner.as_ref()))
     }
 
     /// Run `register` with the scene `id` while holding the registry, unless the scene is gone:
@@ -229,13 +237,17 @@ impl Scenes {
         self.map.read().len()
     }
 
-    /// Forget scene `id` unless a queued or running job uses it (`409` naming them).
-    fn remove_unused(&self, id: &str, jobs: &Jobs) -> Result<(), ApiError> {
+    /// Forget scene `id` unless a queued or running job uses it (`409` naming them). With
+    /// API keys, a scene no key owns (a sample) is shared and stays (`403`).
+    fn remove_unused(&self, id: &str, jobs: &Jobs, caller: &Caller) -> Result<(), ApiError> {
         // The write lock orders this against [`Scenes::with_scene`]: a render either was
         // registered before the check (and is named here) or finds the scene gone.
         let mut map = self.map.write();
-        if !map.contains_key(id) {
-            return Err(not_found(id));
+        let entry = map.get(id).filter(|e| caller.sees(e.owner.as_ref())).ok_or_else(|| not_found(id))?;
+        if caller.keyed() && entry.owner.is_none() {
+            return Err(ApiError::Forbidden(format!(
+                "scene {id:?} is shared by every API key: it cannot be deleted while keys are configured"
+            )));
         }
         let busy = jobs.using_scene(id);
         if !busy.is_empty() {
@@ -259,6 +271,7 @@ impl Scenes {
 /// `POST /v1/scenes`: import a glTF (JSON or binary) body.
 pub async fn upload(
     State(state): State<AppState>,
+    caller: Caller,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
@@ -292,11 +305,11 @@ pub async fn upload(
             scene.polygons.len()
         )));
     }
-    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false));
+    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false, caller.owner()));
     let store = state.workers.store.clone();
     if store.is_persistent() {
-        let id = entry.id.clone();
-        let saved = tokio::task::spawn_blocking(move || save_scene(&store, &id, &body))
+        let (id, owner) = (entry.id.clone(), entry.owner.clone());
+        let saved = tokio::task::spawn_blocking(move || save_scene(&store, &id, owner, &body))
             .await
             .map_err(|e| e.to_string())
             .and_then(|r| r);
@@ -312,10 +325,16 @@ pub async fn upload(
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(entry.info())).into_response())
 }
 
-/// `GET /v1/scenes`.
-pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
-    let mut ids: Vec<(String, bool, usize)> =
-        state.scenes.map.read().values().map(|e| (e.id.clone(), e.sample, e.scene.polygons.len())).collect();
+/// `GET /v1/scenes`: the scenes the caller may see.
+pub async fn list(State(state): State<AppState>, caller: Caller) -> Json<serde_json::Value> {
+    let mut ids: Vec<(String, bool, usize)> = state
+        .scenes
+        .map
+        .read()
+        .values()
+        .filter(|e| caller.sees(e.owner.as_ref()))
+        .map(|e| (e.id.clone(), e.sample, e.scene.polygons.len()))
+        .collect();
     ids.sort();
     let scenes: Vec<_> = ids
         .into_iter()
@@ -325,15 +344,23 @@ pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
 }
 
 /// `GET /v1/scenes/{id}`.
-pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<SceneInfo>, ApiError> {
-    let entry = state.scenes.get(&id).ok_or_else(|| not_found(&id))?;
+pub async fn get(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<SceneInfo>, ApiError> {
+    let entry = state.scenes.get_for(&id, &caller).ok_or_else(|| not_found(&id))?;
     Ok(Json(entry.info()))
 }
 
 /// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; finished renders keep their
 /// copy. A scene a queued or running render uses is refused with `409` naming the renders.
-pub async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
-    state.scenes.remove_unused(&id, &state.jobs)?;
+pub async fn delete(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    state.scenes.remove_unused(&id, &state.jobs, &caller)?;
     let store = state.workers.store.clone();
     if store.is_persistent() {
         tokio::task::spawn_blocking(move || store.delete(Kind::Scene, &id))
