@@ -3,20 +3,21 @@
 //! Jobs run on dedicated threads (never on the async runtime); the solver reports progress and
 //! polls cancellation through [`Progress`], which writes into the job's watch channel.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
 use axum::body::Bytes;
-use parking_lot::{Condvar, Mutex};
+use parking_lot::Mutex;
 use serde::{Deserialize, Serialize};
 use tokio::sync::watch;
 
 use super::auth::Owner;
 use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
+use super::queue::Queue;
 use super::records::{self, Images};
 use super::scenes::{lights_hash, SceneEntry};
 use super::store::Store;
@@ -329,79 +330,6 @@ impl Progress for JobProgress<'_> {
 
     fn cancelled(&self) -> bool {
         self.job.cancel_requested() || Instant::now() >= self.deadline
-    }
-}
-
-/// Why a job was not queued.
-#[derive(Debug, PartialEq, Eq)]
-pub enum Refused {
-    /// The queue holds this many jobs already.
-    Full(usize),
-    /// The service is shutting down.
-    Closed,
-}
-
-/// The bounded FIFO of queued jobs.
-pub struct Queue {
-    jobs: Mutex<QueueState>,
-    ready: Condvar,
-    capacity: usize,
-}
-
-struct QueueState {
-    waiting: VecDeque<Arc<Job>>,
-    closed: bool,
-}
-
-impl Queue {
-    /// A queue of at most `capacity` waiting jobs.
-    pub fn new(capacity: usize) -> Queue {
-        let state = QueueState { waiting: VecDeque::new(), closed: false };
-        Queue { jobs: Mutex::new(state), ready: Condvar::new(), capacity }
-    }
-
-    /// Enqueue, unless full or closed.
-    pub fn push(&self, job: Arc<Job>) -> Result<(), Refused> {
-        let mut q = self.jobs.lock();
-        if q.closed {
-            return Err(Refused::Closed);
-        }
-        if q.waiting.len() >= self.capacity {
-            return Err(Refused::Full(q.waiting.len()));
-        }
-        q.waiting.push_back(job);
-        self.ready.notify_one();
-        Ok(())
-    }
-
-    /// Refuse every later push and hand back the jobs still waiting.
-    pub fn close(&self) -> Vec<Arc<Job>> {
-        let mut q = self.jobs.lock();
-        q.closed = true;
-        q.waiting.drain(..).collect()
-    }
-
-    /// Remove a waiting job; true when it was waiting.
-    pub fn remove(&self, id: &str) -> bool {
-        let mut q = self.jobs.lock();
-        let before = q.waiting.len();
-        q.waiting.retain(|j| j.id != id);
-        q.waiting.len() != before
-    }
-
-    /// Jobs waiting.
-    pub fn waiting(&self) -> usize {
-        self.jobs.lock().waiting.len()
-    }
-
-    fn pop(&self) -> Arc<Job> {
-        let mut q = self.jobs.lock();
-        loop {
-            if let Some(job) = q.waiting.pop_front() {
-                return job;
-            }
-            self.ready.wait(&mut q);
-        }
     }
 }
 

@@ -11,6 +11,7 @@ mod error;
 mod jobs;
 mod mesh;
 mod metrics;
+mod queue;
 mod records;
 mod renders;
 mod request;
@@ -38,8 +39,9 @@ pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
 
 use cache::HierarchyCache;
-use jobs::{settle, Jobs, Queue, WorkerContext};
+use jobs::{settle, Jobs, WorkerContext};
 use metrics::{Gauges, Metrics};
+use queue::Queue;
 use scenes::Scenes;
 use store::{Kind, Store};
 

@@ -13,7 +13,8 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 
 use super::auth::Caller;
-use super::jobs::{settle, Job, JobView, Refused, Status};
+use super::jobs::{settle, Job, JobView, Status};
+use super::queue::Refused;
 use super::records::save_render;
 use super::request::RenderRequest;
 use super::store::Kind as RecordKind;
