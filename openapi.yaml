@@ -15,12 +15,23 @@ info:
     time per render, queue length, image side, finished renders) is the service's default here
     and may be lowered by its operator (`trirad serve --help`); a request over a limit gets a
     problem naming it. On SIGTERM queued renders are cancelled, running ones get a grace period
-    to finish and are then cancelled, and new renders are refused with `503`.
+    to finish and are then cancelled, and new renders are refused with `503`. With a data folder
+    (`trirad serve --data-dir`) uploaded scenes and renders survive a restart; a render cut off
+    by one comes back `failed`. With API keys (`trirad serve --api-keys-file`) every route but
+    `/healthz` wants `Authorization: Bearer KEY` (or `X-Api-Key: KEY`) and answers `401`
+    without a valid one; each key sees only the scenes and renders it made (another key's id
+    answers `404` as an unknown one does), and the sample scenes, which it may not delete (`403`).
+    Without keys (the default) no credentials are needed.
+security:
+  - {}
+  - bearerKey: []
+  - headerKey: []
 paths:
   /healthz:
     get:
       operationId: health
-      summary: Liveness check.
+      summary: Liveness check (never wants a key).
+      security: []
       responses:
         '200':
           description: The service is up.
@@ -42,6 +53,7 @@ paths:
         trirad_views_reused_total and the
         trirad_solve_seconds histogram.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Metrics.
           content:
@@ -52,6 +64,7 @@ paths:
       operationId: openapi
       summary: This description.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The OpenAPI document, YAML text (a mapping once parsed).
           content:
@@ -78,6 +91,7 @@ paths:
             text/html:
               schema: {type: string}
         '304': {$ref: '#/components/responses/NotModified'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
   /viewer/{file}:
     parameters:
       - {name: file, in: path, required: true, schema: {type: string, enum: [app.js, api.js, orbit.js, style.css]}}
@@ -97,6 +111,7 @@ paths:
             text/css:
               schema: {type: string}
         '304': {$ref: '#/components/responses/NotModified'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
   /viewer/scenes/{id}/camera:
     parameters:
@@ -120,12 +135,14 @@ paths:
                   target: {$ref: '#/components/schemas/Vec3'}
                   up: {$ref: '#/components/schemas/Vec3'}
                   yfov_deg: {type: number, minimum: 0, maximum: 180}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
   /v1/scenes:
     get:
       operationId: listScenes
       summary: List registered scenes.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Every scene, sorted by id.
           content:
@@ -161,6 +178,7 @@ paths:
           application/octet-stream:
             schema: {type: string, format: binary}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: Imported.
           headers:
@@ -176,6 +194,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/scenes/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -183,6 +202,7 @@ paths:
       operationId: getScene
       summary: Describe a scene, with the light names renders may override.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The scene.
           content:
@@ -191,16 +211,28 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: deleteScene
-      summary: Forget a scene (sample scenes too); submitted renders keep their copy.
+      summary: Forget a scene (sample scenes too); finished renders keep their copy.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '204':
           description: Deleted.
         '404': {$ref: '#/components/responses/NotFound'}
+        '403':
+          description: API keys are configured and the scene is shared by every key (a sample scene).
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
+        '409':
+          description: A queued or running render uses the scene; the detail names the renders.
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
   /v1/renders:
     get:
       operationId: listRenders
       summary: List known render jobs.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Every job not yet expired.
           content:
@@ -222,6 +254,7 @@ paths:
             schema: {$ref: '#/components/schemas/RenderRequest'}
             example: {scene: cornell, width: 32, height: 32, quality: draft}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '202':
           description: Queued.
           headers:
@@ -234,6 +267,7 @@ paths:
           links:
             status: {operationId: getRender, parameters: {id: '$response.body#/id'}}
             cancel: {operationId: cancelRender, parameters: {id: '$response.body#/id'}}
+            postCancel: {operationId: postCancelRender, parameters: {id: '$response.body#/id'}}
             png: {operationId: getImagePng, parameters: {id: '$response.body#/id'}}
             exr: {operationId: getImageExr, parameters: {id: '$response.body#/id'}}
             mesh: {operationId: getMeshPng, parameters: {id: '$response.body#/id'}}
@@ -263,6 +297,7 @@ paths:
       operationId: getRender
       summary: Status, progress and (once done) statistics of a job.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The status.
           content:
@@ -271,8 +306,30 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: cancelRender
-      summary: Cancel a job (it stops within a second); a finished job is left as it is.
+      summary: Cancel a job, as `POST /v1/renders/{id}/cancel` does; the record stays readable.
+      description: |
+        A queued job is cancelled at once, a running one stops within a second; a finished job
+        is left as it is. The cancelled job is not deleted: `GET` answers its status
+        (`cancelled`, with the reason in `error`) until it expires like any finished job.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '200':
+          description: The status after the request.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/renders/{id}/cancel:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      operationId: postCancelRender
+      summary: Cancel a job, keeping its record (what `DELETE /v1/renders/{id}` does too).
+      description: |
+        A queued job is cancelled at once, a running one stops within a second; a finished job
+        is left as it is. No body is read. The job stays readable until it expires.
+      responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The status after the request.
           content:
@@ -287,6 +344,7 @@ paths:
       operationId: getImagePng
       summary: The image, sRGB 8-bit PNG.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200': {$ref: '#/components/responses/Png'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -299,6 +357,7 @@ paths:
       operationId: getImageExr
       summary: The image, linear radiance, 32-bit float OpenEXR.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The image.
           headers:
@@ -322,6 +381,7 @@ paths:
         evicted, the hierarchy is solved again (as long as the render took), bounded by the time
         limit per render.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200': {$ref: '#/components/responses/Png'}
         '304': {$ref: '#/components/responses/NotModified'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -337,6 +397,7 @@ paths:
         One `status` event (data: a RenderStatus as JSON) at once and one per change (phase,
         1% of progress, state); the stream ends after the terminal state.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The event stream.
           content:
@@ -353,7 +414,26 @@ paths:
                     contentSchema: {$ref: '#/components/schemas/RenderStatus'}
         '404': {$ref: '#/components/responses/NotFound'}
 components:
+  securitySchemes:
+    bearerKey:
+      type: http
+      scheme: bearer
+      description: 'An API key of `--api-keys-file`, as `Authorization: Bearer KEY`.'
+    headerKey:
+      type: apiKey
+      in: header
+      name: X-Api-Key
+      description: 'The same key, as `X-Api-Key: KEY`.'
   responses:
+    Unauthorized:
+      description: API keys are configured and the request has none, or one that is not valid.
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="trirad"`'
+          schema: {type: string}
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
     BadRequest:
       description: Malformed JSON, an unknown field, a parameter out of range or a broken glTF file; the detail names it.
       content:
@@ -365,7 +445,9 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     NotDone:
-      description: The render is queued, running, failed or cancelled.
+      description: >-
+        The render is queued, running, failed or cancelled (for mesh.png also: restored after a
+        restart whose scene was deleted, so the mesh cannot be drawn).
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -380,7 +462,9 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unavailable:
-      description: The service is shutting down, or the work passed the time limit; retry later (elsewhere).
+      description: >-
+        The service is shutting down, the work passed the time limit, or (with a data folder)
+        the scene or render could not be written to disk; retry later (elsewhere).
       headers:
         Retry-After:
           description: Seconds to wait.

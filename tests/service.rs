@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::render::{relative_rmse, Image};
 use trirad::scene::{load_slice, samples};
-use trirad::service::{drain, run, AppState, Config, Limits};
+use trirad::service::{drain, run, ApiKeys, AppState, Config, Limits};
 use trirad::solver::{Quality, Silent};
 use trirad::Rgb;
 
@@ -237,6 +237,61 @@ fn a_cancelled_job_stops_within_seconds() {
 }
 
 #[test]
+fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
+    let running = submit_ok(&c, base, &slow);
+    let queued = submit_ok(&c, base, &slow);
+    let t0 = Instant::now();
+    while status(&c, base, &running)["status"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let cancel = |id: &str| {
+        checked(
+            "/v1/renders/{id}/cancel",
+            "POST",
+            c.post(format!("{base}/v1/renders/{id}/cancel")).send().unwrap(),
+        )
+    };
+    // A queued job is cancelled at once: the answer already says so.
+    let (s, v) = cancel(&queued);
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(v.unwrap()["status"], "cancelled");
+    let t0 = Instant::now();
+    assert_eq!(cancel(&running).0, StatusCode::OK);
+    let v = wait(&c, base, &running, Duration::from_secs(5));
+    assert!(t0.elapsed() < Duration::from_secs(3), "cancel took {:?}", t0.elapsed());
+    for id in [&running, &queued] {
+        // The record stays: GET answers the cancelled status and the reason, the list shows it.
+        let (s, v) = get_checked(&c, base, "/v1/renders/{id}", &format!("/v1/renders/{id}"));
+        assert_eq!(s, StatusCode::OK);
+        let v = v.unwrap();
+        assert_eq!(v["status"], "cancelled", "{v}");
+        assert_eq!(v["error"], "cancelled by the client", "{v}");
+        let list: Value = c.get(format!("{base}/v1/renders")).send().unwrap().json().unwrap();
+        assert!(list["renders"].as_array().unwrap().iter().any(|r| r["id"] == id.as_str()), "{list}");
+        let r = c.get(format!("{base}/v1/renders/{id}/image.png")).send().unwrap();
+        assert_problem(r, StatusCode::CONFLICT, "cancelled");
+    }
+    assert_eq!(v["status"], "cancelled");
+    // Cancelling a finished job leaves it as it is.
+    let quick =
+        submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(30))["status"], "done");
+    let (s, v) = cancel(&quick);
+    assert_eq!((s, v.unwrap()["status"].clone()), (StatusCode::OK, json!("done")));
+    assert_eq!(
+        c.get(format!("{base}/v1/renders/{quick}/image.png")).send().unwrap().status(),
+        StatusCode::OK
+    );
+    let (s, _) = cancel("nope");
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    healthy(&c, base);
+}
+
+#[test]
 fn bad_input_is_a_problem_naming_it() {
     let (c, base) = (client(), shared());
     let up = |body: &'static str| {
@@ -410,6 +465,53 @@ fn scenes_can_be_uploaded_listed_and_deleted() {
     assert!(ids.contains(&id) && ids.contains(&"cornell"), "{ids:?}");
     assert_eq!(c.delete(format!("{base}{loc}")).send().unwrap().status(), StatusCode::NO_CONTENT);
     assert_eq!(c.get(format!("{base}{loc}")).send().unwrap().status(), StatusCode::NOT_FOUND);
+}
+
+#[test]
+fn a_scene_a_queued_or_running_render_uses_cannot_be_deleted() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let r = c
+        .post(format!("{base}/v1/scenes"))
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("cornell").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let quick = submit_ok(&c, base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(30))["status"], "done");
+    // Tens of seconds: it runs until cancelled.
+    let slow = json!({"scene": scene, "width": 512, "height": 512, "quality": "high"});
+    let running = submit_ok(&c, base, &slow);
+    let queued = submit_ok(&c, base, &slow);
+    let delete = || {
+        checked("/v1/scenes/{id}", "DELETE", c.delete(format!("{base}/v1/scenes/{scene}")).send().unwrap())
+    };
+    let (s, problem) = delete();
+    assert_eq!(s, StatusCode::CONFLICT);
+    let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains(&running) && detail.contains(&queued), "{detail}");
+    assert!(!detail.contains(&quick), "a finished render does not hold the scene: {detail}");
+    assert_eq!(c.get(format!("{base}/v1/scenes/{scene}")).send().unwrap().status(), StatusCode::OK);
+    // The queued one cancelled first (so it never runs and loads the machine): the running one
+    // alone still holds the scene.
+    c.post(format!("{base}/v1/renders/{queued}/cancel")).send().unwrap();
+    assert_eq!(status(&c, base, &queued)["status"], "cancelled");
+    let (s, problem) = delete();
+    assert_eq!(s, StatusCode::CONFLICT);
+    let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains(&running) && !detail.contains(&queued), "{detail}");
+    c.delete(format!("{base}/v1/renders/{running}")).send().unwrap();
+    assert_eq!(wait(&c, base, &running, Duration::from_secs(5))["status"], "cancelled");
+    assert_eq!(delete().0, StatusCode::NO_CONTENT);
+    assert_eq!(delete().0, StatusCode::NOT_FOUND);
+    // The finished render keeps its copy and its images.
+    assert_eq!(
+        c.get(format!("{base}/v1/renders/{quick}/image.png")).send().unwrap().status(),
+        StatusCode::OK
+    );
+    assert_problem(submit(&c, base, &slow), StatusCode::UNPROCESSABLE_ENTITY, &scene);
 }
 
 #[test]
@@ -823,4 +925,125 @@ fn a_sky_is_part_of_the_hierarchy_and_its_colour_re_lights_from_the_cache() {
     // A bad sky is a 400 naming it.
     let r = c.post(format!("{base}/v1/renders")).json(&body(json!([1.0, -1.0, 0.0]), 24)).send().unwrap();
     assert_problem(r, StatusCode::BAD_REQUEST, "sky");
+}
+
+const KEY_A: &str = "key-alpha-0123456789";
+const KEY_B: &str = "key-beta-9876543210";
+
+/// A service with two API keys, the second given in the keys file by its SHA-256.
+fn keyed() -> &'static str {
+    static URL: OnceLock<String> = OnceLock::new();
+    URL.get_or_init(|| {
+        use sha2::Digest;
+        let hashed: String = sha2::Sha256::digest(KEY_B).iter().map(|b| format!("{b:02x}")).collect();
+        let file = format!("# two tenants\n{KEY_A}\n\n  sha256:{hashed}  \n");
+        start(Config { workers: 1, api_keys: Some(ApiKeys::parse(&file).unwrap()), ..Config::default() })
+    })
+}
+
+#[test]
+fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
+    let (c, base) = (client(), keyed());
+    healthy(&c, base);
+    for (path, method) in spec().operations() {
+        if path == "/healthz" {
+            continue;
+        }
+        let url = format!("{base}{}", path.replace("{id}", "cornell"));
+        let request = |auth: Option<(&str, &str)>| {
+            let mut r = match method.as_str() {
+                "GET" => c.get(&url),
+                "POST" => c.post(&url).header("content-type", "application/json").body("{}"),
+                "DELETE" => c.delete(&url),
+                m => panic!("{m} {path}: a method this test does not drive"),
+            };
+            if let Some((name, value)) = auth {
+                r = r.header(name, value);
+            }
+            r.send().unwrap()
+        };
+        let wrong = format!("Bearer {KEY_A}x");
+        for auth in [None, Some(("authorization", wrong.as_str())), Some(("x-api-key", "key-alpha"))] {
+            let r = request(auth);
+            let challenge = r.headers().get("www-authenticate").map(|v| v.to_str().unwrap().to_string());
+            assert!(challenge.is_some_and(|v| v.starts_with("Bearer")), "{method} {path} {auth:?}");
+            let (s, problem) = checked(&path, &method, r);
+            assert_eq!(s, StatusCode::UNAUTHORIZED, "{method} {path} with {auth:?}");
+            let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+            let needle = if auth.is_none() { "API key is required" } else { "not valid" };
+            assert!(detail.contains(needle), "{detail}");
+        }
+    }
+    assert_eq!(c.get(format!("{base}/no/such/route")).send().unwrap().status(), StatusCode::UNAUTHORIZED);
+    // Either header, the scheme in any case; a stored hash matches its key.
+    let ok = [
+        c.get(format!("{base}/v1/scenes")).bearer_auth(KEY_A).send().unwrap(),
+        c.get(format!("{base}/v1/scenes")).header("authorization", format!("bearer {KEY_B}")).send().unwrap(),
+        c.get(format!("{base}/v1/scenes")).header("x-api-key", KEY_B).send().unwrap(),
+        c.get(format!("{base}/metrics")).bearer_auth(KEY_A).send().unwrap(),
+    ];
+    for r in ok {
+        assert_eq!(r.status(), StatusCode::OK);
+    }
+}
+
+#[test]
+fn each_api_key_sees_only_its_own_scenes_and_renders_and_the_samples() {
+    let (c, base) = (client(), keyed());
+    let get = |key: &str, path: &str| c.get(format!("{base}{path}")).bearer_auth(key).send().unwrap();
+    let r = c
+        .post(format!("{base}/v1/scenes"))
+        .bearer_auth(KEY_A)
+        .header("content-type", "model/gltf+json")
+        .body(samples::get("fig9-alpha25").unwrap())
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let body = json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"});
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_A).json(&body).send().unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let render = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let t0 = Instant::now();
+    while get(KEY_A, &format!("/v1/renders/{render}")).json::<Value>().unwrap()["status"] != "done" {
+        assert!(t0.elapsed() < Duration::from_secs(30), "render {render} not done");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ids = |v: Value, key: &str| -> Vec<String> {
+        v[key].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap().to_string()).collect()
+    };
+    // Another key's scene is as absent as an unknown one: the same status and the same words.
+    let theirs = get(KEY_B, &format!("/v1/scenes/{scene}"));
+    assert_problem(theirs, StatusCode::NOT_FOUND, &format!("no scene with id {scene:?}"));
+    let b_scenes = ids(get(KEY_B, "/v1/scenes").json().unwrap(), "scenes");
+    assert!(b_scenes.contains(&"cornell".to_string()) && !b_scenes.contains(&scene), "{b_scenes:?}");
+    assert!(ids(get(KEY_A, "/v1/scenes").json().unwrap(), "scenes").contains(&scene));
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_B).json(&body).send().unwrap();
+    assert_problem(r, StatusCode::UNPROCESSABLE_ENTITY, &format!("no scene with id {scene:?}"));
+    // And so is another key's render, on every route.
+    let unknown = format!("no render with id {render:?}");
+    for path in ["", "/image.png", "/image.exr", "/mesh.png", "/events"] {
+        assert_problem(get(KEY_B, &format!("/v1/renders/{render}{path}")), StatusCode::NOT_FOUND, &unknown);
+    }
+    let r = c.post(format!("{base}/v1/renders/{render}/cancel")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &unknown);
+    let r = c.delete(format!("{base}/v1/renders/{render}")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &unknown);
+    let r = c.delete(format!("{base}/v1/scenes/{scene}")).bearer_auth(KEY_B).send().unwrap();
+    assert_problem(r, StatusCode::NOT_FOUND, &format!("no scene with id {scene:?}"));
+    assert!(!ids(get(KEY_B, "/v1/renders").json().unwrap(), "renders").contains(&render));
+    assert!(ids(get(KEY_A, "/v1/renders").json().unwrap(), "renders").contains(&render));
+    assert_eq!(get(KEY_A, &format!("/v1/renders/{render}/image.png")).status(), StatusCode::OK);
+    // The samples are everyone's: each key renders them, none deletes them.
+    let sample = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"});
+    let r = c.post(format!("{base}/v1/renders")).bearer_auth(KEY_B).json(&sample).send().unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let b_render = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    assert_eq!(get(KEY_A, &format!("/v1/renders/{b_render}")).status(), StatusCode::NOT_FOUND);
+    let r = c.delete(format!("{base}/v1/scenes/cornell")).bearer_auth(KEY_B).send().unwrap();
+    let (s, _) = checked("/v1/scenes/{id}", "DELETE", r);
+    assert_eq!(s, StatusCode::FORBIDDEN);
+    assert_eq!(get(KEY_A, "/v1/scenes/cornell").status(), StatusCode::OK);
+    let r = c.delete(format!("{base}/v1/scenes/{scene}")).bearer_auth(KEY_A).send().unwrap();
+    assert_eq!(r.status(), StatusCode::NO_CONTENT);
 }

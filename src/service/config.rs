@@ -2,7 +2,10 @@
 //! on what one client may ask for. `trirad serve` fills it from flags and `TRIRAD_*` variables
 //! (README, "The service"); tests build it directly.
 
+use std::path::PathBuf;
 use std::time::Duration;
+
+use super::auth::ApiKeys;
 
 /// Bounds on what one client can ask for, and on what the service keeps.
 #[derive(Clone, Debug)]
@@ -101,6 +104,10 @@ pub struct Config {
     pub shutdown_grace: Duration,
     /// Request and job limits.
     pub limits: Limits,
+    /// Where uploaded scenes and renders are kept across restarts; `None` keeps them in memory.
+    pub data_dir: Option<PathBuf>,
+    /// The API keys every route but `/healthz` wants; `None` leaves the service open.
+    pub api_keys: Option<ApiKeys>,
 }
 
 /// Three quarters of the machine's memory, in MB (16384 when it cannot be read).
@@ -146,6 +153,8 @@ impl Default for Config {
             cache_mb: 512,
             shutdown_grace: Duration::from_secs(10),
             limits: Limits::default(),
+            data_dir: None,
+            api_keys: None,
         }
     }
 }

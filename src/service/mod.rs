@@ -4,15 +4,19 @@
 //! [`app`] builds the router over an [`AppState`] so tests can drive it; [`run`] serves it on a
 //! listener; [`serve`] is the CLI's entry point.
 
+mod auth;
 mod cache;
 mod config;
 mod error;
 mod jobs;
 mod mesh;
 mod metrics;
+mod queue;
+mod records;
 mod renders;
 mod request;
 mod scenes;
+mod store;
 mod viewer;
 
 use std::future::Future;
@@ -25,19 +29,22 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
+pub use auth::ApiKeys;
 pub use config::{default_memory_mb, default_workers, Config, Limits, MAX_IMAGE_SIDE};
 pub use error::{ApiError, PROBLEM_JSON};
 pub use jobs::{JobView, Status};
 
 use cache::HierarchyCache;
-use jobs::{Jobs, Queue, WorkerContext};
+use jobs::{settle, Jobs, WorkerContext};
 use metrics::{Gauges, Metrics};
+use queue::Queue;
 use scenes::Scenes;
+use store::{Kind, Store};
 
 /// The OpenAPI description served at `GET /openapi.yaml`.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
@@ -77,6 +84,9 @@ impl AppState {
         }
         config.limits.validate()?;
         let per_job = config.job_memory_mb()?;
+        if let Some(keys) = &config.api_keys {
+            tracing::info!(keys = keys.len(), "API keys required on every route but /healthz");
+        }
         tracing::info!(
             service_mb = config.limits.max_memory_mb,
             per_render_mb = per_job,
@@ -86,6 +96,23 @@ impl AppState {
         );
         config.limits.max_job_memory_mb = per_job;
         crate::memory::set_process_budget(Some(config.limits.max_memory_mb.saturating_mul(1_000_000)));
+        let store = Arc::new(match &config.data_dir {
+            Some(dir) => Store::open(dir)?,
+            None => Store::memory(),
+        });
+        let l = &config.limits;
+        let scenes = Scenes::with_samples();
+        let jobs = Jobs::new(l.finished_ttl, l.max_finished, l.finished_bytes);
+        if store.is_persistent() {
+            scenes.continue_after(records::highest_id(&store, Kind::Scene, "scene-"));
+            jobs.continue_after(records::highest_id(&store, Kind::Render, "r"));
+            let kept_scenes = records::restore_scenes(&store, &scenes);
+            let kept_renders = records::restore_renders(&store, &jobs, &scenes, l);
+            for id in jobs.prune() {
+                store.delete(Kind::Render, &id);
+            }
+            tracing::info!(scenes = kept_scenes, renders = kept_renders, "restored from the data folder");
+        }
         let metrics = Arc::new(Metrics::default());
         let cache = Arc::new(HierarchyCache::new(config.cache_mb.saturating_mul(1 << 20), metrics.clone()));
         let queue = Arc::new(Queue::new(config.limits.max_queue));
@@ -94,13 +121,12 @@ impl AppState {
             cache: cache.clone(),
             metrics: metrics.clone(),
             job_timeout: config.limits.job_timeout,
+            store,
         });
         jobs::spawn_workers(config.workers, workers.clone())?;
-        let l = &config.limits;
-        let jobs = Jobs::new(l.finished_ttl, l.max_finished, l.finished_bytes);
         let mesh_permits = Arc::new(tokio::sync::Semaphore::new(config.workers));
         Ok(AppState(Arc::new(Shared {
-            scenes: Scenes::with_samples(),
+            scenes,
             jobs,
             queue,
             cache,
@@ -124,6 +150,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/scenes/{id}", get(scenes::get).delete(scenes::delete))
         .route("/v1/renders", get(renders::list).post(renders::create))
         .route("/v1/renders/{id}", get(renders::get).delete(renders::cancel))
+        .route("/v1/renders/{id}/cancel", post(renders::cancel))
         .route("/v1/renders/{id}/image.png", get(renders::png))
         .route("/v1/renders/{id}/image.exr", get(renders::exr))
         .route("/v1/renders/{id}/mesh.png", get(renders::mesh))
@@ -133,6 +160,7 @@ pub fn app(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(limit))
         .layer(RequestBodyLimitLayer::new(limit))
         .layer(axum::middleware::map_response_with_state(state.clone(), problemize))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::authenticate))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -149,7 +177,7 @@ pub async fn run(
         let mut tick = tokio::time::interval(Duration::from_secs(30));
         loop {
             tick.tick().await;
-            pruner.jobs.prune();
+            prune(&pruner).await;
         }
     });
     let (drained_tx, drained_rx) = tokio::sync::oneshot::channel::<()>();
@@ -184,9 +212,15 @@ pub async fn run(
 pub async fn drain(state: &AppState) {
     state.draining.store(true, Ordering::SeqCst);
     let queued = state.queue.close();
-    for job in &queued {
-        job.request_cancel("cancelled: the service is shutting down");
-        job.finish(Status::Cancelled, None, Some(job.cancel_reason()));
+    let (cancel, store) = (queued.clone(), state.workers.store.clone());
+    let settled = tokio::task::spawn_blocking(move || {
+        for job in &cancel {
+            job.request_cancel("cancelled: the service is shutting down");
+            settle(job, &store, Status::Cancelled, None, Some(job.cancel_reason()), None);
+        }
+    });
+    if let Err(e) = settled.await {
+        tracing::error!("cancelling the queued jobs: {e}");
     }
     let running = state.jobs.unfinished().len();
     tracing::info!(queued = queued.len(), running, "shutting down: queued jobs cancelled");
@@ -215,6 +249,23 @@ pub async fn drain(state: &AppState) {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     tracing::info!("shut down: no job left running");
+}
+
+/// Forget finished jobs past their time or beyond the bounds, and delete their records.
+async fn prune(state: &AppState) {
+    let dropped = state.jobs.prune();
+    if dropped.is_empty() || !state.workers.store.is_persistent() {
+        return;
+    }
+    let store = state.workers.store.clone();
+    let deleted = tokio::task::spawn_blocking(move || {
+        for id in &dropped {
+            store.delete(Kind::Render, id);
+        }
+    });
+    if let Err(e) = deleted.await {
+        tracing::error!("deleting expired render records: {e}");
+    }
 }
 
 /// Start the service on `config.addr` and serve until Ctrl-C or SIGTERM.

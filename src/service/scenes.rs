@@ -15,6 +15,10 @@ use axum::Json;
 use parking_lot::RwLock;
 use serde::Serialize;
 
+use super::auth::{Caller, Owner};
+use super::jobs::Jobs;
+use super::records::save_scene;
+use super::store::Kind;
 use super::{ApiError, AppState};
 use crate::geometry::Tracer;
 use crate::scene::{load_slice, samples, LightShape, Scene};
@@ -30,14 +34,16 @@ pub struct SceneEntry {
     pub content_hash: u64,
     /// True for the built-in sample scenes.
     pub sample: bool,
+    /// The key that uploaded it; `None` for the samples and for uploads to an open service.
+    pub owner: Option<Owner>,
     tracer: OnceLock<Tracer>,
 }
 
 impl SceneEntry {
     /// Wrap an imported scene.
-    pub fn new(id: String, scene: Scene, sample: bool) -> SceneEntry {
+    pub fn new(id: String, scene: Scene, sample: bool, owner: Option<Owner>) -> SceneEntry {
         let content_hash = content_hash(&scene);
-        SceneEntry { id, scene, content_hash, sample, tracer: OnceLock::new() }
+        SceneEntry { id, scene, content_hash, sample, owner, tracer: OnceLock::new() }
     }
 
     /// The ray tracer over the scene's polygons (emission overrides do not change geometry, so
@@ -196,7 +202,7 @@ impl Scenes {
         for name in samples::names() {
             let Some(bytes) = samples::get(name) else { continue };
             match load_slice(bytes) {
-                Ok(scene) => scenes.insert(Arc::new(SceneEntry::new(name.to_string(), scene, true))),
+                Ok(scene) => scenes.insert(Arc::new(SceneEntry::new(name.to_string(), scene, true, None))),
                 Err(e) => tracing::warn!("sample scene {name}: {e}"),
             }
         }
@@ -206,6 +212,19 @@ impl Scenes {
     /// Look a scene up.
     pub fn get(&self, id: &str) -> Option<Arc<SceneEntry>> {
         self.map.read().get(id).cloned()
+    }
+
+    /// Look up a scene `caller` may see: another key's scene is as absent as an unknown one.
+    pub fn get_for(&self, id: &str, caller: &Caller) -> Option<Arc<SceneEntry>> {
+        self.get(id).filter(|e| caller.sees(e.owner.as_ref()))
+    }
+
+    /// Run `register` with the scene `id` while holding the registry, unless the scene is gone:
+    /// a render registered by `register` is seen by a `DELETE` of the scene.
+    pub fn with_scene<T>(&self, entry: &Arc<SceneEntry>, register: impl FnOnce() -> T) -> Option<T> {
+        let map = self.map.read();
+        let current = map.get(&entry.id)?;
+        Arc::ptr_eq(current, entry).then(register)
     }
 
     /// Register (or replace) a scene.
@@ -218,6 +237,31 @@ impl Scenes {
         self.map.read().len()
     }
 
+    /// Forget scene `id` unless a queued or running job uses it (`409` naming them). With
+    /// API keys, a scene no key owns (a sample) is shared and stays (`403`).
+    fn remove_unused(&self, id: &str, jobs: &Jobs, caller: &Caller) -> Result<(), ApiError> {
+        // The write lock orders this against [`Scenes::with_scene`]: a render either was
+        // registered before the check (and is named here) or finds the scene gone.
+        let mut map = self.map.write();
+        let entry = map.get(id).filter(|e| caller.sees(e.owner.as_ref())).ok_or_else(|| not_found(id))?;
+        if caller.keyed() && entry.owner.is_none() {
+            return Err(ApiError::Forbidden(format!(
+                "scene {id:?} is shared by every API key: it cannot be deleted while keys are configured"
+            )));
+        }
+        let busy = jobs.using_scene(id);
+        if !busy.is_empty() {
+            return Err(ApiError::Conflict(in_use(id, &busy)));
+        }
+        map.remove(id);
+        Ok(())
+    }
+
+    /// Start fresh ids past `scene-{n}` (the highest of a kept record).
+    pub fn continue_after(&self, n: u64) {
+        self.next.fetch_max(n, Ordering::Relaxed);
+    }
+
     fn fresh_id(&self) -> String {
         let n = self.next.fetch_add(1, Ordering::Relaxed);
         format!("scene-{}", n + 1)
@@ -227,6 +271,7 @@ impl Scenes {
 /// `POST /v1/scenes`: import a glTF (JSON or binary) body.
 pub async fn upload(
     State(state): State<AppState>,
+    caller: Caller,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
@@ -244,7 +289,8 @@ pub async fn upload(
     if body.is_empty() {
         return Err(ApiError::BadRequest("empty body: expected a glTF 2.0 file".into()));
     }
-    let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&body))))
+    let file = body.clone();
+    let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&file))))
         .await
         .map_err(|e| ApiError::Internal(format!("import task: {e}")))?;
     let scene = match imported {
@@ -259,16 +305,36 @@ pub async fn upload(
             scene.polygons.len()
         )));
     }
-    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false));
+    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false, caller.owner()));
+    let store = state.workers.store.clone();
+    if store.is_persistent() {
+        let (id, owner) = (entry.id.clone(), entry.owner.clone());
+        let saved = tokio::task::spawn_blocking(move || save_scene(&store, &id, owner, &body))
+            .await
+            .map_err(|e| e.to_string())
+            .and_then(|r| r);
+        if let Err(e) = saved {
+            tracing::error!(scene = %entry.id, "cannot keep the scene: {e}");
+            return Err(ApiError::Unavailable(
+                "the scene cannot be kept on the service's disk (--data-dir): retry later".into(),
+            ));
+        }
+    }
     state.scenes.insert(entry.clone());
     let location = format!("/v1/scenes/{}", entry.id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(entry.info())).into_response())
 }
 
-/// `GET /v1/scenes`.
-pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
-    let mut ids: Vec<(String, bool, usize)> =
-        state.scenes.map.read().values().map(|e| (e.id.clone(), e.sample, e.scene.polygons.len())).collect();
+/// `GET /v1/scenes`: the scenes the caller may see.
+pub async fn list(State(state): State<AppState>, caller: Caller) -> Json<serde_json::Value> {
+    let mut ids: Vec<(String, bool, usize)> = state
+        .scenes
+        .map
+        .read()
+        .values()
+        .filter(|e| caller.sees(e.owner.as_ref()))
+        .map(|e| (e.id.clone(), e.sample, e.scene.polygons.len()))
+        .collect();
     ids.sort();
     let scenes: Vec<_> = ids
         .into_iter()
@@ -278,16 +344,44 @@ pub async fn list(State(state): State<AppState>) -> Json<serde_json::Value> {
 }
 
 /// `GET /v1/scenes/{id}`.
-pub async fn get(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<SceneInfo>, ApiError> {
-    let entry = state.scenes.get(&id).ok_or_else(|| not_found(&id))?;
+pub async fn get(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<SceneInfo>, ApiError> {
+    let entry = state.scenes.get_for(&id, &caller).ok_or_else(|| not_found(&id))?;
     Ok(Json(entry.info()))
 }
 
-/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; renders already submitted keep
-/// their scene.
-pub async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
-    state.scenes.map.write().remove(&id).ok_or_else(|| not_found(&id))?;
+/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; finished renders keep their
+/// copy. A scene a queued or running render uses is refused with `409` naming the renders.
+pub async fn delete(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    state.scenes.remove_unused(&id, &state.jobs, &caller)?;
+    let store = state.workers.store.clone();
+    if store.is_persistent() {
+        tokio::task::spawn_blocking(move || store.delete(Kind::Scene, &id))
+            .await
+            .map_err(|e| ApiError::Internal(format!("scene deletion task: {e}")))?;
+    }
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// The `409` of deleting a scene that `renders` (queued or running) use.
+fn in_use(id: &str, renders: &[String]) -> String {
+    const SHOWN: usize = 10;
+    let mut names = renders.iter().take(SHOWN).map(|r| format!("{r:?}")).collect::<Vec<_>>().join(", ");
+    if renders.len() > SHOWN {
+        names.push_str(&format!(" and {} more", renders.len() - SHOWN));
+    }
+    let what = if renders.len() == 1 { "render" } else { "renders" };
+    format!(
+        "scene {id:?} is in use by the queued or running {what} {names}: cancel them \
+         (POST /v1/renders/{{id}}/cancel) or wait until they finish"
+    )
 }
 
 fn not_found(id: &str) -> ApiError {

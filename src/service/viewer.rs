@@ -136,8 +136,15 @@ impl LookAt {
 }
 
 /// `GET /viewer/scenes/{id}/camera`.
-async fn camera(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<LookAt>, ApiError> {
-    let entry =
-        state.scenes.get(&id).ok_or_else(|| ApiError::NotFound(format!("no scene with id {id:?}")))?;
+/// Another key's scene answers as an unknown one.
+async fn camera(
+    State(state): State<AppState>,
+    caller: super::auth::Caller,
+    Path(id): Path<String>,
+) -> Result<Json<LookAt>, ApiError> {
+    let entry = state
+        .scenes
+        .get_for(&id, &caller)
+        .ok_or_else(|| ApiError::NotFound(format!("no scene with id {id:?}")))?;
     Ok(Json(LookAt::of(&entry.scene.camera, entry.scene.bounds())))
 }
