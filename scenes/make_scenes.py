@@ -231,17 +231,23 @@ class Scene:
             f.write("\n")
 
 
-def cornell(floor_glossy=None, tall_glossy=None, walls_glossy=None, filename="cornell.gltf",
+def cornell(floor_glossy=None, tall_glossy=None, walls_glossy=None, back_glossy=None, short_glossy=None,
+            filename="cornell.gltf",
             description="The Cornell box: five Lambertian walls, a ceiling lamp, two white boxes."):
     """The classic Cornell box (the Cornell program's measured data, in metres, simplified to an
-    axis-aligned room): open at z = 0, looked into from +Z. `floor_glossy` and `tall_glossy`
-    (extras.glossy dicts) make the floor and the tall box glossy."""
+    axis-aligned room): open at z = 0, looked into from +Z. `floor_glossy`, `tall_glossy`,
+    `back_glossy` and `short_glossy` (extras.glossy dicts) make those surfaces glossy;
+    `walls_glossy` the red and green walls."""
     s = Scene()
     white = s.lambertian("white", [0.73, 0.73, 0.73])
-    floor = white if floor_glossy is None else s.material(
-        "glossy floor", floor_glossy["diffuse"], glossy=floor_glossy)
-    tall_white = white if tall_glossy is None else s.material(
-        "glossy block", tall_glossy["diffuse"], glossy=tall_glossy)
+
+    def glossy_or_white(name, glossy):
+        return white if glossy is None else s.material(name, glossy["diffuse"], glossy=glossy)
+
+    floor = glossy_or_white("glossy floor", floor_glossy)
+    tall_white = glossy_or_white("glossy block", tall_glossy)
+    back = glossy_or_white("glossy back wall", back_glossy)
+    short_white = glossy_or_white("glossy short box", short_glossy)
     red = s.lambertian("red", [0.63, 0.065, 0.05])
     green = s.lambertian("green", [0.14, 0.45, 0.091])
     if walls_glossy is not None:
@@ -252,12 +258,12 @@ def cornell(floor_glossy=None, tall_glossy=None, walls_glossy=None, filename="co
     x0, y0 = w / 2, h / 2
     s.object("floor", [(floor, [rect([x0, 0, -d / 2], [x0, 0, 0], [0, 0, d / 2], [0, 1, 0])])])
     s.object("ceiling", [(white, [rect([x0, h, -d / 2], [x0, 0, 0], [0, 0, d / 2], [0, -1, 0])])])
-    s.object("back wall", [(white, [rect([x0, y0, -d], [x0, 0, 0], [0, y0, 0], [0, 0, 1])])])
+    s.object("back wall", [(back, [rect([x0, y0, -d], [x0, 0, 0], [0, y0, 0], [0, 0, 1])])])
     s.object("left wall", [(red, [rect([0, y0, -d / 2], [0, y0, 0], [0, 0, d / 2], [1, 0, 0])])])
     s.object("right wall", [(green, [rect([w, y0, -d / 2], [0, y0, 0], [0, 0, d / 2], [-1, 0, 0])])])
     s.object("light", [(light, [rect([x0, h - 0.01, -2.795], [0.65, 0, 0], [0, 0, 0.525], [0, -1, 0])])])
     short = box(1.65, 1.65, 1.65)
-    s.object("short box", [(white, list(short.values()))], translation=[3.7, 0, -1.7], rotation=yaw(-17))
+    s.object("short box", [(short_white, list(short.values()))], translation=[3.7, 0, -1.7], rotation=yaw(-17))
     tall = box(1.65, 3.3, 1.65)
     s.object("tall box", [(tall_white, list(tall.values()))], translation=[1.85, 0, -3.5], rotation=yaw(17))
     s.camera("camera", [x0, y0, 8.0], [x0, y0, 0.0], 39.3)
@@ -275,6 +281,41 @@ def glossy_suite():
     cornell(walls_glossy={"exponent": 200, "specular": [0.5, 0.5, 0.5]},
             filename="glossy/facing-walls.gltf",
             description="The Cornell box with its red and green walls glossy (alpha 200), facing each other.")
+    cornell(floor_glossy={"exponent": 2000, "specular": [0.6, 0.6, 0.6], "diffuse": [0.1, 0.1, 0.1]},
+            filename="glossy/mirror-floor.gltf",
+            description="The Cornell box with a near-mirror floor (alpha 2000).")
+    cornell(floor_glossy={"exponent": 40, "specular": [0.4, 0.4, 0.4], "diffuse": [0.3, 0.3, 0.3]},
+            back_glossy={"exponent": 600, "specular": [0.5, 0.5, 0.5], "diffuse": [0.2, 0.2, 0.2]},
+            tall_glossy={"exponent": 10, "specular": [0.3, 0.3, 0.3], "diffuse": [0.4, 0.4, 0.4]},
+            short_glossy={"exponent": 150, "specular": [0.5, 0.45, 0.4], "diffuse": [0.2, 0.2, 0.2]},
+            filename="glossy/mixed-exponents.gltf",
+            description="The Cornell box with four glossy surfaces of exponents 10, 40, 150 and 600.")
+    grazing_block()
+
+
+def grazing_block():
+    """A glossy block (alpha 60) beside a red wall, both seen at grazing from the gap between
+    them: the wall's reflection in the block's face is a band that runs along the face."""
+    s = Scene()
+    white = s.lambertian("white", [0.7, 0.7, 0.7])
+    red = s.lambertian("red wall", [0.7, 0.12, 0.08])
+    green = s.lambertian("green wall", [0.15, 0.55, 0.2])
+    block = s.material("glossy block", [0.15, 0.15, 0.15],
+                       glossy={"exponent": 60, "specular": [0.5, 0.5, 0.5], "diffuse": [0.15, 0.15, 0.15]})
+    lamp = s.material("lamp", [0.0, 0.0, 0.0], emission=[20.0, 20.0, 20.0])
+    r, h, d = 2.0, 2.5, 3.0
+    s.object("floor", [(white, [rect([0, 0, 0], [r, 0, 0], [0, 0, d], [0, 1, 0])])])
+    s.object("ceiling", [(white, [rect([0, h, 0], [r, 0, 0], [0, 0, d], [0, -1, 0])])])
+    s.object("back wall", [(white, [rect([0, h / 2, -d], [r, 0, 0], [0, h / 2, 0], [0, 0, 1])])])
+    s.object("front wall", [(white, [rect([0, h / 2, d], [r, 0, 0], [0, h / 2, 0], [0, 0, -1])])])
+    s.object("left wall", [(red, [rect([-r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [1, 0, 0])])])
+    s.object("right wall", [(green, [rect([r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [-1, 0, 0])])])
+    s.object("lamp", [(lamp, [rect([0, h - 0.01, -0.5], [0.35, 0, 0], [0, 0, 0.35], [0, -1, 0])])])
+    b = box(0.8, 1.2, 2.8)
+    s.object("block", [(block, list(b.values()))], translation=[-1.0, 0, -0.8])
+    s.camera("camera", [-1.75, 1.1, 0.9], [-1.3, 0.5, -2.2], 60)
+    s.write("glossy/grazing-block.gltf",
+            "A glossy block (alpha 60) beside a red wall, seen at grazing from the gap between them.")
 
 
 def fig9(alpha):

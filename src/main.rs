@@ -175,7 +175,8 @@ struct BenchArgs {
     /// scale.png go.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// trade: comma-separated scene names or paths (default cornell,fig9-alpha100,cube-slabs).
+    /// trade: comma-separated scene names or paths (default cornell,fig9-alpha100,cube-slabs;
+    /// `glossy`: the glossy suite of scenes/glossy/, run from the checkout).
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
     /// trade, scale: image width and height (default 128; 32 with --quick).
@@ -606,7 +607,7 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
             let mut config =
                 if args.quick { trade::TradeConfig::quick() } else { trade::TradeConfig::full() };
             if !args.scenes.is_empty() {
-                config.scenes = args.scenes.clone();
+                config.scenes = trade::expand_scenes(&args.scenes);
             }
             config.size = args.size.unwrap_or(config.size);
             config.ref_spp = args.ref_spp.unwrap_or(config.ref_spp);

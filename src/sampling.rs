@@ -47,6 +47,12 @@ impl Rng {
     pub fn next_f32(&mut self) -> f32 {
         (self.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
     }
+
+    /// A uniform integer in `0..n` (`n` at least 1), by Lemire's multiply and shift (the
+    /// bias, under `n / 2^32`, is far below any sample count here).
+    pub fn below(&mut self, n: u32) -> u32 {
+        ((u64::from(self.next_u32()) * u64::from(n.max(1))) >> 32) as u32
+    }
 }
 
 #[cfg(test)]

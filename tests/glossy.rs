@@ -34,11 +34,11 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
     let ratio = face(&ours.image) / face(&reference);
     let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
     eprintln!("cornell-glossy: rel RMSE {rmse:.4}, short box face over the path tracer's {ratio:.3}");
-    // Measured 1.18 here (1.16 against 2048 spp): the lobe estimate at the contact line is
-    // noisy with 16 samples a point; with 64 it converges to 0.90.
-    assert!(ratio > 0.7 && ratio < 1.45, "the short box's face over the path tracer's {ratio}");
-    // Measured 0.053 (0.095 before).
-    assert!(rmse < 0.07, "relative RMSE {rmse}");
+    // Measured 0.93 here (1.18 while a wall's points crowded the lobe estimate's kernel by the
+    // contact line: see the next test).
+    assert!(ratio > 0.7 && ratio < 1.3, "the short box's face over the path tracer's {ratio}");
+    // Measured 0.049 (0.095 before the lobe was averaged over the patches).
+    assert!(rmse < 0.065, "relative RMSE {rmse}");
 }
 
 #[test]
@@ -54,4 +54,33 @@ fn two_glossy_walls_facing_each_other_agree_with_the_path_tracer() {
     eprintln!("facing-walls: rel RMSE {:.4} (raw {:.4}), mean ratio {:.3}", a.rmse, a.raw, a.ratio);
     assert!(a.rmse < 0.09, "relative RMSE {}", a.rmse);
     assert!((a.ratio - 1.0).abs() < 0.04, "mean ratio {}", a.ratio);
+}
+
+#[test]
+fn the_face_by_a_glossy_floor_does_not_depend_on_the_seed() {
+    // The short box's face on cornell-glossy's floor at `normal`, 64x64, seeds 1 and 2. Each
+    // unresolved triple's lobe is a 16-sample estimate; where a wall stands on the floor, points
+    // drawn by area on the wall put the kernel's 1/r² into the few beside the contact line, and
+    // one triple could come out a hundred times its mean: the face was 1.17 times the path
+    // tracer's at seed 1 and 0.92 at seed 2. Directions drawn over the wall's solid angle there
+    // (and k's strata shuffled against i's) make both 0.91-0.92.
+    let scene =
+        load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/cornell-glossy.gltf")))
+            .expect("the scene loads");
+    let face = |image: &trirad::render::Image| image.crop((33, 44), (48, 54)).mean_luminance();
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 5, max_depth: 32 };
+    let (reference, _) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let ratios: Vec<f32> = [1u64, 2]
+        .iter()
+        .map(|&seed| {
+            let mut settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+            settings.params.seed = seed;
+            face(&render_scene(&scene, &settings, &Silent).expect("render").image) / face(&reference)
+        })
+        .collect();
+    eprintln!("face over the path tracer's, seeds 1 and 2: {ratios:?}");
+    assert!((ratios[0] - ratios[1]).abs() < 0.08, "seeds 1 and 2: {ratios:?}");
+    assert!(ratios.iter().all(|r| (0.75..1.15).contains(r)), "{ratios:?}");
 }

@@ -90,3 +90,40 @@ fn error_falls_as_the_bounds_tighten() {
     assert!(front[fastest], "the fastest render is on the front");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn equal_time_interpolates_the_path_tracer_and_extrapolates_as_monte_carlo() {
+    use trade::{equal_time, PathTracerRow};
+    let preset = |quality: &str, seconds: f64| TradeRow {
+        scene: "s".into(),
+        quality: quality.into(),
+        feps: 0.0,
+        seps: 0.0,
+        aeps: 0.0,
+        elements: 0,
+        triples: 0,
+        seconds,
+        solve_seconds: 0.0,
+        peak_mb: 0.0,
+        rel_rmse: 0.05,
+        mean_ratio: 1.0,
+    };
+    let pt =
+        |spp: u32, seconds: f64, rel_rmse: f32| PathTracerRow { scene: "s".into(), spp, seconds, rel_rmse };
+    // Error 0.4 at 1 s and 0.1 at 16 s: the log-log line has slope -1/2.
+    let curve = [pt(4, 1.0, 0.4), pt(64, 16.0, 0.1)];
+    let rows = [preset("draft", 4.0), preset("normal", 64.0), preset("sweep", 4.0), preset("high", 0.25)];
+    let got = equal_time(&rows, &curve);
+    assert_eq!(got.iter().map(|r| r.quality.as_str()).collect::<Vec<_>>(), ["draft", "normal", "high"]);
+    for (r, want) in got.iter().zip([0.2f32, 0.05, 0.8]) {
+        assert!(
+            (r.path_tracer_rmse - want).abs() < 1e-4 * want.max(1.0),
+            "{}: {} against {want}",
+            r.quality,
+            r.path_tracer_rmse
+        );
+    }
+    let csv = trade::equal_time_csv(&got);
+    assert_eq!(csv.lines().next(), Some(trade::EQUAL_TIME_COLUMNS));
+    assert!(csv.lines().nth(2).is_some_and(|l| l.ends_with(",1.00")), "{csv}");
+}

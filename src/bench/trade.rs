@@ -48,6 +48,29 @@ pub struct TradeConfig {
 /// The default scenes of the sweep.
 pub const DEFAULT_SCENES: [&str; 3] = ["cornell", "fig9-alpha100", "cube-slabs"];
 
+/// The glossy suite (`--scenes glossy`, run from the checkout): the rooms of `scenes/glossy/`,
+/// where glossy surfaces see each other, with Figure 9 and cube-slabs.
+pub const GLOSSY_SUITE: [&str; 7] = [
+    "scenes/glossy/cornell-glossy.gltf",
+    "scenes/glossy/facing-walls.gltf",
+    "scenes/glossy/mirror-floor.gltf",
+    "scenes/glossy/mixed-exponents.gltf",
+    "scenes/glossy/grazing-block.gltf",
+    "fig9-alpha100",
+    "cube-slabs",
+];
+
+/// The scenes a `--scenes` list names: `glossy` stands for [`GLOSSY_SUITE`].
+pub fn expand_scenes(names: &[String]) -> Vec<String> {
+    names
+        .iter()
+        .flat_map(|n| match n.as_str() {
+            "glossy" => GLOSSY_SUITE.iter().map(|s| s.to_string()).collect(),
+            _ => vec![n.clone()],
+        })
+        .collect()
+}
+
 impl TradeConfig {
     /// The full sweep: 128x128, a 1024 spp reference, 5 x 3 bounds plus the presets.
     pub fn full() -> TradeConfig {
@@ -115,6 +138,75 @@ pub struct PathTracerRow {
     pub seconds: f64,
     /// Relative RMSE against the converged reference.
     pub rel_rmse: f32,
+}
+
+/// A preset against the path tracer given the same time: a row of `equal_time.csv`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EqualTimeRow {
+    /// Scene name.
+    pub scene: String,
+    /// The preset.
+    pub quality: String,
+    /// Its render seconds.
+    pub seconds: f64,
+    /// Its relative RMSE.
+    pub rel_rmse: f32,
+    /// The path tracer's relative RMSE at those seconds: interpolated log-log between its
+    /// measured points, and beyond them extrapolated as Monte Carlo error falls, `t^-1/2`.
+    pub path_tracer_rmse: f32,
+}
+
+/// The column names of `equal_time.csv`.
+pub const EQUAL_TIME_COLUMNS: &str = "scene,quality,seconds,rel_rmse,path_tracer_rmse,ratio";
+
+/// Each preset row against the path tracer's curve of its scene at the same seconds.
+pub fn equal_time(rows: &[TradeRow], path_tracer: &[PathTracerRow]) -> Vec<EqualTimeRow> {
+    rows.iter()
+        .filter(|r| r.quality != "sweep")
+        .filter_map(|r| {
+            let mut curve: Vec<(f64, f64)> = path_tracer
+                .iter()
+                .filter(|p| p.scene == r.scene && p.seconds > 0.0 && p.rel_rmse > 0.0)
+                .map(|p| (p.seconds.ln(), f64::from(p.rel_rmse).ln()))
+                .collect();
+            curve.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let t = r.seconds.max(1e-9).ln();
+            let e = match curve.as_slice() {
+                [] => return None,
+                [only] => only.1 - 0.5 * (t - only.0),
+                c if t <= c[0].0 => c[0].1 - 0.5 * (t - c[0].0),
+                c if t >= c[c.len() - 1].0 => c[c.len() - 1].1 - 0.5 * (t - c[c.len() - 1].0),
+                c => {
+                    let k = c.windows(2).position(|w| t <= w[1].0).unwrap_or(0);
+                    let (a, b) = (c[k], c[k + 1]);
+                    let f = if b.0 > a.0 { (t - a.0) / (b.0 - a.0) } else { 0.0 };
+                    a.1 + f * (b.1 - a.1)
+                }
+            };
+            Some(EqualTimeRow {
+                scene: r.scene.clone(),
+                quality: r.quality.clone(),
+                seconds: r.seconds,
+                rel_rmse: r.rel_rmse,
+                path_tracer_rmse: e.exp() as f32,
+            })
+        })
+        .collect()
+}
+
+/// `equal_time.csv`.
+pub fn equal_time_csv(rows: &[EqualTimeRow]) -> String {
+    let mut s = String::from(EQUAL_TIME_COLUMNS);
+    s.push('\n');
+    for r in rows {
+        let ratio = r.rel_rmse / r.path_tracer_rmse.max(f32::MIN_POSITIVE);
+        let _ = writeln!(
+            s,
+            "{},{},{:.3},{:.4},{:.4},{:.2}",
+            r.scene, r.quality, r.seconds, r.rel_rmse, r.path_tracer_rmse, ratio
+        );
+    }
+    s
 }
 
 /// Everything one run measured.
@@ -324,5 +416,6 @@ pub fn run(config: &TradeConfig, dir: &Path, log: &dyn Fn(&str)) -> Result<Trade
     };
     write("trade.csv", trade_csv(&result.rows))?;
     write("pathtracer.csv", path_tracer_csv(&result.path_tracer))?;
+    write("equal_time.csv", equal_time_csv(&equal_time(&result.rows, &result.path_tracer)))?;
     Ok(result)
 }

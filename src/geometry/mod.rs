@@ -5,6 +5,7 @@ pub mod cluster;
 pub mod cone;
 pub mod form_factor;
 pub mod patch;
+pub mod solid_angle;
 pub mod tracer;
 
 pub use patch::{PatchGeom, PatchKey};

@@ -10,6 +10,7 @@ use rayon::prelude::*;
 use super::{InputInfo, RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::brdf::{band_limited_exponent, glossy_lobe, HalfVectorLobe};
 use crate::geometry::form_factor::form_factor_disk;
+use crate::geometry::solid_angle::SphericalPolygon;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{
@@ -324,6 +325,9 @@ impl RefineContext<'_> {
 const LOBE_POINT_SIDE: u32 = 2;
 const LOBE_SAMPLES: u32 = 16;
 
+/// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
+const NEAR_RADII: f32 = 3.0;
+
 /// The lobe `S_kji` of a triple toward a patch whose lobe the pair cannot resolve: the mean of
 /// `fg` over the directions from `j` into `k`, weighted by their cosine,
 /// `∫_k fg cos dω / ∫_k cos dω`, at stratified points of `j` lit by points of `i`. The
@@ -339,7 +343,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
     use crate::geometry::form_factor::form_factor_point_polygon;
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
     let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
-    let side = LOBE_POINT_SIDE;
+    let (side, nsamp) = (LOBE_POINT_SIDE, LOBE_SAMPLES);
     let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
     let cb = theta_bound.cos().max(0.0);
     let n = j.normal;
@@ -357,7 +361,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         }
     };
     // A 4 x (LOBE_SAMPLES / 4) grid over a patch's parameter square.
-    let rows = (LOBE_SAMPLES / 4).max(1);
+    let rows = (nsamp / 4).max(1);
     let stratum = |rng: &mut Rng, s: u32| {
         Vec2::new(
             ((s % 4) as f32 + rng.next_f32()) / 4.0,
@@ -365,6 +369,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         )
     };
     let (mut lobe, mut proj) = (0.0f32, 0.0f32);
+    let mut order: Vec<u32> = (0..nsamp).collect();
     for a in 0..side * side {
         let y = j.point(Vec2::new(
             ((a % side) as f32 + rng.next_f32()) / side as f32,
@@ -373,17 +378,39 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         proj += PI * form_factor_point_polygon(y, n, k.vertices(), k.normal);
         // Points of `i` weighed by the form-factor kernel cos θi cos θx / r², so that the mean
         // is over the light arriving from `i`, not over its area.
+        // Near `i` (a wall standing on the reflector) points of its area crowd the `1/r²`
+        // of the kernel into the few that fall by the contact line, and one of them could make
+        // a triple's lobe a hundred times its mean: there directions are drawn over `i`'s solid
+        // angle instead, where the kernel is the bounded cos θi.
+        let near = (i.center - y).length() < NEAR_RADII * i.radius;
+        let seen = if near { SphericalPolygon::new(y, i.vertices()) } else { None };
+        if near && seen.is_none() {
+            continue;
+        }
+        // The strata of `k` in a fresh random order at each point: paired stratum for stratum
+        // with those of `i`, a corner of `i` would only ever be weighed against the same corner
+        // of `k`, and the mean would be over those pairs, not over both patches.
+        for s in 1..order.len() {
+            order.swap(s, rng.below(s as u32 + 1) as usize);
+        }
         let (mut sum, mut kernel) = (0.0f32, 0.0f32);
-        for s in 0..LOBE_SAMPLES {
-            let x = i.point(stratum(&mut rng, s));
-            let d = x - y;
-            let r2 = d.length_squared().max(f32::MIN_POSITIVE);
-            let wi = d / r2.sqrt();
+        for s in 0..nsamp {
+            let (wi, w) = match &seen {
+                Some(sp) => {
+                    let wi = sp.sample(stratum(&mut rng, s));
+                    (wi, n.dot(wi))
+                }
+                None => {
+                    let d = i.point(stratum(&mut rng, s)) - y;
+                    let r2 = d.length_squared().max(f32::MIN_POSITIVE);
+                    let wi = d / r2.sqrt();
+                    (wi, n.dot(wi) * -i.normal.dot(wi) / r2)
+                }
+            };
             let (ci, cx) = (n.dot(wi), -i.normal.dot(wi));
             if ci <= 0.0 || cx <= 0.0 {
                 continue;
             }
-            let w = ci * cx / r2;
             kernel += w;
             if ci <= cb {
                 continue;
@@ -400,7 +427,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
                 }
             }
             // From `k`'s area (where its front faces `y`).
-            let z = k.point(stratum(&mut rng, s));
+            let z = k.point(stratum(&mut rng, order[s as usize]));
             let wo = (z - y).normalize_or_zero();
             let pa = area_pdf(y, z, wo);
             if pa > 0.0 {
@@ -468,5 +495,100 @@ impl FarGeom {
     }
     fn key(&self) -> Option<PatchKey> {
         self.patch().map(|p| p.key)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rgb::Rgb;
+    use crate::scene::{MaterialId, Polygon};
+
+    fn patch(input: u32, corners: &[Vec3]) -> PatchGeom {
+        let p = Polygon::new(corners, MaterialId(0), Rgb::splat(0.0), String::new()).expect("a quad");
+        PatchGeom::root(input, &p)
+    }
+
+    /// `S_kji` for a point reflector at `y` by brute force: midpoint grids over `i` and `k`.
+    fn quadrature(y: Vec3, n: Vec3, i: &PatchGeom, k: &PatchGeom, alpha: f32, theta_bound: f32) -> f64 {
+        let (si, sk) = (48, 160);
+        let grid = |side: u32, a: u32| {
+            Vec2::new(((a % side) as f32 + 0.5) / side as f32, ((a / side) as f32 + 0.5) / side as f32)
+        };
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for a in 0..si * si {
+            let d = i.point(grid(si, a)) - y;
+            let wi = d.normalize();
+            let g = f64::from((n.dot(wi) * -i.normal.dot(wi) / d.length_squared()).max(0.0));
+            let mut lobe = 0.0f64;
+            for b in 0..sk * sk {
+                let e = k.point(grid(sk, b)) - y;
+                let wo = e.normalize();
+                let dw = f64::from((-k.normal.dot(wo)).max(0.0) / e.length_squared());
+                lobe += f64::from(glossy_lobe(n, wi, wo, alpha, theta_bound) * n.dot(wo).max(0.0)) * dw;
+            }
+            num += g * lobe * f64::from(k.area) / f64::from(sk * sk);
+            den += g;
+        }
+        let proj = PI * crate::geometry::form_factor::form_factor_point_polygon(y, n, k.vertices(), k.normal);
+        num / den / f64::from(proj)
+    }
+
+    #[test]
+    fn the_triple_lobe_estimate_is_the_mean_of_the_lobe_over_both_patches() {
+        // A small floor patch j at the foot of a wall k, lit by a ceiling i above it (near: its
+        // directions are drawn over its solid angle) and by a small far patch (drawn by area).
+        // Pairing the strata of i and k one for one made the mean over corresponding corners
+        // only: 0.671 where the two patches' mean is 0.714.
+        let c = Vec3::new(0.25, 0.0, 0.25);
+        let h = 0.01;
+        let j = patch(
+            0,
+            &[
+                c + Vec3::new(-h, 0., -h),
+                c + Vec3::new(-h, 0., h),
+                c + Vec3::new(h, 0., h),
+                c + Vec3::new(h, 0., -h),
+            ],
+        );
+        let k = patch(
+            1,
+            &[Vec3::new(0., 0., 0.), Vec3::new(0.5, 0., 0.), Vec3::new(0.5, 0.5, 0.), Vec3::new(0., 0.5, 0.)],
+        );
+        let ceiling = patch(
+            2,
+            &[
+                Vec3::new(-1., 2., 0.5),
+                Vec3::new(1.5, 2., 0.5),
+                Vec3::new(1.5, 2., 3.),
+                Vec3::new(-1., 2., 3.),
+            ],
+        );
+        let far = patch(
+            3,
+            &[
+                Vec3::new(0., 1.5, 4.),
+                Vec3::new(0.4, 1.5, 4.),
+                Vec3::new(0.4, 1.5, 4.4),
+                Vec3::new(0., 1.5, 4.4),
+            ],
+        );
+        for (name, i) in [("ceiling", ceiling), ("far patch", far)] {
+            for alpha in [30.0f32, 300.0] {
+                let info = InputInfo {
+                    root: j,
+                    rho_d: Rgb::splat(0.1),
+                    rho_s: Rgb::splat(0.6),
+                    alpha,
+                    theta_bound: 85f32.to_radians(),
+                    emits: false,
+                };
+                let seeds = 256;
+                let mean = (0..seeds).map(|s| f64::from(mean_lobe(&i, &j, &k, &info, s))).sum::<f64>()
+                    / f64::from(seeds as u32);
+                let exact = quadrature(c, j.normal, &i, &k, alpha, info.theta_bound);
+                assert!((mean / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {mean} against {exact}");
+            }
+        }
     }
 }
