@@ -173,7 +173,6 @@ pub fn equal_time(rows: &[TradeRow], path_tracer: &[PathTracerRow]) -> Vec<Equal
             let t = r.seconds.max(1e-9).ln();
             let e = match curve.as_slice() {
                 [] => return None,
-                [only] => only.1 - 0.5 * (t - only.0),
                 c if t <= c[0].0 => c[0].1 - 0.5 * (t - c[0].0),
                 c if t >= c[c.len() - 1].0 => c[c.len() - 1].1 - 0.5 * (t - c[c.len() - 1].0),
                 c => {

@@ -48,46 +48,50 @@ impl Triangle {
     }
 }
 
-/// A convex planar polygon seen from a point, as a fan of spherical triangles.
-#[derive(Clone, Debug)]
+/// A planar triangle or convex quad (a patch) seen from a point, as a fan of one or two
+/// spherical triangles: built per point of a triple's estimate, so it holds them inline.
+#[derive(Clone, Copy, Debug)]
 pub struct SphericalPolygon {
-    triangles: Vec<Triangle>,
-    /// The triangles' cumulative solid angles.
-    cumulative: Vec<f64>,
+    triangles: [Option<Triangle>; 2],
+    /// The solid angle of the first triangle, and of both.
+    first: f64,
+    total: f64,
 }
 
 impl SphericalPolygon {
-    /// The polygon `corners` seen from `p`; `None` where it subtends no solid angle (seen
-    /// edge-on or from its plane).
+    /// The triangle or quad `corners` seen from `p`; `None` where it subtends no solid angle
+    /// (seen edge-on or from its plane) or has more than four corners.
     pub fn new(p: Vec3, corners: &[Vec3]) -> Option<SphericalPolygon> {
-        let dir = |q: Vec3| (q.as_dvec3() - p.as_dvec3()).normalize_or_zero();
-        let first = dir(*corners.first()?);
-        let (mut triangles, mut cumulative, mut total) = (Vec::new(), Vec::new(), 0.0);
-        for w in corners[1..].windows(2) {
-            if let Some(t) = Triangle::new(first, dir(w[0]), dir(w[1])) {
-                total += t.omega;
-                triangles.push(t);
-                cumulative.push(total);
-            }
+        if !(3..=4).contains(&corners.len()) {
+            return None;
         }
-        (total > 1e-12).then_some(SphericalPolygon { triangles, cumulative })
+        let dir = |q: Vec3| (q.as_dvec3() - p.as_dvec3()).normalize_or_zero();
+        let fan = |k: usize| {
+            corners.get(k + 1).and_then(|&c| Triangle::new(dir(corners[0]), dir(corners[k]), dir(c)))
+        };
+        let triangles = [fan(1), fan(2)];
+        let first = triangles[0].map_or(0.0, |t| t.omega);
+        let total = first + triangles[1].map_or(0.0, |t| t.omega);
+        (total > 1e-12).then_some(SphericalPolygon { triangles, first, total })
     }
 
     /// The solid angle, in steradians.
     pub fn solid_angle(&self) -> f32 {
-        self.cumulative.last().copied().unwrap_or(0.0) as f32
+        self.total as f32
     }
 
     /// A unit direction into the polygon for `u` in the unit square, with density
     /// `1 / solid_angle` over directions.
     pub fn sample(&self, u: Vec2) -> Vec3 {
-        let total = self.cumulative.last().copied().unwrap_or(0.0);
-        let x = f64::from(u.x) * total;
-        let n = self.cumulative.iter().position(|&c| x < c).unwrap_or(self.triangles.len() - 1);
-        let lo = if n == 0 { 0.0 } else { self.cumulative[n - 1] };
-        let width = (self.cumulative[n] - lo).max(f64::MIN_POSITIVE);
-        let ux = ((x - lo) / width).clamp(0.0, 1.0);
-        self.triangles[n].sample((ux, f64::from(u.y))).as_vec3()
+        let x = f64::from(u.x) * self.total;
+        let (t, lo, width) = match self.triangles {
+            [Some(_), Some(b)] if x >= self.first => (b, self.first, b.omega),
+            [Some(a), _] => (a, 0.0, a.omega),
+            [_, Some(b)] => (b, 0.0, b.omega),
+            [None, None] => return Vec3::ZERO,
+        };
+        let ux = ((x - lo) / width.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        t.sample((ux, f64::from(u.y))).as_vec3()
     }
 }
 

@@ -377,11 +377,10 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         ));
         proj += PI * form_factor_point_polygon(y, n, k.vertices(), k.normal);
         // Points of `i` weighed by the form-factor kernel cos θi cos θx / r², so that the mean
-        // is over the light arriving from `i`, not over its area.
-        // Near `i` (a wall standing on the reflector) points of its area crowd the `1/r²`
-        // of the kernel into the few that fall by the contact line, and one of them could make
-        // a triple's lobe a hundred times its mean: there directions are drawn over `i`'s solid
-        // angle instead, where the kernel is the bounded cos θi.
+        // is over the light arriving from `i`, not over its area. Near `i` (a wall standing on
+        // the reflector) points of its area crowd the `1/r²` into the few by the contact line,
+        // and one of them could make a triple's lobe a hundred times its mean: there directions
+        // are drawn over `i`'s solid angle instead, where the kernel is the bounded cos θi.
         let near = (i.center - y).length() < NEAR_RADII * i.radius;
         let seen = if near { SphericalPolygon::new(y, i.vertices()) } else { None };
         if near && seen.is_none() {
