@@ -44,13 +44,13 @@ fn serve(dir: &TempDir, extra: &[&str]) -> Server {
     Server::start(&args)
 }
 
-fn upload(c: &Client, base: &str, sample: &str) -> Value {
-    let r = c
-        .post(format!("{base}/v1/scenes"))
-        .header("content-type", "model/gltf+json")
-        .body(samples::get(sample).unwrap())
-        .send()
-        .unwrap();
+/// Upload the sample scene `sample`, as `key` if given: its `201` body.
+fn upload(c: &Client, base: &str, sample: &str, key: Option<&str>) -> Value {
+    let mut r = c.post(format!("{base}/v1/scenes")).header("content-type", "model/gltf+json");
+    if let Some(key) = key {
+        r = r.bearer_auth(key);
+    }
+    let r = r.body(samples::get(sample).unwrap()).send().unwrap();
     assert_eq!(r.status(), StatusCode::CREATED);
     r.json().unwrap()
 }
@@ -93,7 +93,7 @@ fn scenes_and_renders_survive_kill_9_with_the_same_bytes_and_stats() {
     let c = client();
     let mut first = serve(&dir, &[]);
     let base = first.base.clone();
-    let scene_info = upload(&c, &base, "fig9-alpha25");
+    let scene_info = upload(&c, &base, "fig9-alpha25", None);
     let scene = scene_info["id"].as_str().unwrap().to_string();
     let done = submit(&c, &base, &json!({"scene": scene, "width": 32, "height": 24, "quality": "draft"}));
     let done_status = wait_done(&c, &base, &done);
@@ -141,7 +141,7 @@ fn scenes_and_renders_survive_kill_9_with_the_same_bytes_and_stats() {
     // The undrawn mesh is drawn after the restart from the kept request and scene.
     assert_eq!(&bytes(&c, &base, &format!("/v1/renders/{undrawn}/mesh.png"))[..4], b"\x89PNG");
     // New ids continue past the kept ones; the kept scene renders again.
-    let other = upload(&c, &base, "fig9-alpha25");
+    let other = upload(&c, &base, "fig9-alpha25", None);
     assert_ne!(other["id"], scene_info["id"]);
     let again = submit(&c, &base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
     assert!(![&done, &undrawn, &running, &cancelled, &queued].contains(&&again), "{again}");
@@ -173,8 +173,8 @@ fn a_damaged_record_is_skipped_with_a_warning_and_the_service_still_starts() {
     let c = client();
     let mut first = serve(&dir, &[]);
     let base = first.base.clone();
-    let kept = upload(&c, &base, "fig9-alpha25")["id"].as_str().unwrap().to_string();
-    let garbled = upload(&c, &base, "fig9-alpha25")["id"].as_str().unwrap().to_string();
+    let kept = upload(&c, &base, "fig9-alpha25", None)["id"].as_str().unwrap().to_string();
+    let garbled = upload(&c, &base, "fig9-alpha25", None)["id"].as_str().unwrap().to_string();
     let render = submit(&c, &base, &json!({"scene": kept, "width": 8, "height": 8, "quality": "draft"}));
     wait_done(&c, &base, &render);
     first.kill9();
@@ -203,7 +203,7 @@ fn a_damaged_record_is_skipped_with_a_warning_and_the_service_still_starts() {
     assert!(!temp.exists(), "a cut-short write is deleted at start");
     // The damaged records stay for their operator; no new id overwrites one.
     assert!(record.exists() && scenes.join("scene-7.rec").exists());
-    assert_eq!(upload(&c, &base, "fig9-alpha25")["id"], "scene-8");
+    assert_eq!(upload(&c, &base, "fig9-alpha25", None)["id"], "scene-8");
     let again = submit(&c, &base, &json!({"scene": kept, "width": 8, "height": 8, "quality": "draft"}));
     wait_done(&c, &base, &again);
 }
@@ -216,15 +216,10 @@ fn what_a_key_uploaded_stays_its_own_after_a_restart() {
     let keyed = ["--api-keys-file", keys.to_str().unwrap()];
     let c = client();
     let mut first = serve(&dir, &keyed);
-    let r = c
-        .post(format!("{}/v1/scenes", first.base))
-        .bearer_auth("key-one-0123456789")
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("fig9-alpha25").unwrap())
-        .send()
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::CREATED);
-    let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let scene = upload(&c, &first.base, "fig9-alpha25", Some("key-one-0123456789"))["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     first.kill9();
     let second = serve(&dir, &keyed);
     let get = |key: &str| {

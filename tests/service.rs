@@ -71,6 +71,15 @@ fn client() -> Client {
     Client::builder().timeout(Duration::from_secs(60)).build().unwrap()
 }
 
+/// `POST /v1/scenes` with the sample scene `name`, as `key` if given.
+fn upload_sample(c: &Client, base: &str, name: &str, key: Option<&str>) -> reqwest::blocking::Response {
+    let mut r = c.post(format!("{base}/v1/scenes")).header("content-type", "model/gltf+json");
+    if let Some(key) = key {
+        r = r.bearer_auth(key);
+    }
+    r.body(samples::get(name).unwrap()).send().unwrap()
+}
+
 fn submit(c: &Client, base: &str, body: &Value) -> reqwest::blocking::Response {
     c.post(format!("{base}/v1/renders")).json(body).send().unwrap()
 }
@@ -447,12 +456,7 @@ fn thirty_two_concurrent_clients_all_get_their_image() {
 #[test]
 fn scenes_can_be_uploaded_listed_and_deleted() {
     let (c, base) = (client(), shared());
-    let r = c
-        .post(format!("{base}/v1/scenes"))
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("fig9-alpha25").unwrap())
-        .send()
-        .unwrap();
+    let r = upload_sample(&c, base, "fig9-alpha25", None);
     assert_eq!(r.status(), StatusCode::CREATED);
     let loc = r.headers()["location"].to_str().unwrap().to_string();
     let v: Value = r.json().unwrap();
@@ -471,12 +475,7 @@ fn scenes_can_be_uploaded_listed_and_deleted() {
 fn a_scene_a_queued_or_running_render_uses_cannot_be_deleted() {
     let base = &start(Config { workers: 1, ..Config::default() });
     let c = client();
-    let r = c
-        .post(format!("{base}/v1/scenes"))
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("cornell").unwrap())
-        .send()
-        .unwrap();
+    let r = upload_sample(&c, base, "cornell", None);
     assert_eq!(r.status(), StatusCode::CREATED);
     let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
     let quick = submit_ok(&c, base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
@@ -718,19 +717,9 @@ fn element_triple_and_scene_size_limits_are_enforced_and_named() {
     let error = v["error"].as_str().unwrap();
     assert!(error.contains("limit of 16 elements") && error.contains("--max-elements"), "{error}");
 
-    let r = c
-        .post(format!("{base}/v1/scenes"))
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("cornell").unwrap())
-        .send()
-        .unwrap();
+    let r = upload_sample(&c, base, "cornell", None);
     assert_problem(r, StatusCode::PAYLOAD_TOO_LARGE, "16 input patches, over the limit of 8");
-    let small = c
-        .post(format!("{base}/v1/scenes"))
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("fig9-alpha25").unwrap())
-        .send()
-        .unwrap();
+    let small = upload_sample(&c, base, "fig9-alpha25", None);
     assert_eq!(small.status(), StatusCode::CREATED, "a scene under the limit is taken");
 
     // A job past a per-job limit fails with a reason naming the limit and its flag.
@@ -991,13 +980,7 @@ fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
 fn each_api_key_sees_only_its_own_scenes_and_renders_and_the_samples() {
     let (c, base) = (client(), keyed());
     let get = |key: &str, path: &str| c.get(format!("{base}{path}")).bearer_auth(key).send().unwrap();
-    let r = c
-        .post(format!("{base}/v1/scenes"))
-        .bearer_auth(KEY_A)
-        .header("content-type", "model/gltf+json")
-        .body(samples::get("fig9-alpha25").unwrap())
-        .send()
-        .unwrap();
+    let r = upload_sample(&c, base, "fig9-alpha25", Some(KEY_A));
     assert_eq!(r.status(), StatusCode::CREATED);
     let scene = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
     let body = json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"});
