@@ -293,6 +293,18 @@ def glossy_suite():
     grazing_block()
 
 
+def closed_room(s, r, h, d, materials):
+    """The six inward faces of the room |x| <= r, 0 <= y <= h, |z| <= d, each its own object,
+    with `materials` by face: floor, ceiling, back (-z), front (+z), left (-x), right (+x)."""
+    m = materials
+    s.object("floor", [(m["floor"], [rect([0, 0, 0], [r, 0, 0], [0, 0, d], [0, 1, 0])])])
+    s.object("ceiling", [(m["ceiling"], [rect([0, h, 0], [r, 0, 0], [0, 0, d], [0, -1, 0])])])
+    s.object("back wall", [(m["back"], [rect([0, h / 2, -d], [r, 0, 0], [0, h / 2, 0], [0, 0, 1])])])
+    s.object("front wall", [(m["front"], [rect([0, h / 2, d], [r, 0, 0], [0, h / 2, 0], [0, 0, -1])])])
+    s.object("left wall", [(m["left"], [rect([-r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [1, 0, 0])])])
+    s.object("right wall", [(m["right"], [rect([r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [-1, 0, 0])])])
+
+
 def grazing_block():
     """A glossy block (alpha 60) beside a red wall, both seen at grazing from the gap between
     them: the wall's reflection in the block's face is a band that runs along the face."""
@@ -303,13 +315,9 @@ def grazing_block():
     block = s.material("glossy block", [0.15, 0.15, 0.15],
                        glossy={"exponent": 60, "specular": [0.5, 0.5, 0.5], "diffuse": [0.15, 0.15, 0.15]})
     lamp = s.material("lamp", [0.0, 0.0, 0.0], emission=[20.0, 20.0, 20.0])
-    r, h, d = 2.0, 2.5, 3.0
-    s.object("floor", [(white, [rect([0, 0, 0], [r, 0, 0], [0, 0, d], [0, 1, 0])])])
-    s.object("ceiling", [(white, [rect([0, h, 0], [r, 0, 0], [0, 0, d], [0, -1, 0])])])
-    s.object("back wall", [(white, [rect([0, h / 2, -d], [r, 0, 0], [0, h / 2, 0], [0, 0, 1])])])
-    s.object("front wall", [(white, [rect([0, h / 2, d], [r, 0, 0], [0, h / 2, 0], [0, 0, -1])])])
-    s.object("left wall", [(red, [rect([-r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [1, 0, 0])])])
-    s.object("right wall", [(green, [rect([r, h / 2, 0], [0, h / 2, 0], [0, 0, d], [-1, 0, 0])])])
+    h = 2.5
+    closed_room(s, 2.0, h, 3.0, {"floor": white, "ceiling": white, "back": white, "front": white,
+                                  "left": red, "right": green})
     s.object("lamp", [(lamp, [rect([0, h - 0.01, -0.5], [0.35, 0, 0], [0, 0, 0.35], [0, -1, 0])])])
     b = box(0.8, 1.2, 2.8)
     s.object("block", [(block, list(b.values()))], translation=[-1.0, 0, -0.8])
@@ -375,13 +383,9 @@ def cube_slabs():
                          glossy={"exponent": 100, "specular": [0.5, 0.55, 0.6], "diffuse": [0.1, 0.1, 0.1]})
     edge = s.lambertian("slab edges", [0.5, 0.5, 0.5])
     lamp = s.material("lamp", [0.0, 0.0, 0.0], emission=[25.0, 25.0, 25.0])
-    h, r = 3.5, 3.0
-    s.object("floor", [(floor, [rect([0, 0, 0], [r, 0, 0], [0, 0, r], [0, 1, 0])])])
-    s.object("ceiling", [(ceiling, [rect([0, h, 0], [r, 0, 0], [0, 0, r], [0, -1, 0])])])
-    s.object("back wall", [(back, [rect([0, h / 2, -r], [r, 0, 0], [0, h / 2, 0], [0, 0, 1])])])
-    s.object("front wall", [(front, [rect([0, h / 2, r], [r, 0, 0], [0, h / 2, 0], [0, 0, -1])])])
-    s.object("left wall", [(left, [rect([-r, h / 2, 0], [0, h / 2, 0], [0, 0, r], [1, 0, 0])])])
-    s.object("right wall", [(right, [rect([r, h / 2, 0], [0, h / 2, 0], [0, 0, r], [-1, 0, 0])])])
+    h = 3.5
+    closed_room(s, 3.0, h, 3.0, {"floor": floor, "ceiling": ceiling, "back": back, "front": front,
+                                  "left": left, "right": right})
     s.object("lamp", [(lamp, [rect([0, h - 0.01, 0], [0.6, 0, 0], [0, 0, 0.6], [0, -1, 0])])])
     cube = box(1.0, 1.0, 1.0)
     s.object("cube", [(top, [cube["top"]]), (side, [cube[k] for k in ("+x", "-x", "+z", "-z")])],
