@@ -351,6 +351,90 @@ fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() 
     assert!(bad.is_empty(), "(scale, block rel RMSE, pixel rel RMSE) over 1%: {bad:?}");
 }
 
+/// The pixels within 1.5 pixels of the image of one of `scene`'s emitters' edges (their
+/// centres' signed distance to the projected convex outline), for a `size x size` image.
+fn emitter_edge_pixels(scene: &Scene, size: u32) -> Vec<usize> {
+    let mut out = Vec::new();
+    for poly in scene.polygons.iter().filter(|p| !p.emission.is_black()) {
+        let mut outline: Vec<(f32, f32)> =
+            poly.corners().iter().map(|&c| project(&scene.camera, c, size, size)).collect();
+        let n = outline.len();
+        let twice_area: f32 = (0..n)
+            .map(|i| outline[i].0 * outline[(i + 1) % n].1 - outline[(i + 1) % n].0 * outline[i].1)
+            .sum();
+        if twice_area < 0.0 {
+            outline.reverse();
+        }
+        for y in 0..size {
+            for x in 0..size {
+                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                let inside = (0..n)
+                    .map(|i| {
+                        let (a, b) = (outline[i], outline[(i + 1) % n]);
+                        let (ex, ey) = (b.0 - a.0, b.1 - a.1);
+                        (ex * (py - a.1) - ey * (px - a.0)) / (ex * ex + ey * ey).sqrt()
+                    })
+                    .fold(f32::INFINITY, f32::min);
+                if inside.abs() < 1.5 {
+                    out.push((y * size + x) as usize);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The largest channel difference, after the clamp to 1, over `pixels`.
+fn max_difference_over(a: &Image, b: &Image, pixels: &[usize]) -> f32 {
+    pixels
+        .iter()
+        .map(|&i| {
+            let d = a.pixels[i].min_scalar(1.0) - b.pixels[i].min_scalar(1.0);
+            d.r.abs().max(d.g.abs()).max(d.b.abs())
+        })
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn a_directly_seen_lamps_edge_does_not_depend_on_the_seed_or_the_scale() {
+    // The lamp is about fifty times brighter than the ceiling around it, so a pixel on its edge
+    // is mostly its coverage: sampled, a hundred jittered rays left that coverage uncertain by
+    // a percent or two, 0.24 of display range between seeds 1 and 2. The bound is 0.05;
+    // exact coverage leaves the rest of the pixel's samples (the ceiling beside the lamp) and
+    // the rounding of scaled coordinates, about 0.01.
+    let base = cornell();
+    let size = 64;
+    let st = settings(size, Quality::Normal);
+    let one = render(&base, &st);
+    let edge = emitter_edge_pixels(&base, size);
+    assert!(edge.len() > 20, "the lamp's edge crosses {} pixels", edge.len());
+    let mut other = st.clone();
+    other.params.seed = 2;
+    let mut worst = vec![("seed 2", max_difference_over(&render(&base, &other).image, &one.image, &edge))];
+    for (k, name) in [(1e-3f32, "scale 1e-3"), (1e4, "scale 1e4")] {
+        let s = common::transform(&base, &|p| p * k, &|d| d);
+        worst.push((name, max_difference_over(&render(&s, &st).image, &one.image, &edge)));
+    }
+    eprintln!("largest difference on the lamp's {} edge pixels: {worst:?}", edge.len());
+    assert!(worst.iter().all(|w| w.1 <= 0.05), "over 0.05 on the lamp's edge: {worst:?}");
+}
+
+#[test]
+fn two_seeds_of_the_cornell_box_agree_within_two_percent_at_256() {
+    // The bound on the whole image. Most of what differs is penumbra: four shadow rays
+    // a pixel toward the lamp at `normal` swung a half-lit pixel by a quarter (2.7% over the
+    // image); where they disagree the pixel takes about 64, and the rest (1.7-1.95% over seeds
+    // 1-4) is the solver's own visibility estimates.
+    let base = cornell();
+    let st = settings(256, Quality::Normal);
+    let one = render(&base, &st);
+    let mut other = st.clone();
+    other.params.seed = 2;
+    let d = relative_rmse(&render(&base, &other).image, &one.image);
+    eprintln!("seeds 1 and 2 at 256x256: rel RMSE {d:.4}");
+    assert!(d < 0.02, "seeds 1 and 2 differ by {d}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // 5. Reflectance near 1 in a closed box.
 

@@ -1,5 +1,6 @@
 //! The view: the eye as an object of the hierarchy, images and mesh pictures.
 
+mod coverage;
 mod eye;
 mod glossy_point;
 pub mod image;

@@ -4,9 +4,10 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use glam::{Vec2, Vec3};
+use glam::{DVec2, Vec2, Vec3};
 use rayon::prelude::*;
 
+use super::coverage::{cover_weights, Footprints};
 use super::glossy_point::{glossy_terms, point_form_factor};
 use super::lights::{light_terms, sky_terms};
 use crate::geometry::patch::{locate_child, polygon_uv};
@@ -128,6 +129,11 @@ fn non_negative(c: Rgb) -> Rgb {
 /// blocks, past the 1% of `cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image`).
 const EDGE_SPP_SIDE: u32 = 6;
 
+/// Shadow rays per pixel, about, toward a source whose first rays in the pixel disagree (the
+/// pixel is in its penumbra): `normal`'s one ray per eye sample leaves four a pixel, whose
+/// coverage of a half-lit pixel swings by a quarter with the seed.
+const PENUMBRA_RAYS: u32 = 64;
+
 /// Eye samples per side in pixels that straddle the edge of an emitter: the contrast there is
 /// that of the lamp against the room (a hundred to one in the Cornell box), and a pixel that a
 /// lamp covers by a fortieth must not read zero or a ninth.
@@ -191,24 +197,32 @@ fn pixel_terms(
     (width, height): (u32, u32),
     (x, y): (u32, u32),
     params: &SolverParams,
-    hint: EdgeHint,
+    (hint, footprints): (EdgeHint, &Footprints),
     terms: &mut Vec<Term>,
 ) {
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
-    let pass = |side: u32, shadow_side: u32, rng: &mut Rng, terms: &mut Vec<Term>| {
+    let covers = footprints.in_pixel((x, y));
+    let pass = |side: u32, shadow_side: u32, exact: bool, rng: &mut Rng, terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
+        let penumbra_side = ((PENUMBRA_RAYS as f32 / n as f32).sqrt().round() as u32).max(1);
+        let mut positions: Vec<DVec2> = Vec::with_capacity(if exact { n as usize } else { 0 });
         // What the texel at a sample is over its polygon's transport reflectance.
         // The surface each sample sees, the element under it and the texel there over the
         // polygon's transport reflectance; or the direction of a ray that leaves the scene.
         let mut hits: Vec<Option<(SurfacePoint, u32, Rgb)>> = Vec::with_capacity(n as usize);
         let mut escaped: Vec<Option<Vec3>> = Vec::with_capacity(n as usize);
         for s in 0..n {
-            let sx = (x as f32 + ((s % side) as f32 + rng.next_f32()) / side as f32) / width as f32;
-            let sy = (y as f32 + ((s / side) as f32 + rng.next_f32()) / side as f32) / height as f32;
+            let fx = ((s % side) as f32 + rng.next_f32()) / side as f32;
+            let fy = ((s / side) as f32 + rng.next_f32()) / side as f32;
+            if exact {
+                positions.push(DVec2::new(f64::from(x) + f64::from(fx), f64::from(y) + f64::from(fy)));
+            }
+            let sx = (x as f32 + fx) / width as f32;
+            let sy = (y as f32 + fy) / height as f32;
             let dir = cam.ray_direction(sx, sy, aspect);
             let (seen, left) = trace_eye_ray(scene, tracer, cam.position, dir);
             escaped.push(left.then_some(dir));
@@ -222,6 +236,25 @@ fn pixel_terms(
         let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _, _)| sp.input) != first);
         let emits =
             hits.iter().flatten().any(|(sp, _, _)| !scene.polygons[sp.input as usize].emission.is_black());
+        let weights = (exact && !covers.is_empty()).then(|| {
+            let seen: Vec<Option<u32>> = hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect();
+            cover_weights(&covers, &seen, &positions, rng, |p| {
+                let dir = cam.ray_direction(
+                    (p.x / f64::from(width)) as f32,
+                    (p.y / f64::from(height)) as f32,
+                    aspect,
+                );
+                surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+            })
+        });
+        let scale_from = |terms: &mut Vec<Term>, start: usize, polygon: Option<u32>| {
+            if let Some(w) = &weights {
+                let f = w.factor(polygon);
+                for t in &mut terms[start..] {
+                    t.w *= f;
+                }
+            }
+        };
         // The samples on one element share its links' point form factors, taken once at their
         // centroid (the form factor varies across a pixel's footprint by far less than across
         // the element); shadow rays stay per sample, stratified over the pixel.
@@ -242,6 +275,7 @@ fn pixel_terms(
                     sum: sp.point,
                     texture: *texture,
                     links: Vec::new(),
+                    points: Vec::new(),
                 }),
             }
         }
@@ -251,14 +285,16 @@ fn pixel_terms(
             for k in pixel_detail_links(h, g.element, params.detail_share) {
                 let l = &h.detail_links[k];
                 let f = point_form_factor(centroid, normal, &h.patches[l.src as usize].geom);
-                g.links.push((k as u32, f, 0.0));
+                g.links.push(LinkSum { link: k as u32, ff: f, seen: 0.0, lit: false, shadowed: false });
             }
         }
         for (s, hit) in hits.iter().enumerate() {
+            let start = terms.len();
             let Some((sp, p, tex)) = hit else {
                 if let Some(dir) = escaped[s] {
                     sky_terms(scene, dir, terms);
                 }
+                scale_from(terms, start, None);
                 continue;
             };
             let tex = *tex;
@@ -273,15 +309,18 @@ fn pixel_terms(
                     // The element's radiance includes its emission (and a textured polygon
                     // does not emit, so the texel over the element's own mean scales all of it).
                     terms.push(Term::radiance(*p, u32::MAX, tex.ratio(h.tint(*p)[0])));
-                    for (k, f, fv) in &mut g.links {
-                        let l = &h.detail_links[*k as usize];
-                        let v = if l.vis < 1.0 && *f > 0.0 {
+                    for sum in &mut g.links {
+                        let l = &h.detail_links[sum.link as usize];
+                        let v = if l.vis < 1.0 && sum.ff > 0.0 {
                             shadow.visible_fraction(tracer, xs, sp.normal, &h.patches[l.src as usize].geom)
                         } else {
                             1.0
                         };
-                        *fv += *f * v;
+                        sum.seen += sum.ff * v;
+                        sum.lit |= v > 0.0;
+                        sum.shadowed |= v < 1.0;
                     }
+                    g.points.push((s, xs, sp.normal));
                 }
                 None => terms.push(Term {
                     src: sp.input,
@@ -299,14 +338,46 @@ fn pixel_terms(
                 terms.push(Term { src: sp.input, node: u32::MAX, kind: TermKind::Emission, w });
             }
             glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
+            scale_from(terms, start, Some(sp.input));
         }
         for g in &groups {
+            let start = terms.len();
             let rho_d =
                 h.rho_d[h.patches[g.element as usize].geom.key.input as usize] * (g.texture / g.count as f32);
-            for &(k, _, fv) in &g.links {
-                let l = &h.detail_links[k as usize];
+            for sum in &g.links {
+                let l = &h.detail_links[sum.link as usize];
+                let src = &h.patches[l.src as usize].geom;
+                let emits = !scene.polygons[src.key.input as usize].emission.is_black();
+                let fv = if sum.lit && sum.shadowed && emits && penumbra_side > shadow_side {
+                    // The pixel is in this source's penumbra: its few rays disagree, so the
+                    // visible part is estimated again with more of them.
+                    let mut fv = 0.0;
+                    for &(s, xs, normal) in &g.points {
+                        let mut shadow = ShadowSampler {
+                            rng,
+                            sample: (s % side, s / side),
+                            spp_side: side,
+                            ray_side: penumbra_side,
+                        };
+                        fv += sum.ff * shadow.visible_fraction(tracer, xs, normal, src);
+                    }
+                    fv
+                } else {
+                    sum.seen
+                };
                 let w = rho_d * (fv - g.count as f32 * l.ff);
                 terms.push(Term::radiance(l.src, l.src_node, w));
+            }
+            scale_from(terms, start, Some(h.patches[g.element as usize].geom.key.input));
+        }
+        if let Some(w) = &weights {
+            for (e, c) in w.unseen() {
+                terms.push(Term {
+                    src: e,
+                    node: u32::MAX,
+                    kind: TermKind::Emission,
+                    w: Rgb::splat(c * n as f32),
+                });
             }
         }
         for t in terms.iter_mut() {
@@ -316,17 +387,17 @@ fn pixel_terms(
     };
     let side = params.spp_side.max(1);
     let shadow_side = params.shadow_side.max(1);
-    let (mixed, emits) = pass(side, shadow_side, &mut rng, terms);
-    if mixed || hint.differ {
+    // Where an emitter's footprint has an edge inside the pixel, its coverage is known exactly.
+    let emitter_edge = covers.iter().any(|c| c.area < 1.0 - 1e-9);
+    let (mixed, emits) = pass(side, shadow_side, false, &mut rng, terms);
+    if mixed || hint.differ || emitter_edge {
         // The pixel straddles an edge between surfaces (or a silhouette): its value is a
         // coverage fraction, which a few samples estimate poorly.
-        let (edge_side, edge_shadow_side) = if (mixed && emits) || hint.emitter {
-            (EMITTER_EDGE_SPP_SIDE, 1)
-        } else {
-            ((4 * side).min(EDGE_SPP_SIDE), shadow_side)
-        };
-        if edge_side > side {
-            pass(edge_side, edge_shadow_side, &mut rng, terms);
+        let emitter = (mixed && emits) || hint.emitter || emitter_edge;
+        let (edge_side, edge_shadow_side) =
+            if emitter { (EMITTER_EDGE_SPP_SIDE, 1) } else { ((4 * side).min(EDGE_SPP_SIDE), shadow_side) };
+        if edge_side > side || emitter {
+            pass(edge_side.max(side), edge_shadow_side, emitter, &mut rng, terms);
         }
     }
 }
@@ -348,6 +419,7 @@ fn for_pixels<T: Send>(
         return Ok((0..width as usize * height as usize).map(|_| f(&[])).collect());
     }
     let hints = edge_hints(scene, tracer, &view.camera, (width, height));
+    let footprints = Footprints::of_view(scene, &view.camera, (width, height));
     let rows: Vec<Option<Vec<T>>> = (0..height)
         .into_par_iter()
         .map(|y| {
@@ -358,7 +430,17 @@ fn for_pixels<T: Send>(
             let row = (0..width)
                 .map(|x| {
                     let hint = hints[(y * width + x) as usize];
-                    pixel_terms(scene, tracer, h, view, (width, height), (x, y), params, hint, &mut terms);
+                    pixel_terms(
+                        scene,
+                        tracer,
+                        h,
+                        view,
+                        (width, height),
+                        (x, y),
+                        params,
+                        (hint, &footprints),
+                        &mut terms,
+                    );
                     f(&terms)
                 })
                 .collect();
@@ -591,16 +673,31 @@ fn pixel_detail_links(h: &Hierarchy, p: u32, detail_share: f32) -> impl Iterator
     })
 }
 
-/// The samples of a pixel that see one element: their count and summed points, and the
-/// element's detail links as `(index, point form factor at the samples' centroid, sum over the
-/// samples of that form factor times the sample's visible fraction)`.
+/// The samples of a pixel that see one element: their count, summed points and the element's
+/// detail links over them.
 struct ElementSamples {
     element: u32,
     count: u32,
     sum: Vec3,
     /// Summed texel-over-element reflectance ratios of the samples (see `Scene::diffuse_at`).
     texture: Rgb,
-    links: Vec<(u32, f32, f32)>,
+    links: Vec<LinkSum>,
+    /// Each sample's index in the pixel, offset point and normal.
+    points: Vec<(u32, Vec3, Vec3)>,
+}
+
+/// One detail link over the samples of an element in a pixel.
+struct LinkSum {
+    /// Index into the hierarchy's detail links.
+    link: u32,
+    /// The point form factor at the samples' centroid.
+    ff: f32,
+    /// Sum over the samples of `ff` times the sample's visible fraction.
+    seen: f32,
+    /// Some shadow ray reached the source.
+    lit: bool,
+    /// Some shadow ray was blocked.
+    shadowed: bool,
 }
 
 /// The element of the hierarchy under surface point `sp`.
