@@ -3,7 +3,9 @@
 // and show an API error. Every step asserts what it must see and leaves a screenshot.
 //
 // Environment: TRIRAD_URL (the service), PLAYWRIGHT_DIR (where playwright-core is installed),
-// SCENE (a .gltf to upload), ARTEFACTS (folder for screenshots and downloads).
+// SCENE (a .gltf to upload), ARTEFACTS (folder for screenshots and downloads), and KEY when the
+// service has API keys: the page then gets it the way a person would give it, by answering the
+// browser's Basic prompt (Playwright's httpCredentials).
 
 import assert from 'node:assert/strict';
 import { mkdtempSync, mkdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
@@ -11,7 +13,7 @@ import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 
-const { TRIRAD_URL: base, PLAYWRIGHT_DIR, SCENE, ARTEFACTS } = process.env;
+const { TRIRAD_URL: base, PLAYWRIGHT_DIR, SCENE, ARTEFACTS, KEY } = process.env;
 const { chromium } = createRequire(import.meta.url)(PLAYWRIGHT_DIR);
 const STEP_MS = 30_000;
 
@@ -22,6 +24,7 @@ const context = await chromium.launchPersistentContext(profile, {
   headless: true,
   acceptDownloads: true,
   viewport: { width: 1280, height: 900 },
+  ...(KEY ? { httpCredentials: { username: 'viewer', password: KEY } } : {}),
   // The network here is closed: without these Chromium waits on services it cannot reach.
   args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
     '--disable-background-networking', '--disable-component-update', '--disable-sync'],
@@ -39,7 +42,8 @@ page.on('request', (r) => {
   if (r.url().endsWith('/events')) streams.push(r.url());
 });
 page.on('response', async (r) => {
-  if (r.status() >= 400) problems.push(`${r.status()} ${r.request().method()} ${new URL(r.url()).pathname}`);
+  // With keys, Chromium meets each protection space's 401 challenge once before it answers it.
+  if (r.status() >= 400 && !(KEY && r.status() === 401)) problems.push(`${r.status()} ${r.request().method()} ${new URL(r.url()).pathname}`);
   if (r.request().method() === 'POST' && r.url().endsWith('/v1/renders')) {
     posts.push({ body: JSON.parse(r.request().postData()), status: r.status(), id: (await r.json()).id });
   }
@@ -62,7 +66,9 @@ async function step(name, fn) {
 async function shown() {
   const href = await page.getAttribute('#dl-png', 'href');
   const stats = JSON.parse(await page.textContent('#stats'));
-  const png = await (await page.request.get(new URL(href, base).href)).body();
+  // Playwright's own requests answer only the first challenge (Bearer): give Basic up front.
+  const headers = KEY ? { authorization: `Basic ${Buffer.from(`viewer:${KEY}`).toString('base64')}` } : {};
+  const png = await (await page.request.get(new URL(href, base).href, { headers })).body();
   return { id: href.split('/')[3], stats, png };
 }
 
@@ -81,6 +87,15 @@ async function settled(previous) {
 }
 
 try {
+  if (KEY) {
+    await step('key-required', async () => {
+      // Without the key the page does not load, and the answer offers the browser its prompt.
+      const r = await fetch(base);
+      assert.equal(r.status, 401);
+      assert.ok(r.headers.get('www-authenticate').includes('Basic realm="trirad"'), r.headers.get('www-authenticate'));
+    });
+  }
+
   await step('open', async () => {
     await page.goto(base);
     await page.waitForFunction(() => [...document.querySelectorAll('#scene option')].some((o) => o.value === 'cornell'));
@@ -205,6 +220,55 @@ try {
     await page.waitForSelector('#error:not([hidden])');
     assert.match(await page.textContent('#error'), /^broken\.gltf: glTF import failed/);
   });
+
+  // The issue's latency: the Cornell box at 256x256, a slider released, the re-lit image on
+  // screen (from the cached hierarchy). Measured in the page, from the slider's change event to
+  // the load of the image of the last render it submitted; reported, not asserted (a shared
+  // machine's timing is no test), in latency.json.
+  if (!KEY) {
+    await step('relight-latency', async () => {
+      await page.selectOption('#scene', 'cornell');
+      await page.waitForFunction(() => document.querySelectorAll('#lights input[type=range]').length > 0
+        && document.getElementById('scene-info').textContent.length > 0);
+      await page.selectOption('#quality', 'normal');
+      await page.fill('#width', '256');
+      await page.fill('#height', '256');
+      const before = (await shown()).id;
+      await page.click('#render');
+      let last = await settled(before);
+      const slider = page.locator('#lights input[type=range]').first();
+      await slider.evaluate((input) => {
+        window.latency = { changes: [], loads: [] };
+        input.addEventListener('change', () => window.latency.changes.push(performance.now()));
+        const image = document.getElementById('image');
+        image.addEventListener('load', () => window.latency.loads.push({ t: performance.now(), src: image.src }));
+      });
+      const box = await slider.boundingBox();
+      const y = box.y + box.height / 2;
+      const samples = [];
+      for (let k = 0; k < 5; k += 1) {
+        const x0 = box.x + box.width * (0.2 + 0.1 * k);
+        await page.mouse.move(x0, y);
+        await page.mouse.down();
+        for (let i = 1; i <= 3; i += 1) await page.mouse.move(x0 + i * 4, y);
+        await page.mouse.up();
+        const now = await settled(last.id);
+        assert.equal(now.stats.cache, 'hit');
+        assert.deepEqual(await page.$eval('#image', (i) => [i.naturalWidth, i.naturalHeight]), [256, 256]);
+        const ms = await page.evaluate((id) => {
+          const change = window.latency.changes.at(-1);
+          const load = window.latency.loads.filter((l) => l.src.includes(`/${id}/`)).at(-1);
+          return load.t - change;
+        }, now.id);
+        samples.push(Math.round(ms));
+        last = now;
+      }
+      const sorted = [...samples].sort((a, b) => a - b);
+      const median = sorted[Math.floor(sorted.length / 2)];
+      writeFileSync(join(ARTEFACTS, 'latency.json'), JSON.stringify({ scene: 'cornell', size: 256, release_to_image_ms: samples, median_ms: median }, null, 2));
+      console.log(`re-light, Cornell 256x256: release to image ${samples.join(', ')} ms (median ${median})`);
+    });
+  }
 
   // The broken upload's 400 (Chromium logs it as a failed resource too) is the one expected.
   const unexpected = problems.filter((p) => p !== '400 POST /v1/scenes' && !/status of 400/.test(p));

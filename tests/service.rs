@@ -954,8 +954,18 @@ fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
         let wrong = format!("Bearer {KEY_A}x");
         for auth in [None, Some(("authorization", wrong.as_str())), Some(("x-api-key", "key-alpha"))] {
             let r = request(auth);
-            let challenge = r.headers().get("www-authenticate").map(|v| v.to_str().unwrap().to_string());
-            assert!(challenge.is_some_and(|v| v.starts_with("Bearer")), "{method} {path} {auth:?}");
+            let challenges: Vec<String> = r
+                .headers()
+                .get_all("www-authenticate")
+                .iter()
+                .map(|v| v.to_str().unwrap().to_string())
+                .collect();
+            assert!(challenges.first().is_some_and(|v| v.starts_with("Bearer")), "{method} {path} {auth:?}");
+            // What makes a browser ask for the key, for the viewer.
+            assert!(
+                challenges.iter().any(|v| v.starts_with("Basic realm=")),
+                "{method} {path} {challenges:?}"
+            );
             let (s, problem) = checked(&path, &method, r);
             assert_eq!(s, StatusCode::UNAUTHORIZED, "{method} {path} with {auth:?}");
             let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
@@ -970,10 +980,15 @@ fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
         c.get(format!("{base}/v1/scenes")).header("authorization", format!("bearer {KEY_B}")).send().unwrap(),
         c.get(format!("{base}/v1/scenes")).header("x-api-key", KEY_B).send().unwrap(),
         c.get(format!("{base}/metrics")).bearer_auth(KEY_A).send().unwrap(),
+        // What a browser sends once its user typed the key into the Basic prompt.
+        c.get(format!("{base}/")).basic_auth("viewer", Some(KEY_A)).send().unwrap(),
+        c.get(format!("{base}/v1/scenes")).basic_auth(KEY_B, None::<&str>).send().unwrap(),
     ];
     for r in ok {
         assert_eq!(r.status(), StatusCode::OK);
     }
+    let r = c.get(format!("{base}/v1/scenes")).basic_auth("viewer", Some("key-alpha")).send().unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED, "a wrong key in Basic");
 }
 
 #[test]

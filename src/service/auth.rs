@@ -3,6 +3,12 @@
 //! KEY` (or `X-Api-Key: KEY`) and answers `401` without a valid one, and each key sees only
 //! what it uploaded and submitted, beside the shared sample scenes.
 //!
+//! # Browsers
+//! A page cannot put a header on an `<img>`, a download link or an `EventSource`, so the `401`
+//! also offers HTTP Basic: a browser that opens the viewer asks for a user name and password
+//! once and then sends them with every request to the service. The key goes in the password
+//! (the user name is ignored), or in the user name when the password is empty.
+//!
 //! # The keys file
 //! One key a line; blank lines and lines starting with `#` are ignored, and a line
 //! `sha256:<64 hex digits>` is the SHA-256 of a key rather than the key, so the file need not
@@ -22,6 +28,8 @@ use axum::http::request::Parts;
 use axum::http::{header, HeaderMap};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use base64::engine::general_purpose::STANDARD as BASE64;
+use base64::Engine;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use subtle::ConstantTimeEq;
@@ -160,14 +168,24 @@ impl<S: Send + Sync> FromRequestParts<S> for Caller {
     }
 }
 
-/// The key a request presents: `Authorization: Bearer KEY`, else `X-Api-Key: KEY`.
-fn presented(headers: &HeaderMap) -> Option<&str> {
+/// The key a request presents: `Authorization: Bearer KEY` or `Basic` with the key as the
+/// password (or as the user name, with no password), else `X-Api-Key: KEY`.
+fn presented(headers: &HeaderMap) -> Option<String> {
     if let Some(v) = headers.get(header::AUTHORIZATION) {
         let v = v.to_str().ok()?.trim();
-        let (scheme, key) = v.split_once(' ')?;
-        return scheme.eq_ignore_ascii_case("bearer").then(|| key.trim());
+        let (scheme, credentials) = v.split_once(' ')?;
+        if scheme.eq_ignore_ascii_case("bearer") {
+            return Some(credentials.trim().to_owned());
+        }
+        if scheme.eq_ignore_ascii_case("basic") {
+            let decoded = BASE64.decode(credentials.trim()).ok()?;
+            let text = String::from_utf8(decoded).ok()?;
+            let (user, password) = text.split_once(':').unwrap_or((&text, ""));
+            return Some(if password.is_empty() { user } else { password }.to_owned());
+        }
+        return None;
     }
-    headers.get("x-api-key")?.to_str().ok().map(str::trim)
+    headers.get("x-api-key")?.to_str().ok().map(|k| k.trim().to_owned())
 }
 
 /// The middleware in front of every route: names the caller, or answers `401`.
@@ -179,7 +197,7 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
             let headers = req.headers();
             let has_credentials =
                 headers.contains_key(header::AUTHORIZATION) || headers.contains_key("x-api-key");
-            match presented(headers).filter(|k| !k.is_empty()).and_then(|k| keys.owner(k)) {
+            match presented(headers).filter(|k| !k.is_empty()).and_then(|k| keys.owner(&k)) {
                 Some(owner) => Caller(Some(owner)),
                 None => return ApiError::Unauthorized { presented: has_credentials }.into_response(),
             }
@@ -206,5 +224,25 @@ mod tests {
         }
         assert!(ApiKeys::parse("# only a comment\n\n").unwrap_err().contains("no key"));
         assert!(ApiKeys::parse("sha256:abc\n").unwrap_err().contains("line 1"));
+    }
+
+    #[test]
+    fn a_key_is_presented_as_bearer_basic_password_basic_user_or_x_api_key() {
+        let with = |name: &str, value: &str| {
+            let mut h = HeaderMap::new();
+            h.insert(axum::http::HeaderName::from_bytes(name.as_bytes()).unwrap(), value.parse().unwrap());
+            presented(&h)
+        };
+        let basic = |text: &str| format!("Basic {}", BASE64.encode(text));
+        assert_eq!(with("authorization", "Bearer k1 ").as_deref(), Some("k1"));
+        assert_eq!(with("authorization", &basic("anyone:k2")).as_deref(), Some("k2"));
+        assert_eq!(with("authorization", &basic("k3:")).as_deref(), Some("k3"));
+        assert_eq!(with("authorization", &basic("k4")).as_deref(), Some("k4"));
+        assert_eq!(with("x-api-key", "k5").as_deref(), Some("k5"));
+        // A colon in the password stays part of it; a scheme we do not take, or a body that is
+        // not base64 of UTF-8, presents nothing.
+        assert_eq!(with("authorization", &basic("u:a:b")).as_deref(), Some("a:b"));
+        assert_eq!(with("authorization", "Digest k6"), None);
+        assert_eq!(with("authorization", "Basic %%%"), None);
     }
 }

@@ -105,7 +105,14 @@ impl IntoResponse for ApiError {
             } else {
                 "Bearer realm=\"trirad\""
             };
-            resp.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(challenge));
+            let headers = resp.headers_mut();
+            headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static(challenge));
+            // For browsers, which cannot send a bearer token with an image or an event stream
+            // but answer Basic with a login prompt (see `auth`).
+            headers.append(
+                header::WWW_AUTHENTICATE,
+                HeaderValue::from_static("Basic realm=\"trirad\", charset=\"UTF-8\""),
+            );
         }
         resp
     }

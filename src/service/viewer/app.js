@@ -49,6 +49,7 @@ class Latest {
     this.pending = null;
     this.timer = null;
     this.last = -Infinity;
+    this.lastBody = null;
   }
 
   now(body) {
@@ -62,6 +63,15 @@ class Latest {
     this.pending = body;
     this.kick();
     this.busy();
+  }
+
+  /**
+   * The user let go: the final request must not wait out the throttle. Started at once unless
+   * the same request is already on its way or done.
+   */
+  release(body) {
+    if (!this.pending && JSON.stringify(body) === this.lastBody) return;
+    this.now(body);
   }
 
   /** Say on the images whether a render is on its way (assistive technology and tests read it). */
@@ -85,6 +95,7 @@ class Latest {
     const seq = ++this.issued;
     const isStale = () => seq !== this.issued;
     this.last = performance.now();
+    this.lastBody = JSON.stringify(body);
     const p = this.run(body, isStale)
       .catch((e) => {
         if (!isStale()) {
@@ -215,6 +226,9 @@ function buildLights(scene) {
       light.scale = Number(input.value);
       out.textContent = `x${light.scale.toFixed(2)}`;
       if (state.shown) renders.soon(renderBody());
+    });
+    input.addEventListener('change', () => {
+      if (state.shown) renders.release(renderBody());
     });
     row.append(label, input, out);
     box.append(row);
