@@ -18,7 +18,8 @@ info:
     to finish and are then cancelled, and new renders are refused with `503`. With a data folder
     (`trirad serve --data-dir`) uploaded scenes and renders survive a restart; a render cut off
     by one comes back `failed`. With API keys (`trirad serve --api-keys-file`) every route but
-    `/healthz` wants `Authorization: Bearer KEY` (or `X-Api-Key: KEY`) and answers `401`
+    `/healthz` wants `Authorization: Bearer KEY` (or `X-Api-Key: KEY`, or HTTP Basic with the
+    key as the password, which is what a browser sends for the viewer) and answers `401`
     without a valid one; each key sees only the scenes and renders it made (another key's id
     answers `404` as an unknown one does), and the sample scenes, which it may not delete (`403`).
     Without keys (the default) no credentials are needed.
@@ -26,6 +27,7 @@ security:
   - {}
   - bearerKey: []
   - headerKey: []
+  - basicKey: []
 paths:
   /healthz:
     get:
@@ -424,12 +426,16 @@ components:
       in: header
       name: X-Api-Key
       description: 'The same key, as `X-Api-Key: KEY`.'
+    basicKey:
+      type: http
+      scheme: basic
+      description: 'The same key as the Basic password (any user name), or as the user name with an empty password: what a browser sends after the prompt the `401` asks for.'
   responses:
     Unauthorized:
       description: API keys are configured and the request has none, or one that is not valid.
       headers:
         WWW-Authenticate:
-          description: '`Bearer realm="trirad"`'
+          description: 'Two challenges: `Bearer realm="trirad"` (with `error="invalid_token"` for a wrong key), then `Basic realm="trirad", charset="UTF-8"` for browsers.'
           schema: {type: string}
       content:
         application/problem+json:
