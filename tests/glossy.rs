@@ -5,11 +5,13 @@ mod common;
 
 use std::path::Path;
 
+use glam::Vec3;
 use trirad::geometry::Tracer;
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::reference::{render_reference_with_variance, ReferenceParams};
-use trirad::scene::load_path;
+use trirad::scene::{load_path, Camera, Material, Polygon, Scene};
 use trirad::solver::Silent;
+use trirad::Rgb;
 
 #[test]
 fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
@@ -83,4 +85,76 @@ fn the_face_by_a_glossy_floor_does_not_depend_on_the_seed() {
     eprintln!("face over the path tracer's, seeds 1 and 2: {ratios:?}");
     assert!((ratios[0] - ratios[1]).abs() < 0.08, "seeds 1 and 2: {ratios:?}");
     assert!(ratios.iter().all(|r| (0.75..1.15).contains(r)), "{ratios:?}");
+}
+
+/// The quad `c ± u ± v` facing `normal`.
+fn rect(c: Vec3, u: Vec3, v: Vec3, normal: Vec3, material: u32, emission: Rgb) -> Polygon {
+    let mut corners = [c - u - v, c + u - v, c + u + v, c - u + v];
+    if u.cross(v).dot(normal) < 0.0 {
+        corners.reverse();
+    }
+    common::quad(corners, material, emission)
+}
+
+#[test]
+fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
+    // A white box standing on a near-mirror floor (α = 300, no diffuse part) that runs on
+    // under and behind it, lit by a ceiling over the floor in front: the box's front face sees
+    // the ceiling in the floor. The floor straddles the face's plane, and a reflector that
+    // does was linked with the face at its centre while coarse, where the narrow lobe reads
+    // little of what its front part reflects: the face came out 0.87 of the path tracer's
+    // (about 0.95 when the floor ends at the face). Split until clear of the plane, 0.95.
+    let (x, y, z) = (Vec3::X, Vec3::Y, Vec3::Z);
+    let mut floor = Material::lambertian("floor", Rgb::BLACK);
+    floor.specular = Rgb::splat(0.5);
+    floor.exponent = 300.0;
+    let materials =
+        vec![Material::lambertian("white", Rgb::splat(0.7)), floor, Material::lambertian("lamp", Rgb::BLACK)];
+    let mut polygons = vec![
+        rect(Vec3::new(0.0, 0.0, 0.5), x * 1.5, z * 1.5, y, 1, Rgb::BLACK),
+        rect(Vec3::new(0.0, 1.0, 1.0), x * 1.5, z, -y, 2, Rgb::splat(1.0)),
+    ];
+    // The box [-0.5, 0.5] x [0, 0.6] x [-1, 0], its five faces but the bottom.
+    let (c, h) = (Vec3::new(0.0, 0.3, -0.5), Vec3::new(0.5, 0.3, 0.5));
+    for (axis, span) in [(x, [y * h.y, z * h.z]), (y, [x * h.x, z * h.z]), (z, [x * h.x, y * h.y])] {
+        for side in [1.0f32, -1.0] {
+            if axis == y && side < 0.0 {
+                continue;
+            }
+            let n = axis * side;
+            polygons.push(rect(c + n * h.dot(axis), span[0], span[1], n, 0, Rgb::BLACK));
+        }
+    }
+    let camera = Camera::look_at(Vec3::new(0.0, 0.5, 2.5), Vec3::new(0.0, 0.3, 0.0), y, 40f32.to_radians());
+    let scene = Scene {
+        polygons,
+        materials,
+        camera: camera.clone(),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+        lights: Vec::new(),
+    };
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render");
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 6, max_depth: 16 };
+    let (reference, _) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    // The front face's pixels, two in from its projected edges.
+    let aspect = 1.0;
+    let to_pixel = |p: Vec3| {
+        let d = p - camera.position;
+        let t = (0.5 * camera.yfov).tan();
+        let px = (d.dot(camera.right()) / d.dot(camera.forward) / (t * aspect) + 1.0) * 32.0;
+        let py = (1.0 - d.dot(camera.up) / d.dot(camera.forward) / t) * 32.0;
+        (px, py)
+    };
+    let (x0, y0) = to_pixel(Vec3::new(-0.5, 0.6, 0.0));
+    let (x1, y1) = to_pixel(Vec3::new(0.5, 0.0, 0.0));
+    let (lo, hi) =
+        ((x0.ceil() as u32 + 2, y0.ceil() as u32 + 2), (x1.floor() as u32 - 2, y1.floor() as u32 - 2));
+    let face = |image: &trirad::render::Image| image.crop(lo, hi).mean_luminance();
+    let ratio = face(&ours.image) / face(&reference);
+    eprintln!("the box's face {lo:?}..{hi:?} over the path tracer's: {ratio:.3}");
+    assert!((0.9..1.1).contains(&ratio), "the box's face over the path tracer's: {ratio}");
 }

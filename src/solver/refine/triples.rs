@@ -124,10 +124,15 @@ impl RefineContext<'_> {
         // short of the finest level: a few pieces' worth of light rather than a line of them.
         // The same holds for a receiver straddling the reflector's plane (the floor a glossy
         // slab stands on): with its centre behind the slab the triple reads zero, and the light
-        // the slab throws on the floor in front of it was lost.
+        // the slab throws on the floor in front of it was lost. And for a reflector straddling
+        // the receiver's plane (a glossy floor running on under a box): linked with the box's
+        // face while coarse, its centre's narrow lobe read little of what its part in front of
+        // the face reflects, and the face came out 10-15% dark.
         let coarse = 16.0 * self.aeps_abs;
         let k_straddles = match k {
-            FarGeom::Patch(pk) => pk.area > coarse && self.straddles(&pk, j),
+            FarGeom::Patch(pk) => {
+                (pk.area > coarse && self.straddles(&pk, j)) || (j.area > coarse && self.straddles(j, &pk))
+            }
             FarGeom::Eye(_) => false,
         };
         if (i.area > coarse && self.straddles(i, j))
