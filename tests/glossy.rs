@@ -96,14 +96,10 @@ fn rect(c: Vec3, u: Vec3, v: Vec3, normal: Vec3, material: u32, emission: Rgb) -
     common::quad(corners, material, emission)
 }
 
-#[test]
-fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
-    // A white box standing on a near-mirror floor (α = 300, no diffuse part) that runs on
-    // under and behind it, lit by a ceiling over the floor in front: the box's front face sees
-    // the ceiling in the floor. The floor straddles the face's plane, and a reflector that
-    // does was linked with the face at its centre while coarse, where the narrow lobe reads
-    // little of what its front part reflects: the face came out 0.87 of the path tracer's
-    // (about 0.95 when the floor ends at the face). Split until clear of the plane, 0.95.
+/// A white box (or, without `boxed`, a lone wall: its front face) standing on a near-mirror
+/// floor (α = 300, no diffuse part) that runs on under and behind it, lit by a ceiling over the
+/// floor in front; the ratio of the front face's mean to the path tracer's, at 64x64 `normal`.
+fn face_over_the_floor(boxed: bool) -> f32 {
     let (x, y, z) = (Vec3::X, Vec3::Y, Vec3::Z);
     let mut floor = Material::lambertian("floor", Rgb::BLACK);
     floor.specular = Rgb::splat(0.5);
@@ -116,9 +112,9 @@ fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
     ];
     // The box [-0.5, 0.5] x [0, 0.6] x [-1, 0], its five faces but the bottom.
     let (c, h) = (Vec3::new(0.0, 0.3, -0.5), Vec3::new(0.5, 0.3, 0.5));
-    for (axis, span) in [(x, [y * h.y, z * h.z]), (y, [x * h.x, z * h.z]), (z, [x * h.x, y * h.y])] {
+    for (axis, span) in [(z, [x * h.x, y * h.y]), (x, [y * h.y, z * h.z]), (y, [x * h.x, z * h.z])] {
         for side in [1.0f32, -1.0] {
-            if axis == y && side < 0.0 {
+            if (axis == y && side < 0.0) || (!boxed && (axis != z || side < 0.0)) {
                 continue;
             }
             let n = axis * side;
@@ -141,11 +137,10 @@ fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
     let (reference, _) =
         render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
     // The front face's pixels, two in from its projected edges.
-    let aspect = 1.0;
     let to_pixel = |p: Vec3| {
         let d = p - camera.position;
         let t = (0.5 * camera.yfov).tan();
-        let px = (d.dot(camera.right()) / d.dot(camera.forward) / (t * aspect) + 1.0) * 32.0;
+        let px = (d.dot(camera.right()) / d.dot(camera.forward) / t + 1.0) * 32.0;
         let py = (1.0 - d.dot(camera.up) / d.dot(camera.forward) / t) * 32.0;
         (px, py)
     };
@@ -154,7 +149,30 @@ fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
     let (lo, hi) =
         ((x0.ceil() as u32 + 2, y0.ceil() as u32 + 2), (x1.floor() as u32 - 2, y1.floor() as u32 - 2));
     let face = |image: &trirad::render::Image| image.crop(lo, hi).mean_luminance();
-    let ratio = face(&ours.image) / face(&reference);
-    eprintln!("the box's face {lo:?}..{hi:?} over the path tracer's: {ratio:.3}");
-    assert!((0.9..1.1).contains(&ratio), "the box's face over the path tracer's: {ratio}");
+    face(&ours.image) / face(&reference)
+}
+
+#[test]
+fn a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection() {
+    // The box's front face sees the ceiling in the floor. The floor straddles the face's plane,
+    // and a reflector that does was linked with the face while coarse, its narrow lobe taken at
+    // the centre reading little of what its front part reflects; by the contact line, where
+    // the pieces keep straddling, the part under the box (enclosed, unlit) was counted hidden
+    // twice, from the ceiling and from the face. Face over the path tracer's: 0.847 with
+    // neither fixed, 0.958 split to 16 Aeps from the line, 0.984 split to 4 Aeps with the
+    // ceiling's visibility taken from the floor's exposed part.
+    let ratio = face_over_the_floor(true);
+    eprintln!("the box's face over the path tracer's: {ratio:.3}");
+    assert!((0.97..1.03).contains(&ratio), "the box's face over the path tracer's: {ratio}");
+}
+
+#[test]
+fn a_wall_on_a_glossy_floor_that_runs_behind_it_gets_the_floors_reflection() {
+    // The same floor behind a lone wall: nothing enclosed, lit on both sides of the wall's
+    // plane. The face over the path tracer's: 0.855 unsplit, 0.961 split to 16 Aeps from the
+    // contact line (the wall's foot caught a third to a half of the floor's light there),
+    // 0.996 split to 4 Aeps.
+    let ratio = face_over_the_floor(false);
+    eprintln!("the wall's face over the path tracer's: {ratio:.3}");
+    assert!((0.98..1.02).contains(&ratio), "the wall's face over the path tracer's: {ratio}");
 }

@@ -63,6 +63,9 @@ pub struct RefineContext<'a> {
     /// Whose cancellation stops the refinement inside its recursions, not only between pairs
     /// (a pair of a large glossy room can take seconds).
     progress: Option<&'a dyn Progress>,
+    /// Each reflector's exposed points, found once (see `exposed_visibility`): a partly
+    /// enclosed reflector is in a triple with every source it sees.
+    exposed: parking_lot::Mutex<std::collections::HashMap<PatchKey, Option<std::sync::Arc<[Vec3]>>>>,
 }
 
 /// Links between checks of the process's heap against its budget.
@@ -110,6 +113,7 @@ impl<'a> RefineContext<'a> {
             over_limit: AtomicBool::new(false),
             over_process: AtomicBool::new(false),
             progress: None,
+            exposed: parking_lot::Mutex::new(std::collections::HashMap::new()),
         }
     }
 

@@ -14,8 +14,8 @@ use crate::geometry::solid_angle::SphericalPolygon;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{
-    canonical_split, in_front_of, patch_form_factor, splittable, triple_estimate, visibility,
-    visibility_to_point, Far, Side,
+    canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate, visibility,
+    visibility_from_points, visibility_to_point, Far, Side,
 };
 use crate::solver::links::{End, TripleLink};
 
@@ -127,11 +127,14 @@ impl RefineContext<'_> {
         // the slab throws on the floor in front of it was lost. And for a reflector straddling
         // the receiver's plane (a glossy floor running on under a box): linked with the box's
         // face while coarse, its centre's narrow lobe read little of what its part in front of
-        // the face reflects, and the face came out 10-15% dark.
+        // the face reflects, and the face came out 10-15% dark. That one is split to 4 Aeps: the
+        // pieces along the contact line light the receiver's foot, which at 16 Aeps caught a
+        // third to a half of its light.
         let coarse = 16.0 * self.aeps_abs;
         let k_straddles = match k {
             FarGeom::Patch(pk) => {
-                (pk.area > coarse && self.straddles(&pk, j)) || (j.area > coarse && self.straddles(j, &pk))
+                (pk.area > coarse && self.straddles(&pk, j))
+                    || (j.area > 4.0 * self.aeps_abs && self.straddles(j, &pk))
             }
             FarGeom::Eye(_) => false,
         };
@@ -275,6 +278,10 @@ impl RefineContext<'_> {
         out: &mut Vec<TripleLink>,
     ) {
         let info = &self.inputs[j.key.input as usize];
+        let vis = match k {
+            FarGeom::Patch(_) if vis < 1.0 => self.exposed_visibility(j, i).unwrap_or(vis),
+            _ => vis,
+        };
         // Toward the eye the view re-evaluates every link per pixel, so the cheap disk estimate
         // suffices for the stored value; toward a patch the gather uses it as it is.
         let f = match k {
@@ -325,6 +332,37 @@ impl RefineContext<'_> {
         }
     }
 }
+
+impl RefineContext<'_> {
+    /// The visible fraction between source `i` and the exposed part of reflector `j`, when back
+    /// faces enclose part of `j` (a glossy floor running on under a box). What `j` reflects
+    /// toward a receiver then stands for its exposed part: the receiver's own link to `j`
+    /// already counts the enclosed part as hidden, and a fraction over all of `j` here would
+    /// count it twice.
+    fn exposed_visibility(&self, j: &PatchGeom, i: &PatchGeom) -> Option<f32> {
+        let known = self.exposed.lock().get(&j.key).cloned();
+        let points = match known {
+            Some(points) => points,
+            None => {
+                let found: Option<std::sync::Arc<[Vec3]>> =
+                    exposed_points(self.tracer, j, EXPOSED_POINTS, self.params.seed).map(Into::into);
+                self.exposed.lock().insert(j.key, found.clone());
+                found
+            }
+        }?;
+        Some(visibility_from_points(
+            self.tracer,
+            j,
+            &points,
+            i,
+            self.params.visibility_rays,
+            self.params.seed,
+        ))
+    }
+}
+
+/// Stratified points on a reflector to find its exposed part (as the elements' in `expand`).
+const EXPOSED_POINTS: u32 = 36;
 
 /// Points per side on the reflector for [`mean_lobe`], and samples of each strategy per point.
 const LOBE_POINT_SIDE: u32 = 2;
