@@ -36,10 +36,12 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
     let ratio = face(&ours.image) / face(&reference);
     let rmse = common::rel_rmse_denoised(&ours.image, &reference, &variance);
     eprintln!("cornell-glossy: rel RMSE {rmse:.4}, short box face over the path tracer's {ratio:.3}");
-    // Measured 0.93 here (1.18 while a wall's points crowded the lobe estimate's kernel by the
-    // contact line: see the next test).
+    // Measured 1.01 here: 0.93 while a floor straddling the face's plane was linked coarse (see
+    // `a_box_on_a_glossy_floor_that_runs_under_it_gets_the_floors_reflection`), 1.18 while a
+    // wall's points crowded the lobe estimate's kernel by the contact line (the next test).
     assert!(ratio > 0.7 && ratio < 1.3, "the short box's face over the path tracer's {ratio}");
-    // Measured 0.049 (0.095 before the lobe was averaged over the patches).
+    // Measured 0.041 (0.049 before the contact-line fixes, 0.095 before the lobe was averaged
+    // over the patches).
     assert!(rmse < 0.065, "relative RMSE {rmse}");
 }
 
@@ -65,7 +67,8 @@ fn the_face_by_a_glossy_floor_does_not_depend_on_the_seed() {
     // drawn by area on the wall put the kernel's 1/r² into the few beside the contact line, and
     // one triple could come out a hundred times its mean: the face was 1.17 times the path
     // tracer's at seed 1 and 0.92 at seed 2. Directions drawn over the wall's solid angle there
-    // (and k's strata shuffled against i's) make both 0.91-0.92.
+    // (and k's strata shuffled against i's) made both 0.91-0.92, and the contact-line fixes of
+    // the floor straddling the face's plane 0.98-0.985.
     let scene =
         load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/cornell-glossy.gltf")))
             .expect("the scene loads");
