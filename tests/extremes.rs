@@ -97,18 +97,6 @@ fn scaled(img: &Image, s: f32) -> Image {
     Image { width: img.width, height: img.height, pixels: img.pixels.iter().map(|p| *p * s).collect() }
 }
 
-/// The inverse of `Camera::ray_direction`: image coordinates in pixels (x right, y down) of the
-/// 3-D point `p`, for a `w x h` image.
-fn project(cam: &Camera, p: Vec3, w: u32, h: u32) -> (f32, f32) {
-    let d = p - cam.position;
-    let z = d.dot(cam.forward);
-    let th = (0.5 * cam.yfov).tan();
-    let tw = th * w as f32 / h as f32;
-    let x = d.dot(cam.right()) / z / tw;
-    let y = d.dot(cam.up) / z / th;
-    (0.5 * (x + 1.0) * w as f32, 0.5 * (1.0 - y) * h as f32)
-}
-
 /// Where the ray through image point `(sx, sy)` in [0, 1]^2 meets the plane `y = 0`.
 fn hit_floor(cam: &Camera, sx: f32, sy: f32, aspect: f32) -> Option<Vec3> {
     let d = cam.ray_direction(sx, sy, aspect);
@@ -141,7 +129,7 @@ fn glossy_exponents_from_one_to_a_million_stay_finite_bounded_and_mirror_the_lam
     let t = lamp_c.y / (lamp_c.y + camera.position.y);
     let mirror = lamp_c + (c_mirror - lamp_c) * t;
     let size = 64;
-    let (mx, my) = project(&camera, mirror, size, size);
+    let (mx, my) = common::project(&camera, mirror, size, size);
     let mut over = Vec::new();
     for exponent in [1.0f32, 10.0, 1e3, 1e5, 1e6] {
         let polygons = vec![
@@ -357,7 +345,7 @@ fn emitter_edge_pixels(scene: &Scene, size: u32) -> Vec<usize> {
     let mut out = Vec::new();
     for poly in scene.polygons.iter().filter(|p| !p.emission.is_black()) {
         let mut outline: Vec<(f32, f32)> =
-            poly.corners().iter().map(|&c| project(&scene.camera, c, size, size)).collect();
+            poly.corners().iter().map(|&c| common::project(&scene.camera, c, size, size)).collect();
         let n = outline.len();
         let twice_area: f32 = (0..n)
             .map(|i| outline[i].0 * outline[(i + 1) % n].1 - outline[(i + 1) % n].0 * outline[i].1)

@@ -6,12 +6,17 @@ mod common;
 use std::path::Path;
 
 use glam::Vec3;
-use trirad::geometry::Tracer;
 use trirad::pipeline::{render_scene, RenderSettings};
-use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::reference::ReferenceParams;
 use trirad::scene::{load_path, Camera, Material, Polygon, Scene};
 use trirad::solver::Silent;
 use trirad::Rgb;
+
+/// Scene `name` of `scenes/glossy/`.
+fn suite_scene(name: &str) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/glossy").join(format!("{name}.gltf"));
+    load_path(&path).expect("the scene loads")
+}
 
 #[test]
 fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
@@ -22,15 +27,11 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
     // albedo ρs (the face came out 1.63 times the path tracer's at `normal` and at `high`), and
     // leaving out the triples from the face to itself lost its own mirror image. Before, the
     // whole image erred 0.095 against the path tracer.
-    let scene =
-        load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/cornell-glossy.gltf")))
-            .expect("the scene loads");
+    let scene = suite_scene("cornell-glossy");
     let settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 128, height: 128, spp: 256, seed: 3, max_depth: 32 };
-    let (reference, variance) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (reference, variance) = common::path_traced(&scene, &params);
     // As `trirad compare --region 66,88,96,108`.
     let face = |image: &trirad::render::Image| image.crop((66, 88), (96, 108)).mean_luminance();
     let ratio = face(&ours.image) / face(&reference);
@@ -49,8 +50,7 @@ fn a_lambertian_box_on_a_glossy_floor_is_lit_as_the_path_tracer_lights_it() {
 fn two_glossy_walls_facing_each_other_agree_with_the_path_tracer() {
     // The Cornell box with its red and green walls glossy (α = 200): each wall reflects the
     // other, and itself through the other, the interreflection the triples must carry.
-    let scene = load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/facing-walls.gltf")))
-        .expect("the scene loads");
+    let scene = suite_scene("facing-walls");
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
     let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 4, max_depth: 32 };
@@ -69,14 +69,10 @@ fn the_face_by_a_glossy_floor_does_not_depend_on_the_seed() {
     // tracer's at seed 1 and 0.92 at seed 2. Directions drawn over the wall's solid angle there
     // (and k's strata shuffled against i's) made both 0.91-0.92, and the contact-line fixes of
     // the floor straddling the face's plane 0.98-0.985.
-    let scene =
-        load_path(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/glossy/cornell-glossy.gltf")))
-            .expect("the scene loads");
+    let scene = suite_scene("cornell-glossy");
     let face = |image: &trirad::render::Image| image.crop((33, 44), (48, 54)).mean_luminance();
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 5, max_depth: 32 };
-    let (reference, _) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (reference, _) = common::path_traced(&scene, &params);
     let ratios: Vec<f32> = [1u64, 2]
         .iter()
         .map(|&seed| {
@@ -128,27 +124,18 @@ fn face_over_the_floor(boxed: bool) -> f32 {
     let scene = Scene {
         polygons,
         materials,
-        camera: camera.clone(),
+        camera,
         degenerate_dropped: 0,
         warnings: Vec::new(),
         lights: Vec::new(),
     };
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
-    let tracer = Tracer::new(&scene);
     let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 6, max_depth: 16 };
-    let (reference, _) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (reference, _) = common::path_traced(&scene, &params);
     // The front face's pixels, two in from its projected edges.
-    let to_pixel = |p: Vec3| {
-        let d = p - camera.position;
-        let t = (0.5 * camera.yfov).tan();
-        let px = (d.dot(camera.right()) / d.dot(camera.forward) / t + 1.0) * 32.0;
-        let py = (1.0 - d.dot(camera.up) / d.dot(camera.forward) / t) * 32.0;
-        (px, py)
-    };
-    let (x0, y0) = to_pixel(Vec3::new(-0.5, 0.6, 0.0));
-    let (x1, y1) = to_pixel(Vec3::new(0.5, 0.0, 0.0));
+    let (x0, y0) = common::project(&scene.camera, Vec3::new(-0.5, 0.6, 0.0), 64, 64);
+    let (x1, y1) = common::project(&scene.camera, Vec3::new(0.5, 0.0, 0.0), 64, 64);
     let (lo, hi) =
         ((x0.ceil() as u32 + 2, y0.ceil() as u32 + 2), (x1.floor() as u32 - 2, y1.floor() as u32 - 2));
     let face = |image: &trirad::render::Image| image.crop(lo, hi).mean_luminance();

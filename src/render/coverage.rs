@@ -21,7 +21,7 @@ const TILE: u32 = 16;
 #[derive(Clone, Debug)]
 pub(super) struct Footprint {
     /// The input polygon.
-    pub(super) polygon: u32,
+    polygon: u32,
     corners: Vec<DVec2>,
     /// Bounding box: `[x0, y0, x1, y1]`.
     bounds: [f64; 4],
@@ -36,11 +36,11 @@ pub(super) struct Footprints {
 
 /// A footprint's part of one pixel.
 pub(super) struct PixelCover<'f> {
-    pub(super) footprint: &'f Footprint,
+    footprint: &'f Footprint,
     /// The area of the footprint inside the pixel (a fraction of the pixel, 0..=1).
     pub(super) area: f64,
     /// The footprint clipped to the pixel.
-    pub(super) clipped: Vec<DVec2>,
+    clipped: Vec<DVec2>,
 }
 
 impl Footprints {
@@ -58,8 +58,7 @@ impl Footprints {
             if poly.normal.dot(cam.position - poly.vertices[0]) <= 0.0 {
                 continue;
             }
-            let corners = &poly.vertices[..poly.corner_count as usize];
-            let Some(fp) = project(cam, corners, (width, height)) else { continue };
+            let Some(fp) = project(cam, i as u32, poly.corners(), (width, height)) else { continue };
             let [x0, y0, x1, y1] = fp.bounds;
             if x1 <= 0.0 || y1 <= 0.0 || x0 >= f64::from(width) || y0 >= f64::from(height) {
                 continue;
@@ -71,7 +70,7 @@ impl Footprints {
                     out.tiles[(ty * tiles_x + tx) as usize].push(id);
                 }
             }
-            out.items.push(Footprint { polygon: i as u32, ..fp });
+            out.items.push(fp);
         }
         out
     }
@@ -99,7 +98,7 @@ impl Footprints {
 impl Footprint {
     /// Whether pixel-coordinate point `p` lies inside, farther than `margin` pixels from every
     /// edge: a sample that close to an edge may meet either side once the ray is traced.
-    pub(super) fn contains(&self, p: DVec2, margin: f64) -> bool {
+    fn contains(&self, p: DVec2, margin: f64) -> bool {
         let n = self.corners.len();
         (0..n).all(|i| {
             let (a, b) = (self.corners[i], self.corners[(i + 1) % n]);
@@ -109,9 +108,10 @@ impl Footprint {
     }
 }
 
-/// The image of a planar polygon (front facing) in pixel coordinates, clipped to the part in
-/// front of the eye; `None` when nothing of it is in front or it is seen edge on.
-fn project(cam: &Camera, corners: &[Vec3], (width, height): (u32, u32)) -> Option<Footprint> {
+/// The image of input polygon `polygon` (planar, front facing, its `corners`) in pixel
+/// coordinates, clipped to the part in front of the eye; `None` when nothing of it is in front
+/// or it is seen edge on.
+fn project(cam: &Camera, polygon: u32, corners: &[Vec3], (width, height): (u32, u32)) -> Option<Footprint> {
     let right = cam.right().as_dvec3();
     let (forward, up) = (cam.forward.as_dvec3(), cam.up.as_dvec3());
     let eye = cam.position.as_dvec3();
@@ -162,7 +162,7 @@ fn project(cam: &Camera, corners: &[Vec3], (width, height): (u32, u32)) -> Optio
         lo = lo.min(*p);
         hi = hi.max(*p);
     }
-    Some(Footprint { polygon: u32::MAX, corners: pts, bounds: [lo.x, lo.y, hi.x, hi.y] })
+    Some(Footprint { polygon, corners: pts, bounds: [lo.x, lo.y, hi.x, hi.y] })
 }
 
 /// Twice-halved shoelace: the signed area, positive for counter-clockwise corners.
@@ -172,7 +172,7 @@ fn signed_area(pts: &[DVec2]) -> f64 {
 }
 
 /// The area of a convex polygon (any orientation).
-pub(super) fn polygon_area(pts: &[DVec2]) -> f64 {
+fn polygon_area(pts: &[DVec2]) -> f64 {
     if pts.len() < 3 {
         0.0
     } else {
@@ -212,7 +212,7 @@ fn clip_to_square(poly: &[DVec2], origin: DVec2) -> Vec<DVec2> {
 
 /// A point of convex polygon `poly` for `u` in [0, 1)², uniform over its area: a triangle of
 /// its fan picked by `u.x`, a point of that triangle by the rest.
-pub(super) fn point_in(poly: &[DVec2], u: DVec2) -> DVec2 {
+fn point_in(poly: &[DVec2], u: DVec2) -> DVec2 {
     let n = poly.len();
     let areas: Vec<f64> =
         (1..n - 1).map(|i| 0.5 * (poly[i] - poly[0]).perp_dot(poly[i + 1] - poly[0]).abs()).collect();
@@ -374,7 +374,7 @@ mod tests {
             Vec3::new(0.5, 0.5, -2.0),
             Vec3::new(-0.5, 0.5, -2.0),
         ];
-        let fp = project(&cam, &corners, (64, 64)).expect("in front");
+        let fp = project(&cam, 0, &corners, (64, 64)).expect("in front");
         let [x0, y0, x1, y1] = fp.bounds;
         for (got, want) in [(x0, 24.0), (x1, 40.0), (y0, 24.0), (y1, 40.0)] {
             assert!((got - want).abs() < 1e-5, "bounds {:?}", fp.bounds);
@@ -383,7 +383,7 @@ mod tests {
         assert!(fp.contains(DVec2::new(32.0, 32.0), 0.1) && !fp.contains(DVec2::new(24.05, 32.0), 0.1));
         // Behind the eye: nothing.
         let behind = corners.map(|c| Vec3::new(c.x, c.y, -c.z));
-        assert!(project(&cam, &behind, (64, 64)).is_none());
+        assert!(project(&cam, 0, &behind, (64, 64)).is_none());
     }
 
     #[test]
@@ -397,9 +397,9 @@ mod tests {
         let corners = |s: f32| {
             [Vec3::new(-0.5, 0.4, -2.0) * s, Vec3::new(0.7, 0.45, -2.1) * s, Vec3::new(0.2, 0.9, -2.3) * s]
         };
-        let base = project(&cam(1.0), &corners(1.0), (256, 256)).expect("in front");
+        let base = project(&cam(1.0), 0, &corners(1.0), (256, 256)).expect("in front");
         for s in [1e-3f32, 1e4] {
-            let fp = project(&cam(s), &corners(s), (256, 256)).expect("in front");
+            let fp = project(&cam(s), 0, &corners(s), (256, 256)).expect("in front");
             for (a, b) in fp.corners.iter().zip(&base.corners) {
                 assert!((*a - *b).length() < 1e-3, "scale {s}: {a} vs {b}");
             }

@@ -135,8 +135,9 @@ const EDGE_SPP_SIDE: u32 = 6;
 const PENUMBRA_RAYS: u32 = 64;
 
 /// Eye samples per side in pixels that straddle the edge of an emitter: the contrast there is
-/// that of the lamp against the room (a hundred to one in the Cornell box), and a pixel that a
-/// lamp covers by a fortieth must not read zero or a ninth.
+/// that of the lamp against the room (a hundred to one in the Cornell box). A uniform emitter's
+/// coverage is exact (`coverage`); these samples say how much of it is hidden and what the rest
+/// of the pixel sees, and are the coverage itself for an emitter with an emissive texture.
 const EMITTER_EDGE_SPP_SIDE: u32 = 10;
 
 /// What a pixel's neighbourhood says about edges, from one ray through each pixel's centre: a

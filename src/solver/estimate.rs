@@ -229,6 +229,10 @@ pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) ->
     (!exposed.is_empty() && exposed.len() < (side * side) as usize).then_some(exposed)
 }
 
+/// Points a patch's exposed part is found from (an element's, a reflector's), for
+/// [`exposed_points`].
+pub const EXPOSURE_POINTS: u32 = 36;
+
 /// Rays a point of [`exposed_points`] tries before it counts as enclosed.
 const EXPOSURE_DIRECTIONS: u32 = 4;
 

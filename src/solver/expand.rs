@@ -19,9 +19,6 @@ const PROBE_FROM_RAYS: u32 = 32;
 /// image time; 0.01 buys nothing more: README, Accuracy).
 pub const DETAIL_SPREAD: f32 = 0.03;
 
-/// Points an element's exposed part is found from (`estimate::exposed_points`).
-const EXPOSURE_POINTS: u32 = 36;
-
 impl Hierarchy {
     /// How many links [`Hierarchy::expand_to_leaves`] would make: for every element, the
     /// links into it and its ancestors.
@@ -139,7 +136,12 @@ impl Hierarchy {
                             // gathers all of it: its visibility is taken from there.
                             let seen = if vis < 1.0 {
                                 let points = exposed.get_or_insert_with(|| {
-                                    super::estimate::exposed_points(tracer, eg, EXPOSURE_POINTS, params.seed)
+                                    super::estimate::exposed_points(
+                                        tracer,
+                                        eg,
+                                        super::estimate::EXPOSURE_POINTS,
+                                        params.seed,
+                                    )
                                 });
                                 match points {
                                     Some(points) => super::estimate::visibility_from_points(

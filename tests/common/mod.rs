@@ -149,16 +149,31 @@ pub struct Agreement {
     pub ratio: f32,
 }
 
+/// The path tracer's render of `scene` under `params`, and the variance of each pixel's mean.
+pub fn path_traced(scene: &Scene, params: &trirad::reference::ReferenceParams) -> (Image, Image) {
+    let tracer = trirad::geometry::Tracer::new(scene);
+    trirad::reference::render_reference_with_variance(scene, &tracer, params, &|| false).expect("reference")
+}
+
+/// The inverse of `Camera::ray_direction`: image coordinates in pixels (x right, y down) of the
+/// 3-D point `p`, for a `w x h` image.
+pub fn project(cam: &Camera, p: Vec3, w: u32, h: u32) -> (f32, f32) {
+    let d = p - cam.position;
+    let z = d.dot(cam.forward);
+    let th = (0.5 * cam.yfov).tan();
+    let tw = th * w as f32 / h as f32;
+    let x = d.dot(cam.right()) / z / tw;
+    let y = d.dot(cam.up) / z / th;
+    (0.5 * (x + 1.0) * w as f32, 0.5 * (1.0 - y) * h as f32)
+}
+
 /// `image`, a render of `scene`, against the path tracer's render of it under `params`.
 pub fn against_path_tracer(
     scene: &Scene,
     image: &Image,
     params: &trirad::reference::ReferenceParams,
 ) -> Agreement {
-    let tracer = trirad::geometry::Tracer::new(scene);
-    let (reference, variance) =
-        trirad::reference::render_reference_with_variance(scene, &tracer, params, &|| false)
-            .expect("reference");
+    let (reference, variance) = path_traced(scene, params);
     Agreement {
         rmse: rel_rmse_denoised(image, &reference, &variance),
         raw: trirad::render::relative_rmse(image, &reference),

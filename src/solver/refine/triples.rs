@@ -15,7 +15,7 @@ use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{
     canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate, visibility,
-    visibility_from_points, visibility_to_point, Far, Side,
+    visibility_from_points, visibility_to_point, Far, Side, EXPOSURE_POINTS,
 };
 use crate::solver::links::{End, TripleLink};
 
@@ -266,6 +266,32 @@ impl RefineContext<'_> {
         }
     }
 
+    /// The visible fraction between source `i` and the exposed part of reflector `j`, when back
+    /// faces enclose part of `j` (a glossy floor running on under a box). What `j` reflects
+    /// toward a receiver then stands for its exposed part: the receiver's own link to `j`
+    /// already counts the enclosed part as hidden, and a fraction over all of `j` here would
+    /// count it twice.
+    fn exposed_visibility(&self, j: &PatchGeom, i: &PatchGeom) -> Option<f32> {
+        let known = self.exposed.lock().get(&j.key).cloned();
+        let points = match known {
+            Some(points) => points,
+            None => {
+                let found: Option<std::sync::Arc<[Vec3]>> =
+                    exposed_points(self.tracer, j, EXPOSURE_POINTS, self.params.seed).map(Into::into);
+                self.exposed.lock().insert(j.key, found.clone());
+                found
+            }
+        }?;
+        Some(visibility_from_points(
+            self.tracer,
+            j,
+            &points,
+            i,
+            self.params.visibility_rays,
+            self.params.seed,
+        ))
+    }
+
     /// `Link(ij, jk)`: record `R_kji = π F_ji S_kji` with `S` the glossy lobe at the patch
     /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
     fn link_triple(
@@ -332,37 +358,6 @@ impl RefineContext<'_> {
         }
     }
 }
-
-impl RefineContext<'_> {
-    /// The visible fraction between source `i` and the exposed part of reflector `j`, when back
-    /// faces enclose part of `j` (a glossy floor running on under a box). What `j` reflects
-    /// toward a receiver then stands for its exposed part: the receiver's own link to `j`
-    /// already counts the enclosed part as hidden, and a fraction over all of `j` here would
-    /// count it twice.
-    fn exposed_visibility(&self, j: &PatchGeom, i: &PatchGeom) -> Option<f32> {
-        let known = self.exposed.lock().get(&j.key).cloned();
-        let points = match known {
-            Some(points) => points,
-            None => {
-                let found: Option<std::sync::Arc<[Vec3]>> =
-                    exposed_points(self.tracer, j, EXPOSED_POINTS, self.params.seed).map(Into::into);
-                self.exposed.lock().insert(j.key, found.clone());
-                found
-            }
-        }?;
-        Some(visibility_from_points(
-            self.tracer,
-            j,
-            &points,
-            i,
-            self.params.visibility_rays,
-            self.params.seed,
-        ))
-    }
-}
-
-/// Stratified points on a reflector to find its exposed part (as the elements' in `expand`).
-const EXPOSED_POINTS: u32 = 36;
 
 /// Points per side on the reflector for [`mean_lobe`], and samples of each strategy per point.
 const LOBE_POINT_SIDE: u32 = 2;
