@@ -40,13 +40,42 @@ impl HalfVectorLobe {
     /// square), and the density of the reflected direction; `None` where that half vector
     /// faces away from `w`.
     pub fn reflect(&self, w: Vec3, u: Vec2) -> Option<(Vec3, f32)> {
+        let (h, cos_m) = self.half_vector(u);
+        let c = w.dot(h);
+        (c > 0.0).then(|| (2.0 * c * h - w, self.density(cos_m, c)))
+    }
+
+    /// Direction `w` reflected about the half vector drawn for `u`, as [`Self::reflect`]
+    /// without its density (for a caller that may not need it).
+    pub fn reflect_direction(&self, w: Vec3, u: Vec2) -> Option<Vec3> {
+        let (h, _) = self.half_vector(u);
+        let c = w.dot(h);
+        (c > 0.0).then(|| 2.0 * c * h - w)
+    }
+
+    /// The half vector drawn for `u`, and its cosine to the normal.
+    fn half_vector(&self, u: Vec2) -> (Vec3, f32) {
         let cos_m = u.x.powf(1.0 / (self.alpha + 1.0));
         let sin_m = (1.0 - cos_m * cos_m).max(0.0).sqrt();
         let phi = 2.0 * PI * u.y;
         let h = (self.t * (sin_m * phi.cos()) + self.b * (sin_m * phi.sin()) + self.n * cos_m)
             .normalize_or_zero();
-        let c = w.dot(h);
-        (c > 0.0).then(|| (2.0 * c * h - w, self.density(cos_m, c)))
+        (h, cos_m)
+    }
+
+    /// `fg(wi, wo) cos θo` of this exponent with lobes cut at `cos_bound` (as [`glossy_lobe`]
+    /// with `theta_bound`), and the density of `wo` drawn for `wi` ([`Self::pdf`]): both are
+    /// the half vector's `cos^α θm` scaled, so a sampler weighing the lobe against another
+    /// strategy pays one power for the two.
+    pub fn lobe_cos_and_pdf(&self, wi: Vec3, wo: Vec3, cos_bound: f32) -> (f32, f32) {
+        let h = (wi + wo).normalize_or_zero();
+        let c = wi.dot(h);
+        let (ci, co) = (self.n.dot(wi), self.n.dot(wo));
+        let p = self.n.dot(h).max(0.0).powf(self.alpha);
+        let pdf = if c > 0.0 { (self.alpha + 1.0) / (2.0 * PI) * p / (4.0 * c) } else { 0.0 };
+        let cb = cos_bound.max(0.0);
+        let lobe = if ci <= cb || co <= cb { 0.0 } else { (self.alpha + 2.0) / (8.0 * PI) * p / ci };
+        (lobe, pdf)
     }
 
     /// The density of reflected direction `wo` for direction `w`.
@@ -201,5 +230,27 @@ mod tests {
             }
         }
         assert!(band_limited_exponent(1e6, 0.05) < 1e3);
+    }
+
+    #[test]
+    fn the_fused_lobe_and_density_are_the_lobe_times_its_cosine_and_the_sampling_density() {
+        let n = Vec3::Z;
+        let half = |alpha| HalfVectorLobe::new(n, (Vec3::X, Vec3::Y), alpha);
+        let bound = 85f32.to_radians();
+        let dir =
+            |theta: f32, phi: f32| Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+        let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-30);
+        for alpha in [0.0f32, 1.0, 25.0, 300.0, 1e4] {
+            for (ti, pi, to, po) in
+                [(0.3, 0.0, 0.35, 3.1), (1.2, 0.5, 0.2, 2.0), (0.1, 1.0, 1.5, 4.0), (1.52, 0.0, 0.1, 3.0)]
+            {
+                let (wi, wo) = (dir(ti, pi), dir(to, po));
+                let (lobe, pdf) = half(alpha).lobe_cos_and_pdf(wi, wo, bound.cos());
+                let want = glossy_lobe(n, wi, wo, alpha, bound) * n.dot(wo).max(0.0);
+                assert!(close(lobe, want), "α = {alpha}, θi = {ti}, θo = {to}: {lobe} against {want}");
+                let want = half(alpha).pdf(wi, wo);
+                assert!(close(pdf, want), "α = {alpha}, θi = {ti}, θo = {to}: density {pdf} against {want}");
+            }
+        }
     }
 }

@@ -26,6 +26,7 @@ use crate::scene::Scene;
 mod cluster;
 mod ends;
 mod glossy;
+mod memo;
 mod sky;
 mod triples;
 
@@ -66,6 +67,8 @@ pub struct RefineContext<'a> {
     /// Each reflector's exposed points, found once (see `exposed_visibility`): a partly
     /// enclosed reflector is in a triple with every source it sees.
     exposed: parking_lot::Mutex<std::collections::HashMap<PatchKey, Option<std::sync::Arc<[Vec3]>>>>,
+    /// Pair values the triple refinement asks for once per receiver (see [`memo`]).
+    memo: memo::PairMemo,
 }
 
 /// Links between checks of the process's heap against its budget.
@@ -114,6 +117,8 @@ impl<'a> RefineContext<'a> {
             over_process: AtomicBool::new(false),
             progress: None,
             exposed: parking_lot::Mutex::new(std::collections::HashMap::new()),
+            // An eighth of the job's memory: the links are admitted half of it.
+            memo: memo::PairMemo::new(params.max_memory_mb.saturating_mul(1_000_000) / 8 / memo::ENTRY_BYTES),
         }
     }
 

@@ -7,6 +7,7 @@ use std::f32::consts::PI;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
+use super::memo::PairValue;
 use super::{InputInfo, RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::brdf::{band_limited_exponent, glossy_lobe, HalfVectorLobe};
 use crate::geometry::form_factor::form_factor_disk;
@@ -20,14 +21,23 @@ use crate::solver::estimate::{
 use crate::solver::links::{End, TripleLink};
 
 impl RefineContext<'_> {
+    /// A child pair's visible fraction: the parent's when it is all or nothing, else estimated
+    /// (once for every receiver the pair's triples are refined toward).
+    fn child_pair_visibility(&self, parent: f32, a: &PatchGeom, b: &PatchGeom) -> f32 {
+        if parent <= 0.0 || parent >= 1.0 {
+            return parent;
+        }
+        self.memo.get_or(PairValue::Visibility, a.key, b.key, || {
+            visibility(self.tracer, a, b, self.params.visibility_rays, self.params.seed)
+        })
+    }
+
     fn child_visibility_far(&self, parent: f32, j: &PatchGeom, k: FarGeom) -> f32 {
         if parent <= 0.0 || parent >= 1.0 {
             return parent;
         }
         match k {
-            FarGeom::Patch(p) => {
-                visibility(self.tracer, j, &p, self.params.visibility_rays, self.params.seed)
-            }
+            FarGeom::Patch(p) => self.child_pair_visibility(parent, j, &p),
             FarGeom::Eye(e) => {
                 visibility_to_point(self.tracer, j, e, self.params.visibility_rays, self.params.seed)
             }
@@ -69,7 +79,9 @@ impl RefineContext<'_> {
                 continue;
             }
             let pi = self.inputs[i].root;
-            let vis_ij = visibility(self.tracer, &pi, &pj, rays, self.params.seed);
+            let vis_ij = self.memo.get_or(PairValue::RootVisibility, pi.key, pj.key, || {
+                visibility(self.tracer, &pi, &pj, rays, self.params.seed)
+            });
             if vis_ij <= 0.0 {
                 continue;
             }
@@ -199,7 +211,7 @@ impl RefineContext<'_> {
                     .children()
                     .into_iter()
                     .filter(|ci| in_front_of(ci, j, self.eps()))
-                    .map(|ci| (ci, *j, k, self.child_visibility(vis_ij, &ci, j), vis_jk))
+                    .map(|ci| (ci, *j, k, self.child_pair_visibility(vis_ij, &ci, j), vis_jk))
                     .collect();
                 self.run_triples(tasks, scale, out);
             }
@@ -227,7 +239,7 @@ impl RefineContext<'_> {
                     .into_iter()
                     .filter(|cj| in_front_of(i, cj, self.eps()))
                     .map(|cj| {
-                        let vij = self.child_visibility(vis_ij, i, &cj);
+                        let vij = self.child_pair_visibility(vis_ij, i, &cj);
                         let vjk = if vij > 0.0 { self.child_visibility_far(vis_jk, &cj, k) } else { 0.0 };
                         (*i, cj, k, vij, vjk)
                     })
@@ -264,6 +276,11 @@ impl RefineContext<'_> {
                 self.refine_triple(&ci, &cj, ck, vij, vjk, scale, out);
             }
         }
+    }
+
+    /// `patch_form_factor(j, i)`, once for every receiver `j`'s triples with `i` reach.
+    fn pair_form_factor(&self, j: &PatchGeom, i: &PatchGeom) -> f32 {
+        self.memo.get_or(PairValue::FormFactor, j.key, i.key, || patch_form_factor(j, i).0)
     }
 
     /// The visible fraction between source `i` and the exposed part of reflector `j`, when back
@@ -305,18 +322,28 @@ impl RefineContext<'_> {
     ) {
         let info = &self.inputs[j.key.input as usize];
         let vis = match k {
-            FarGeom::Patch(_) if vis < 1.0 => self.exposed_visibility(j, i).unwrap_or(vis),
+            FarGeom::Patch(_) if vis < 1.0 => {
+                // NaN keeps "not partly enclosed": then the pair's own fraction stands.
+                let exposed = self.memo.get_or(PairValue::ExposedVisibility, j.key, i.key, || {
+                    self.exposed_visibility(j, i).unwrap_or(f32::NAN)
+                });
+                if exposed.is_nan() {
+                    vis
+                } else {
+                    exposed
+                }
+            }
             _ => vis,
         };
         // Toward the eye the view re-evaluates every link per pixel, so the cheap disk estimate
         // suffices for the stored value; toward a patch the gather uses it as it is.
         let f = match k {
-            FarGeom::Patch(_) => patch_form_factor(j, i).0,
+            FarGeom::Patch(_) => self.pair_form_factor(j, i),
             FarGeom::Eye(_) => match form_factor_disk(j.center, j.normal, i.center, i.normal, i.area) {
                 // The centres do not face each other (a pair stopped by Aeps while straddling):
                 // the clipped polygon form factor says whether any part does.
                 fd if fd > 0.0 => fd,
-                _ => patch_form_factor(j, i).0,
+                _ => self.pair_form_factor(j, i),
             },
         } * vis;
         let (kc, _) = k.as_far().sphere();
@@ -452,14 +479,14 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
             if ci <= cb {
                 continue;
             }
-            let f = |wo: Vec3| glossy_lobe(n, wi, wo, alpha, theta_bound) * n.dot(wo).max(0.0);
             // From the lobe.
             let u = Vec2::new(rng.next_f32(), rng.next_f32());
-            if let Some((wo, pl)) = half.reflect(wi, u) {
+            if let Some(wo) = half.reflect_direction(wi, u) {
                 if let Some(z) = meets(y, wo, k) {
+                    let (f, pl) = half.lobe_cos_and_pdf(wi, wo, cb);
                     let p = pl + area_pdf(y, z, wo);
                     if p > 0.0 {
-                        sum += w * f(wo) / p;
+                        sum += w * f / p;
                     }
                 }
             }
@@ -468,7 +495,8 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
             let wo = (z - y).normalize_or_zero();
             let pa = area_pdf(y, z, wo);
             if pa > 0.0 {
-                sum += w * f(wo) / (half.pdf(wi, wo) + pa);
+                let (f, pl) = half.lobe_cos_and_pdf(wi, wo, cb);
+                sum += w * f / (pl + pa);
             }
         }
         if kernel > 0.0 {
