@@ -241,9 +241,12 @@ impl Hierarchy {
             });
         }
         // Receivers of triples first: they define the interaction trees.
-        let mut tl: Vec<(TLink, u32)> = Vec::with_capacity(triples.len());
+        // Each link's reflector beside it, for the source node found once all nodes exist.
+        let count = triples.iter().map(Vec::len).sum();
+        let (mut tl, mut tl_j): (Vec<TLink>, Vec<u32>) =
+            (Vec::with_capacity(count), Vec::with_capacity(count));
         let mut ctl: Vec<CTLink> = Vec::new();
-        for t in triples {
+        for t in triples.iter().flatten() {
             let j = h.ensure_patch(t.j);
             let to = match t.k {
                 Some(End::Patch(k)) => Target::Patch(h.ensure_patch(k)),
@@ -254,18 +257,16 @@ impl Hierarchy {
             match t.src {
                 End::Patch(key) => {
                     let src = h.ensure_patch(key);
-                    tl.push((TLink { src, src_node: NONE, dst, r: t.r, alpha: t.alpha, vis: t.vis }, j));
+                    tl.push(TLink { src, src_node: NONE, dst, r: t.r, alpha: t.alpha, vis: t.vis });
+                    tl_j.push(j);
                 }
                 End::Cluster(c) => ctl.push(CTLink { src: c, dir: t.dir, dst, r: t.r }),
             }
         }
-        let mut tl: Vec<TLink> = tl
-            .into_iter()
-            .map(|(mut link, j)| {
-                link.src_node = h.find_node(link.src, Target::Patch(j)).unwrap_or(NONE);
-                link
-            })
-            .collect();
+        for (link, &j) in tl.iter_mut().zip(&tl_j) {
+            link.src_node = h.find_node(link.src, Target::Patch(j)).unwrap_or(NONE);
+        }
+        drop(tl_j);
         let mut dl: Vec<DLink> = Vec::with_capacity(diffuse.len());
         for d in diffuse {
             let dst = h.ensure_patch(d.dst);

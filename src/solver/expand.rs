@@ -179,14 +179,14 @@ impl Hierarchy {
             .collect();
         let (links, detail): (Vec<Vec<DLink>>, Vec<Vec<DLink>>) = per_leaf.into_iter().unzip();
         // Leaves were visited in index order, so the rows come out sorted by element.
-        self.leaf_links = links.into_iter().flatten().collect();
+        self.leaf_links = super::concat(links);
         let mut gw = vec![0.0f32; self.patches.len()];
         for l in &self.leaf_links {
             gw[l.dst as usize] +=
                 l.ff * self.input_weights[self.patches[l.src as usize].geom.key.input as usize];
         }
         self.gather_weight = gw;
-        self.detail_links = detail.into_iter().flatten().collect();
+        self.detail_links = super::concat(detail);
         self.leaf_start = row_starts(self.leaf_links.iter().map(|l| l.dst), self.patches.len());
         self.detail_start = row_starts(self.detail_links.iter().map(|l| l.dst), self.patches.len());
     }

@@ -146,8 +146,10 @@ pub struct Refined {
     pub cluster: Vec<ClusterLink>,
     /// Links between near ends too small to split, into Lambertian receivers.
     pub near: Vec<NearLink>,
-    /// Triples through glossy reflectors.
-    pub triples: Vec<TripleLink>,
+    /// Triples through glossy reflectors, in parts as refined (one per reflector and
+    /// receiver): joined they would be held twice at the peak, and they can run to hundreds
+    /// of MB.
+    pub triples: Vec<Vec<TripleLink>>,
     /// Leaves of the receivers the sky's varying visibility splits.
     pub sky: Vec<PatchKey>,
     /// The radiance weight of each input polygon that refinement used (at unit emission).

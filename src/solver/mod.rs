@@ -151,6 +151,17 @@ pub fn refine(
     Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
 }
 
+/// The parts in order as one vector, allocated once at its length: collecting a flattened
+/// iterator grows by doubling (the links of a large glossy room, a few hundred MB, were held
+/// two to three times over at the peak), and each part is freed as soon as it is moved.
+pub(crate) fn concat<T>(parts: Vec<Vec<T>>) -> Vec<T> {
+    let mut all = Vec::with_capacity(parts.iter().map(Vec::len).sum());
+    for part in parts {
+        all.extend(part);
+    }
+    all
+}
+
 /// `scene` with every emitter's radiance set to 1 (what refinement weighs by), and every other
 /// light at the strength that gives irradiance π where it is typically seen (as a unit emitter
 /// filling the hemisphere would): a point or spot light a quarter of the scene's diagonal away,
@@ -200,4 +211,16 @@ pub fn solve(
             residual: it.residual,
         },
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn concat_keeps_the_parts_order_and_allocates_exactly_their_length() {
+        let mut parts = vec![Vec::with_capacity(64), vec![3, 4, 5], Vec::new(), vec![6]];
+        parts[0].extend([1, 2]);
+        let all = super::concat(parts);
+        assert_eq!(all, [1, 2, 3, 4, 5, 6]);
+        assert_eq!(all.capacity(), 6);
+    }
 }

@@ -237,7 +237,9 @@ impl<'a> RefineContext<'a> {
                     if progress.cancelled() || self.stopped() {
                         return Vec::new();
                     }
-                    let out = self.refine_triples_toward(j, Some(kk), None);
+                    let mut out = self.refine_triples_toward(j, Some(kk), None);
+                    // Held until all pairs are done: without the growth's slack.
+                    out.shrink_to_fit();
                     let d = done.fetch_add(1, Ordering::Relaxed) + 1;
                     progress.report(Phase::Refine, 0.5 + 0.5 * d as f32 / total);
                     out
@@ -251,7 +253,8 @@ impl<'a> RefineContext<'a> {
                     if progress.cancelled() || self.stopped() {
                         return Vec::new();
                     }
-                    let out = self.refine_glossy_clustered(&clusters, j, None);
+                    let mut out = self.refine_glossy_clustered(&clusters, j, None);
+                    out.shrink_to_fit();
                     let d = done.fetch_add(1, Ordering::Relaxed) + 1;
                     progress.report(Phase::Refine, 0.5 + 0.5 * d as f32 / total);
                     out
@@ -268,7 +271,7 @@ impl<'a> RefineContext<'a> {
             diffuse: diffuse.patch,
             cluster: diffuse.cluster,
             near: diffuse.near,
-            triples: triples.into_iter().flatten().collect(),
+            triples,
             sky: self.refine_sky(),
             weights: self.weights.radiance.clone(),
         })
@@ -305,7 +308,7 @@ impl<'a> RefineContext<'a> {
         if self.stopped() {
             return Err(self.limit_error());
         }
-        Ok(out.into_iter().flatten().collect())
+        Ok(super::concat(out))
     }
 
     /// True when input `a`'s front can send light to input `b`'s front.
