@@ -293,6 +293,42 @@ def glossy_suite():
     grazing_block()
 
 
+def wall_lamp(glossy):
+    """Held out: no figure of trirad was tuned on these. A room lit by a lamp on its back wall
+    (so that wall gets only indirect light), a rotated tall box and a short one; glossy: the
+    right wall (alpha 40) and the tall box (alpha 150)."""
+    s = Scene()
+    white = s.lambertian("white", [0.65, 0.65, 0.6])
+    blue = s.lambertian("blue", [0.1, 0.2, 0.6])
+    if glossy:
+        right = s.material("glossy wall", [0.1, 0.1, 0.1],
+                           glossy={"exponent": 40, "specular": [0.4, 0.45, 0.5], "diffuse": [0.1, 0.1, 0.1]})
+        tall = s.material("glossy box", [0.2, 0.1, 0.05],
+                          glossy={"exponent": 150, "specular": [0.5, 0.5, 0.5], "diffuse": [0.2, 0.1, 0.05]})
+    else:
+        right = s.lambertian("wall", [0.5, 0.55, 0.6])
+        tall = s.lambertian("box", [0.7, 0.35, 0.15])
+    lamp = s.material("lamp", [0, 0, 0], emission=[12.0, 11.0, 9.0])
+    h = 2.2
+    closed_room(s, 1.8, h, 2.6, {"floor": white, "ceiling": white, "back": white, "front": white,
+                                  "left": blue, "right": right})
+    s.object("lamp", [(lamp, [rect([0.3, 1.6, -2.59], [0.3, 0, 0], [0, 0.15, 0], [0, 0, 1])])])
+    s.object("tall box", [(tall, list(box(0.5, 0.9, 0.5).values()))], translation=[0.6, 0, -1.2], rotation=yaw(30))
+    s.object("short box", [(white, list(box(0.6, 0.4, 0.6).values()))], translation=[-0.6, 0, -0.8],
+             rotation=yaw(-15))
+    s.camera("camera", [-0.9, 1.3, 2.2], [0.2, 0.6, -1.5], 55)
+    name = "wall-lamp-glossy" if glossy else "wall-lamp"
+    s.write(f"held-out/{name}.gltf", "Held out: a lamp on the back wall, a rotated tall box"
+            + (" (glossy, alpha 150) and a glossy right wall (alpha 40)." if glossy else ", all Lambertian."))
+
+
+def held_out():
+    """Scenes kept out of every choice of constants: their figures are reported, never tuned on."""
+    os.makedirs(os.path.join(HERE, "held-out"), exist_ok=True)
+    wall_lamp(False)
+    wall_lamp(True)
+
+
 def closed_room(s, r, h, d, materials):
     """The six inward faces of the room |x| <= r, 0 <= y <= h, |z| <= d, each its own object,
     with `materials` by face: floor, ceiling, back (-z), front (+z), left (-x), right (+x)."""
@@ -408,3 +444,4 @@ if __name__ == "__main__":
         fig6(k)
     cube_slabs()
     glossy_suite()
+    held_out()
