@@ -497,6 +497,20 @@ fn emission_from_a_millionth_to_a_million_scales_the_image_linearly() {
     }
 }
 
+#[test]
+fn a_light_past_what_a_float_holds_fails_with_a_clear_error() {
+    // A finite sky of 10^38 gathers to irradiance past f32::MAX: the render came out `done`
+    // with infinite pixels and no residual (JSON null, against the statistics schema), so the
+    // solve says so instead. A lamp that bright stays finite (walls reflect less than it emits).
+    let mut st = settings(16, Quality::Draft);
+    st.sky = Some(trirad::scene::Sky::Uniform(Rgb::splat(1e38)));
+    match render_scene(&cornell(), &st, &Silent) {
+        Err(RenderError::Solve(SolveError::Overflow)) => {}
+        Err(e) => panic!("another error: {e}"),
+        Ok(out) => panic!("rendered, residual {}", out.stats.residual),
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // 7. Aeps at the smallest accepted value, and the limits.
 

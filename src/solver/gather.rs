@@ -203,6 +203,11 @@ impl Hierarchy {
                 break;
             }
         }
+        // An infinite radiance makes the change infinite or NaN: a result no caller can use,
+        // whose statistics would carry no residual.
+        if iterations > 0 && !residual.is_finite() {
+            return Err(SolveError::Overflow);
+        }
         progress.report(Phase::Gather, 1.0);
         Ok(IterationReport { iterations, residual })
     }

@@ -87,6 +87,9 @@ pub enum SolveError {
     /// Parameters out of range.
     #[error("invalid solver parameter: {0}")]
     Invalid(String),
+    /// The gathered radiance passed what a float holds (emission near 10^38).
+    #[error("the solution overflowed (radiance past 3.4e38): lower the emission or light strengths")]
+    Overflow,
 }
 
 /// The heap checked against the process budget (see [`crate::memory`]).
