@@ -808,8 +808,11 @@ fn rel_rmse_but_flips(a: &Image, b: &Image) -> (f32, usize) {
 fn random_small_scenes_are_finite_and_invariant_under_rigid_motion() {
     let mut rng = Rng::new(20_240_501);
     let mut st = settings(32, Quality::Draft);
-    // Coarser refinement than draft keeps 40 solves within a few seconds.
-    st.params = SolverParams { feps: 0.2, seps: 0.2, aeps: 1e-2, ..st.params };
+    // Coarser refinement than draft keeps 40 solves within a few seconds. One refinement pass:
+    // the second is weighed by the first solution, whose rounding under the motion can flip a
+    // link's split and change a region by more than rounding; this test holds the pipeline to
+    // rounding, and tests/properties.rs holds the two passes to block means.
+    st.params = SolverParams { feps: 0.2, seps: 0.2, aeps: 1e-2, refine_passes: 1, ..st.params };
     let mut worst = (0.0f32, 0);
     for case in 0..20 {
         let s = random_scene(&mut rng);

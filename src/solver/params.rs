@@ -113,8 +113,12 @@ impl Quality {
                 spp_side: 1,
                 shadow_side: 2,
                 tolerance: 1e-3,
-                // One refinement pass: previews skip the second refinement and gather.
-                refine_passes: 1,
+                // Two refinement passes, as the others: with one, links are weighed by the
+                // ambient estimate alone, blind to how a source's radiance varies over it, and a
+                // room lit by a lamp on one wall came out 20-37% bright on the wall facing it and
+                // 30-45% dark on the lamp's own (block 16 error 0.160 against 0.042 with two, for
+                // 25% more time); the Cornell box 0.087 against 0.045 in the same time.
+                refine_passes: 2,
                 detail_share: 0.02,
                 ..base
             },
