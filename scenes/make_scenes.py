@@ -322,11 +322,31 @@ def wall_lamp(glossy):
             + (" (glossy, alpha 150) and a glossy right wall (alpha 40)." if glossy else ", all Lambertian."))
 
 
+def corridor():
+    """Held out: a long corridor lit by a strip lamp at its far end's ceiling, a glossy floor
+    (alpha 80) and two pillars, seen down its length."""
+    s = Scene()
+    wall = s.lambertian("plaster", [0.6, 0.58, 0.5])
+    green = s.lambertian("green", [0.2, 0.5, 0.25])
+    floor = s.material("polished floor", [0.25, 0.2, 0.15],
+                       glossy={"exponent": 80, "specular": [0.35, 0.35, 0.35], "diffuse": [0.25, 0.2, 0.15]})
+    lamp = s.material("strip", [0, 0, 0], emission=[8.0, 8.0, 9.0])
+    h = 2.4
+    closed_room(s, 1.0, h, 4.0, {"floor": floor, "ceiling": wall, "back": green, "front": wall,
+                                  "left": wall, "right": wall})
+    s.object("strip", [(lamp, [rect([0, h - 0.01, -3.2], [0.6, 0, 0], [0, 0, 0.1], [0, -1, 0])])])
+    for i, z in enumerate([-1.5, 0.5]):
+        s.object(f"pillar {i}", [(wall, list(box(0.3, h, 0.3).values()))], translation=[0.55, 0, z])
+    s.camera("camera", [-0.4, 1.5, 3.6], [0.1, 0.8, -4.0], 50)
+    s.write("held-out/corridor.gltf", "Held out: a corridor with a glossy floor (alpha 80), a strip lamp and two pillars.")
+
+
 def held_out():
     """Scenes kept out of every choice of constants: their figures are reported, never tuned on."""
     os.makedirs(os.path.join(HERE, "held-out"), exist_ok=True)
     wall_lamp(False)
     wall_lamp(True)
+    corridor()
 
 
 def closed_room(s, r, h, d, materials):
