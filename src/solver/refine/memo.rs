@@ -39,7 +39,9 @@ pub(super) const ENTRY_BYTES: usize = 64;
 /// computed and returned but not kept: memory stays within what the job was admitted with.
 pub(super) struct PairMemo {
     shards: Box<[Mutex<HashMap<Key, f32, FixedState>>]>,
-    hasher: FixedState,
+    /// Picks a key's shard: seeded apart from the tables' own hasher, whose top bits they use
+    /// to tell entries apart (all keys of a shard would share them).
+    shard_hasher: FixedState,
     capacity_per_shard: usize,
 }
 
@@ -47,7 +49,7 @@ impl PairMemo {
     pub(super) fn new(capacity: usize) -> PairMemo {
         PairMemo {
             shards: (0..SHARDS).map(|_| Mutex::new(HashMap::with_hasher(FixedState::default()))).collect(),
-            hasher: FixedState::default(),
+            shard_hasher: FixedState::with_seed(0x5AAD),
             capacity_per_shard: capacity / SHARDS,
         }
     }
@@ -62,7 +64,7 @@ impl PairMemo {
         compute: impl FnOnce() -> f32,
     ) -> f32 {
         let key = (what, a, b);
-        let shard = &self.shards[(self.hasher.hash_one(key) >> 60) as usize % SHARDS];
+        let shard = &self.shards[self.shard_hasher.hash_one(key) as usize % SHARDS];
         if let Some(&v) = shard.lock().get(&key) {
             return v;
         }

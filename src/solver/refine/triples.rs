@@ -287,8 +287,16 @@ impl RefineContext<'_> {
     /// faces enclose part of `j` (a glossy floor running on under a box). What `j` reflects
     /// toward a receiver then stands for its exposed part: the receiver's own link to `j`
     /// already counts the enclosed part as hidden, and a fraction over all of `j` here would
-    /// count it twice.
+    /// count it twice. Kept per pair, as the other pair values (NaN: `j` is not partly enclosed).
     fn exposed_visibility(&self, j: &PatchGeom, i: &PatchGeom) -> Option<f32> {
+        let v = self.memo.get_or(PairValue::ExposedVisibility, j.key, i.key, || {
+            self.exposed_part_visibility(j, i).unwrap_or(f32::NAN)
+        });
+        (!v.is_nan()).then_some(v)
+    }
+
+    /// [`Self::exposed_visibility`] estimated, from `j`'s exposed points (found once per `j`).
+    fn exposed_part_visibility(&self, j: &PatchGeom, i: &PatchGeom) -> Option<f32> {
         let known = self.exposed.lock().get(&j.key).cloned();
         let points = match known {
             Some(points) => points,
@@ -322,17 +330,7 @@ impl RefineContext<'_> {
     ) {
         let info = &self.inputs[j.key.input as usize];
         let vis = match k {
-            FarGeom::Patch(_) if vis < 1.0 => {
-                // NaN keeps "not partly enclosed": then the pair's own fraction stands.
-                let exposed = self.memo.get_or(PairValue::ExposedVisibility, j.key, i.key, || {
-                    self.exposed_visibility(j, i).unwrap_or(f32::NAN)
-                });
-                if exposed.is_nan() {
-                    vis
-                } else {
-                    exposed
-                }
-            }
+            FarGeom::Patch(_) if vis < 1.0 => self.exposed_visibility(j, i).unwrap_or(vis),
             _ => vis,
         };
         // Toward the eye the view re-evaluates every link per pixel, so the cheap disk estimate
