@@ -482,3 +482,49 @@ fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
         assert!(rms < 0.03 && worst < 0.1, "{quality:?}: coverage error rms {rms}, worst {worst}");
     }
 }
+
+/// A corridor 2 wide, 2 high and 7 long, lit by a strip lamp on the ceiling at its far end, seen
+/// from its near end: the walls by the camera get their light mostly from the walls' far parts,
+/// bright by the lamp, and those are centres metres away while their near ends touch.
+fn lamp_at_the_end_of_a_corridor() -> Scene {
+    let v = Vec3::new;
+    let mut polygons = common::box_faces(v(-1.0, 0.0, 0.0), v(1.0, 2.0, 7.0), 0, Rgb::BLACK);
+    polygons.push(rect(
+        v(0.0, 1.999, 0.5),
+        v(0.6, 0.0, 0.0),
+        v(0.0, 0.0, 0.3),
+        Vec3::NEG_Y,
+        1,
+        Rgb::splat(20.0),
+    ));
+    Scene {
+        polygons,
+        materials: vec![
+            Material::lambertian("white", Rgb::splat(0.7)),
+            Material::lambertian("lamp", Rgb::BLACK),
+        ],
+        camera: Camera::look_at(v(0.0, 1.0, 6.8), v(0.0, 1.0, 0.0), Vec3::Y, 70f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+        lights: Vec::new(),
+    }
+}
+
+#[test]
+fn a_corridor_wall_far_from_its_lamp_is_not_lit_as_if_the_light_were_spread_evenly() {
+    // The disk estimate of a wall piece running from the receiver far down the corridor sees
+    // its centre metres away and a small form factor, so the links kept it whole and read its
+    // light, bright at the lamp's end, as spread evenly: the walls by the camera came out at
+    // 1.23 of the reference, relative RMSE 0.14 (now 1.14 and 0.09; what is left is the
+    // piecewise-constant radiance of the walls' elements along their steep gradient, which
+    // lower `feps` buys down, README, Accuracy).
+    let (ours, reference) = ours_and_reference(&lamp_at_the_end_of_a_corridor());
+    let side =
+        |im: &Image| im.crop((0, 8), (10, 56)).mean_luminance() + im.crop((54, 8), (64, 56)).mean_luminance();
+    let near = side(&ours) / side(&reference);
+    let rmse = trirad::render::relative_rmse(&ours, &reference);
+    let blocks = trirad::render::relative_rmse(&ours.block_means(8), &reference.block_means(8));
+    eprintln!("corridor: near walls {near:.3}, rel RMSE {rmse:.4}, block {blocks:.4}");
+    assert!(near < 1.19, "the walls by the camera: {near}");
+    assert!(rmse < 0.12, "relative RMSE {rmse}");
+}

@@ -334,12 +334,14 @@ impl<'a> RefineContext<'a> {
         let (radiance, spread) = self.source_estimate(i.key);
         let w = scale * radiance;
         let straddles = self.straddles(i, j) || self.straddles(j, i);
-        // The disk estimate looks from centre to centre, and one end's centre may lie behind the
-        // other's plane while much of it is in front (a floor under a box standing on it sees
-        // the box's faces with Fd = 0): a straddling pair takes its form factor from the
-        // receiver's points, and is uncertain by all of it.
-        let fd = pair_disk_form_factor(i, j);
-        let fd = if straddles { fd.max(patch_form_factor(j, i).0) } else { fd };
+        // The disk estimate looks from centre to centre, and sees too little of a pair whose
+        // near ends are much closer than its centres: a long wall piece touching the receiver
+        // at one end, or one end's centre behind the other's plane while much of it is in front
+        // (a floor under a box standing on it sees the box's faces with Fd = 0). The receiver's
+        // points see the source's polygon exactly, so the larger of the two stands for the
+        // coupling; a straddling pair is uncertain by all of it.
+        let ff = patch_form_factor(j, i).0;
+        let fd = pair_disk_form_factor(i, j).max(ff);
         let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
         // The spread term stands for what the form-factor estimate cannot see: the source's
         // radiance varying over it, and hidden parts of it being dark (a coarse link then counts
@@ -351,7 +353,7 @@ impl<'a> RefineContext<'a> {
             if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {
             Side::None => {
-                let ff = patch_form_factor(j, i).0 * vis;
+                let ff = ff * vis;
                 if ff > 0.0 && self.count_link() {
                     out.push(DiffuseLink { src: i.key, dst: j.key, ff, vis });
                 }
