@@ -341,12 +341,42 @@ def corridor():
     s.write("held-out/corridor.gltf", "Held out: a corridor with a glossy floor (alpha 80), a strip lamp and two pillars.")
 
 
+def uplight():
+    """Held out: a tall room lit only by an up-light, a lamp facing the ceiling from a low shelf,
+    so the camera sees light that has bounced at least once; a glossy table top (alpha 30) on a
+    Lambertian table and a tall glossy cabinet (alpha 500) turned to the light."""
+    s = Scene()
+    wall = s.lambertian("warm plaster", [0.7, 0.62, 0.5])
+    ceiling = s.lambertian("ceiling", [0.8, 0.8, 0.8])
+    floor = s.lambertian("oak", [0.45, 0.3, 0.18])
+    red = s.lambertian("red", [0.55, 0.12, 0.1])
+    top = s.material("lacquer", [0.15, 0.15, 0.2],
+                     glossy={"exponent": 30, "specular": [0.35, 0.35, 0.35], "diffuse": [0.15, 0.15, 0.2]})
+    cabinet = s.material("chrome", [0.05, 0.05, 0.05],
+                         glossy={"exponent": 500, "specular": [0.6, 0.6, 0.6], "diffuse": [0.05, 0.05, 0.05]})
+    lamp = s.material("up-light", [0, 0, 0], emission=[30.0, 27.0, 22.0])
+    h = 3.6
+    closed_room(s, 1.5, h, 1.5, {"floor": floor, "ceiling": ceiling, "back": wall, "front": wall,
+                                  "left": red, "right": wall})
+    s.object("shelf", [(wall, list(box(0.8, 0.5, 0.4).values()))], translation=[-0.5, 0, -1.3])
+    s.object("up-light", [(lamp, [rect([-0.5, 0.51, -1.3], [0.25, 0, 0], [0, 0, 0.12], [0, 1, 0])])])
+    table = box(0.9, 0.7, 0.6)
+    s.object("table", [(top, [table.pop("top")]), (wall, list(table.values()))], translation=[0.3, 0, 0.1],
+             rotation=yaw(20))
+    s.object("cabinet", [(cabinet, list(box(0.4, 1.9, 0.35).values()))], translation=[1.05, 0, -1.0],
+             rotation=yaw(-35))
+    s.camera("camera", [-1.1, 1.6, 1.3], [0.4, 1.2, -1.2], 60)
+    s.write("held-out/uplight.gltf", "Held out: a tall room lit by an up-light, a glossy table top (alpha 30) "
+            "and a glossy cabinet (alpha 500).")
+
+
 def held_out():
     """Scenes kept out of every choice of constants: their figures are reported, never tuned on."""
     os.makedirs(os.path.join(HERE, "held-out"), exist_ok=True)
     wall_lamp(False)
     wall_lamp(True)
     corridor()
+    uplight()
 
 
 def closed_room(s, r, h, d, materials):
