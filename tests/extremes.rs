@@ -499,15 +499,28 @@ fn emission_from_a_millionth_to_a_million_scales_the_image_linearly() {
 
 #[test]
 fn a_light_past_what_a_float_holds_fails_with_a_clear_error() {
-    // A finite sky of 10^38 gathers to irradiance past f32::MAX: the render came out `done`
-    // with infinite pixels and no residual (JSON null, against the statistics schema), so the
-    // solve says so instead. A lamp that bright stays finite (walls reflect less than it emits).
-    let mut st = settings(16, Quality::Draft);
-    st.sky = Some(trirad::scene::Sky::Uniform(Rgb::splat(1e38)));
-    match render_scene(&cornell(), &st, &Silent) {
-        Err(RenderError::Solve(SolveError::Overflow)) => {}
-        Err(e) => panic!("another error: {e}"),
-        Ok(out) => panic!("rendered, residual {}", out.stats.residual),
+    // A finite sky of 10^38 gathered to irradiance past f32::MAX: the render came out `done`
+    // with infinite pixels and no residual (JSON null, against the statistics schema). Near
+    // f32::MAX a render either fails saying so or is finite throughout; past it (3 x 10^38
+    // over the hemisphere is π times that) it must fail.
+    for (sky, must_fail) in [(1e38f32, false), (3e38, true)] {
+        let mut st = settings(16, Quality::Draft);
+        st.sky = Some(trirad::scene::Sky::Uniform(Rgb::splat(sky)));
+        match render_scene(&cornell(), &st, &Silent) {
+            Err(RenderError::Solve(SolveError::Overflow)) => {}
+            Err(e) => panic!("sky {sky}: another error: {e}"),
+            Ok(out) => {
+                assert!(!must_fail, "sky {sky}: rendered, residual {}", out.stats.residual);
+                assert!(out.stats.residual.is_finite(), "sky {sky}: residual {}", out.stats.residual);
+                let bad = out
+                    .image
+                    .pixels
+                    .iter()
+                    .filter(|p| !(p.r.is_finite() && p.g.is_finite() && p.b.is_finite()))
+                    .count();
+                assert_eq!(bad, 0, "sky {sky}: {bad} pixels not finite");
+            }
+        }
     }
 }
 

@@ -42,6 +42,9 @@ impl Patch {
     }
 }
 
+/// [`Hierarchy::leaf_shares`] of a link whose source is an element.
+pub const NO_SHARES: [u16; 4] = [0; 4];
+
 /// A diffuse link in index form.
 #[derive(Clone, Copy, Debug)]
 pub struct DLink {
@@ -149,6 +152,10 @@ pub struct Hierarchy {
     pub leaf_links: Vec<DLink>,
     /// `leaf_links[leaf_start[p]..leaf_start[p + 1]]` are the expanded links into patch `p`.
     pub leaf_start: Vec<u32>,
+    /// For each of `leaf_links`, how its source's light reaches the element: the source's
+    /// children's shares of the form factor, in 65535ths ([`NO_SHARES`] for a source that is
+    /// an element, whose own radiance it takes). See [`Hierarchy::expand_to_leaves`].
+    pub leaf_shares: Vec<[u16; 4]>,
     /// The expanded links whose form factor or visibility varies across their element (partly
     /// occluded, or near enough that `F` changes by more than [`DETAIL_SPREAD`](super::DETAIL_SPREAD) across it):
     /// the image re-evaluates these at each pixel; the rest it takes from the element.
@@ -211,6 +218,7 @@ impl Hierarchy {
             dlink_start: Vec::new(),
             leaf_links: Vec::new(),
             leaf_start: Vec::new(),
+            leaf_shares: Vec::new(),
             detail_links: Vec::new(),
             detail_start: Vec::new(),
             clusters,
@@ -428,6 +436,7 @@ impl Hierarchy {
             + (self.dlinks.capacity() + self.leaf_links.capacity() + self.detail_links.capacity())
                 * size_of::<DLink>()
             + (self.leaf_start.capacity() + self.detail_start.capacity()) * 4
+            + self.leaf_shares.capacity() * size_of::<[u16; 4]>()
             + (self.input_weights.capacity() + self.gather_weight.capacity()) * 4
             + self.tlinks.capacity() * size_of::<TLink>()
             + self.clinks.capacity() * size_of::<CLink>()

@@ -1,7 +1,7 @@
 //! The diffuse links expanded to the elements under their receivers (see
 //! [`Hierarchy::expand_to_leaves`]), and the detail links the image re-evaluates per pixel.
 
-use super::assemble::{row_starts, DLink, Hierarchy, NONE};
+use super::assemble::{row_starts, DLink, Hierarchy, NONE, NO_SHARES};
 use super::estimate::Side;
 use super::interactions::Target;
 use super::SolverParams;
@@ -18,6 +18,9 @@ const PROBE_FROM_RAYS: u32 = 32;
 /// Cornell box's back wall showed its elements (`high` 3.0% against 2.7% at 0.03, for 10% more
 /// image time; 0.01 buys nothing more: README, Accuracy).
 pub const DETAIL_SPREAD: f32 = 0.03;
+
+/// One element's expanded links, their children's shares, and its detail links.
+type ElementLinks = (Vec<DLink>, Vec<[u16; 4]>, Vec<DLink>);
 
 impl Hierarchy {
     /// How many links [`Hierarchy::expand_to_leaves`] would make: for every element, the
@@ -69,15 +72,24 @@ impl Hierarchy {
     ///
     /// A partly visible link gets its visible fraction re-estimated from each element, so
     /// shadows are resolved to the elements without noise in the image.
+    ///
+    /// A link from a coarse source carries, to each element, its children's radiance weighed
+    /// by their form factors from that element ([`Hierarchy::leaf_shares`]), not the source's
+    /// area average: the near part of a large source counts most, and where the light varies
+    /// over the source (brighter toward a lamp, dimmer down a corridor) the average sent too
+    /// much to the dim receivers and too little to the bright ones. In a closed white room
+    /// (ρ = 0.9) the light lost that way was 0.3% a bounce, 3-4% of the image (README,
+    /// Accuracy).
     pub(super) fn expand_to_leaves(&mut self, tracer: &Tracer, params: &SolverParams) {
         use rayon::prelude::*;
         let leaves: Vec<u32> =
             (0..self.patches.len() as u32).filter(|&p| self.patches[p as usize].is_leaf()).collect();
-        let per_leaf: Vec<(Vec<DLink>, Vec<DLink>)> = leaves
+        let per_leaf: Vec<ElementLinks> = leaves
             .par_iter()
             .map(|&e| {
                 let eg = &self.patches[e as usize].geom;
                 let mut out = Vec::new();
+                let mut shares = Vec::new();
                 let mut detail = Vec::new();
                 let mut pieces = Vec::new();
                 // The element's exposed points, found when a partial visibility first needs them
@@ -161,6 +173,7 @@ impl Hierarchy {
                             if ff > 0.0 {
                                 let link = DLink { src: piece, src_node: node, dst: e, ff, vis: seen };
                                 out.push(link);
+                                shares.push(self.child_shares(eg, piece));
                                 // A partial visibility found here (by a probe) varies across
                                 // the element as much as one inherited: the pixels resolve it.
                                 if vis < 1.0 || spread > DETAIL_SPREAD * f {
@@ -174,12 +187,20 @@ impl Hierarchy {
                         break;
                     }
                 }
-                (out, detail)
+                (out, shares, detail)
             })
             .collect();
-        let (links, detail): (Vec<Vec<DLink>>, Vec<Vec<DLink>>) = per_leaf.into_iter().unzip();
+        let mut links = Vec::with_capacity(per_leaf.len());
+        let mut shares = Vec::with_capacity(per_leaf.len());
+        let mut detail = Vec::with_capacity(per_leaf.len());
+        for (l, s, d) in per_leaf {
+            links.push(l);
+            shares.push(s);
+            detail.push(d);
+        }
         // Leaves were visited in index order, so the rows come out sorted by element.
         self.leaf_links = super::concat(links);
+        self.leaf_shares = super::concat(shares);
         let mut gw = vec![0.0f32; self.patches.len()];
         for l in &self.leaf_links {
             gw[l.dst as usize] +=
@@ -189,5 +210,27 @@ impl Hierarchy {
         self.detail_links = super::concat(detail);
         self.leaf_start = row_starts(self.leaf_links.iter().map(|l| l.dst), self.patches.len());
         self.detail_start = row_starts(self.detail_links.iter().map(|l| l.dst), self.patches.len());
+    }
+
+    /// The shares of source `src`'s children in its form factor from element `eg`, in
+    /// 65535ths; [`NO_SHARES`] when `src` is an element or its children are not seen.
+    fn child_shares(&self, eg: &crate::geometry::PatchGeom, src: u32) -> [u16; 4] {
+        let patch = &self.patches[src as usize];
+        if patch.is_leaf() {
+            return NO_SHARES;
+        }
+        let f = patch
+            .children
+            .map(|c| super::estimate::patch_form_factor(eg, &self.patches[c as usize].geom).0.max(0.0));
+        let sum: f32 = f.iter().sum();
+        if !(sum > 0.0 && sum.is_finite()) {
+            return NO_SHARES;
+        }
+        let shares = f.map(|x| (x / sum * f32::from(u16::MAX)).round() as u16);
+        if shares == NO_SHARES {
+            NO_SHARES
+        } else {
+            shares
+        }
     }
 }

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, Member, NONE};
+use super::assemble::{DLink, Hierarchy, Member, NONE, NO_SHARES};
 use super::{Phase, Progress, SolveError};
 use crate::rgb::Rgb;
 
@@ -27,6 +27,24 @@ impl Hierarchy {
         } else {
             b + self.nodes[src_node as usize].l
         }
+    }
+
+    /// What expanded link `l` brings its element, `F` times the source's radiance toward it:
+    /// with `shares`, the source's children's radiance weighed by their shares of `F`.
+    #[inline]
+    fn link_radiance(&self, l: &DLink, shares: [u16; 4]) -> Rgb {
+        if shares == NO_SHARES {
+            return self.source_radiance(l.src, l.src_node) * l.ff;
+        }
+        let kids = self.patches[l.src as usize].children;
+        // Weights normalised first: a radiance near f32::MAX times 65535 would overflow.
+        let w = 1.0 / shares.iter().map(|&s| f32::from(s)).sum::<f32>();
+        let mut b = Rgb::BLACK;
+        for (c, s) in kids.into_iter().zip(shares) {
+            b += self.patches[c as usize].b * (f32::from(s) * w);
+        }
+        let glossy = if l.src_node == NONE { Rgb::BLACK } else { self.nodes[l.src_node as usize].l };
+        (b + glossy) * l.ff
     }
 
     /// The radiance of element `p` that has gathered `gathered` (reflected radiance at its
@@ -67,10 +85,8 @@ impl Hierarchy {
                 if s == e {
                     return Rgb::BLACK;
                 }
-                let sum: Rgb = self.leaf_links[s..e]
-                    .iter()
-                    .map(|l| self.source_radiance(l.src, l.src_node) * l.ff)
-                    .sum();
+                let sum: Rgb =
+                    (s..e).map(|k| self.link_radiance(&self.leaf_links[k], self.leaf_shares[k])).sum();
                 sum * self.rho_d[self.patches[p].geom.key.input as usize]
             })
             .collect();
@@ -119,7 +135,10 @@ impl Hierarchy {
             change += c;
             total += t;
         }
-        if total > 0.0 {
+        if !total.is_finite() {
+            // An infinite radiance would read as no change at all.
+            f32::INFINITY
+        } else if total > 0.0 {
             (change / total) as f32
         } else {
             0.0
@@ -199,7 +218,7 @@ impl Hierarchy {
             residual = self.gather_once();
             iterations += 1;
             progress.report(Phase::Gather, iterations as f32 / max_iterations as f32);
-            if residual < tolerance {
+            if residual < tolerance || !residual.is_finite() {
                 break;
             }
         }
