@@ -219,9 +219,13 @@ impl Hierarchy {
         if patch.is_leaf() {
             return NO_SHARES;
         }
-        let f = patch
-            .children
-            .map(|c| super::estimate::patch_form_factor(eg, &self.patches[c as usize].geom).0.max(0.0));
+        // From the element's centre: the shares only apportion a form factor already
+        // integrated over the element.
+        let (x, n) = (eg.center + eg.normal * 1e-4 * eg.radius, eg.normal);
+        let f = patch.children.map(|c| {
+            let g = &self.patches[c as usize].geom;
+            crate::geometry::form_factor::form_factor_point_polygon(x, n, g.vertices(), g.normal).max(0.0)
+        });
         let sum: f32 = f.iter().sum();
         if !(sum > 0.0 && sum.is_finite()) {
             return NO_SHARES;
