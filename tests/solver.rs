@@ -528,3 +528,42 @@ fn a_corridor_wall_far_from_its_lamp_is_not_lit_as_if_the_light_were_spread_even
     assert!(near < 1.19, "the walls by the camera: {near}");
     assert!(rmse < 0.12, "relative RMSE {rmse}");
 }
+
+#[test]
+fn a_white_room_lit_by_one_lamp_keeps_the_light_its_lamp_gives() {
+    // An empty room, walls reflecting 0.9, one lamp under the ceiling: each link from a large
+    // source gave every element the source's area average, though its near part counts most,
+    // and some 0.3% a bounce went astray: the image came out at 0.961 of the path tracer's mean
+    // (now 0.994: each element weighs the source's children by their form factors from it).
+    let v = Vec3::new;
+    let mut polygons = common::box_faces(v(-2.0, 0.0, -3.0), v(2.0, 2.5, 3.0), 0, Rgb::BLACK);
+    polygons.push(rect(
+        v(0.0, 2.49, -0.5),
+        v(0.35, 0.0, 0.0),
+        v(0.0, 0.0, 0.35),
+        Vec3::NEG_Y,
+        1,
+        Rgb::splat(20.0),
+    ));
+    let scene = Scene {
+        polygons,
+        materials: vec![
+            Material::lambertian("white", Rgb::splat(0.9)),
+            Material::lambertian("lamp", Rgb::BLACK),
+        ],
+        camera: Camera::look_at(v(-1.75, 1.1, 0.9), v(-1.3, 0.5, -2.2), Vec3::Y, 60f32.to_radians()),
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+        lights: Vec::new(),
+    };
+    let tracer = Tracer::new(&scene);
+    let settings = RenderSettings { width: 48, height: 48, ..RenderSettings::default() };
+    let ours = render_scene(&scene, &settings, &Silent).expect("render").image;
+    // Paths deep enough for a room that keeps nine tenths of its light at each bounce.
+    let params = ReferenceParams { width: 48, height: 48, spp: 1024, seed: 5, max_depth: 400 };
+    let (reference, _) =
+        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let ratio = ours.mean_luminance() / reference.mean_luminance();
+    eprintln!("white room: mean ratio {ratio:.4}");
+    assert!((ratio - 1.0).abs() < 0.015, "mean ratio {ratio}");
+}
