@@ -11,7 +11,7 @@ use trirad::brdf::glossy_lobe;
 use trirad::geometry::form_factor::form_factor_disk;
 use trirad::geometry::{PatchGeom, Tracer};
 use trirad::pipeline::{render_scene, RenderSettings};
-use trirad::reference::{render_reference_with_variance, ReferenceParams};
+use trirad::reference::ReferenceParams;
 use trirad::render::{render_image, Image, View};
 use trirad::rgb::Rgb;
 use trirad::scene::{load_slice, samples, Camera, Material, MaterialId, Polygon, Scene};
@@ -264,6 +264,11 @@ fn a_kept_view_relit_equals_a_fresh_render_with_the_new_light() {
     assert!(trirad::render::relative_rmse(&fast.image, &first.image) > 0.05, "the new light shows");
 }
 
+/// A scene of `polygons` seen by `camera`, without punctual lights.
+fn room(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
+    Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new(), lights: Vec::new() }
+}
+
 /// A quad centred on `c` spanning `c ± u ± v`, facing `n`.
 fn rect(c: Vec3, u: Vec3, v: Vec3, n: Vec3, material: u32, emission: Rgb) -> Polygon {
     let mut k = [c - u - v, c + u - v, c + u + v, c - u + v];
@@ -321,29 +326,23 @@ fn slab_on_a_floor() -> Scene {
     polygons.extend(standing_box(v(-1.7, 0.0, -0.6), v(1.6, 1.1, 0.08), 70.0, |face| {
         (if face == BoxFace::PlusZ || face == BoxFace::MinusZ { 1 } else { 0 }, Rgb::BLACK)
     }));
-    Scene {
+    room(
         polygons,
-        materials: vec![
+        vec![
             Material::lambertian("floor", Rgb::splat(0.55)),
             glossy,
             Material::lambertian("lamp", Rgb::BLACK),
         ],
-        camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+        Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
+    )
 }
 
 /// `scene` at 64x64 with the default preset, and its 1024-spp reference.
 fn ours_and_reference(scene: &Scene) -> (Image, Image) {
-    let tracer = Tracer::new(scene);
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let ours = render_scene(scene, &settings, &Silent).expect("render");
     let params = ReferenceParams { width: 64, height: 64, spp: 1024, seed: 5, max_depth: 16 };
-    let (reference, _) =
-        render_reference_with_variance(scene, &tracer, &params, &|| false).expect("reference");
-    (ours.image, reference)
+    (ours.image, common::path_traced(scene, &params).0)
 }
 
 #[test]
@@ -372,14 +371,11 @@ fn a_furnace_room_with_a_box_and_a_slab_in_it_is_uniform() {
     let mut polygons = common::box_faces(v(-3.0, 0.0, -3.0), v(3.0, 3.5, 3.0), 0, e);
     polygons.extend(standing_box(Vec3::ZERO, Vec3::splat(1.5), 30.0, |_| (0, e)));
     polygons.extend(standing_box(v(-1.7, 0.0, -0.6), v(1.6, 1.1, 0.08), 70.0, |_| (0, e)));
-    let scene = Scene {
+    let scene = room(
         polygons,
-        materials: vec![Material::lambertian("furnace", Rgb::splat(0.5))],
-        camera: Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    };
+        vec![Material::lambertian("furnace", Rgb::splat(0.5))],
+        Camera::look_at(v(0.3, 1.9, 2.8), v(0.0, 0.6, -0.5), Vec3::Y, 60f32.to_radians()),
+    );
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let img = render_scene(&scene, &settings, &Silent).expect("render").image;
     let mut dev: Vec<f32> = img.pixels.iter().map(|p| (p.mean() - 2.0).abs() / 2.0).collect();
@@ -405,17 +401,11 @@ fn box_on_a_floor() -> Scene {
         rect(v(0.0, 2.5, 1.2), v(0.5, 0.0, 0.0), v(0.0, 0.0, 0.5), Vec3::NEG_Y, 1, Rgb::splat(25.0)),
     ];
     polygons.extend(standing_box(Vec3::ZERO, Vec3::splat(1.0), 0.0, |_| (0, Rgb::BLACK)));
-    Scene {
+    room(
         polygons,
-        materials: vec![
-            Material::lambertian("white", Rgb::splat(0.7)),
-            Material::lambertian("lamp", Rgb::BLACK),
-        ],
-        camera: Camera::look_at(v(0.0, 0.5, 2.6), v(0.0, 0.3, 0.0), Vec3::Y, 40f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+        vec![Material::lambertian("white", Rgb::splat(0.7)), Material::lambertian("lamp", Rgb::BLACK)],
+        Camera::look_at(v(0.0, 0.5, 2.6), v(0.0, 0.3, 0.0), Vec3::Y, 40f32.to_radians()),
+    )
 }
 
 #[test]
@@ -444,14 +434,11 @@ fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
     let v = Vec3::new;
     let le = 20.0f32;
     let lamp = rect(v(0.013, -0.021, 0.0), v(0.61, 0.0, 0.0), v(0.0, 0.43, 0.0), Vec3::Z, 0, Rgb::splat(le));
-    let scene = Scene {
-        polygons: vec![lamp],
-        materials: vec![Material::lambertian("lamp", Rgb::BLACK)],
-        camera: Camera::look_at(v(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 30f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    };
+    let scene = room(
+        vec![lamp],
+        vec![Material::lambertian("lamp", Rgb::BLACK)],
+        Camera::look_at(v(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 30f32.to_radians()),
+    );
     let n = 32u32;
     let tracer = Tracer::new(&scene);
     // The pixels the lamp's edges cross, with the share of each it covers.
@@ -497,17 +484,11 @@ fn lamp_at_the_end_of_a_corridor() -> Scene {
         1,
         Rgb::splat(20.0),
     ));
-    Scene {
+    room(
         polygons,
-        materials: vec![
-            Material::lambertian("white", Rgb::splat(0.7)),
-            Material::lambertian("lamp", Rgb::BLACK),
-        ],
-        camera: Camera::look_at(v(0.0, 1.0, 6.8), v(0.0, 1.0, 0.0), Vec3::Y, 70f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+        vec![Material::lambertian("white", Rgb::splat(0.7)), Material::lambertian("lamp", Rgb::BLACK)],
+        Camera::look_at(v(0.0, 1.0, 6.8), v(0.0, 1.0, 0.0), Vec3::Y, 70f32.to_radians()),
+    )
 }
 
 #[test]
@@ -545,24 +526,16 @@ fn a_white_room_lit_by_one_lamp_keeps_the_light_its_lamp_gives() {
         1,
         Rgb::splat(20.0),
     ));
-    let scene = Scene {
+    let scene = room(
         polygons,
-        materials: vec![
-            Material::lambertian("white", Rgb::splat(0.9)),
-            Material::lambertian("lamp", Rgb::BLACK),
-        ],
-        camera: Camera::look_at(v(-1.75, 1.1, 0.9), v(-1.3, 0.5, -2.2), Vec3::Y, 60f32.to_radians()),
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    };
-    let tracer = Tracer::new(&scene);
+        vec![Material::lambertian("white", Rgb::splat(0.9)), Material::lambertian("lamp", Rgb::BLACK)],
+        Camera::look_at(v(-1.75, 1.1, 0.9), v(-1.3, 0.5, -2.2), Vec3::Y, 60f32.to_radians()),
+    );
     let settings = RenderSettings { width: 48, height: 48, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render").image;
     // Paths deep enough for a room that keeps nine tenths of its light at each bounce.
     let params = ReferenceParams { width: 48, height: 48, spp: 1024, seed: 5, max_depth: 400 };
-    let (reference, _) =
-        render_reference_with_variance(&scene, &tracer, &params, &|| false).expect("reference");
+    let (reference, _) = common::path_traced(&scene, &params);
     let ratio = ours.mean_luminance() / reference.mean_luminance();
     eprintln!("white room: mean ratio {ratio:.4}");
     assert!((ratio - 1.0).abs() < 0.015, "mean ratio {ratio}");

@@ -221,20 +221,20 @@ impl Hierarchy {
         }
         // From the element's centre: the shares only apportion a form factor already
         // integrated over the element.
-        let (x, n) = (eg.center + eg.normal * 1e-4 * eg.radius, eg.normal);
         let f = patch.children.map(|c| {
             let g = &self.patches[c as usize].geom;
-            crate::geometry::form_factor::form_factor_point_polygon(x, n, g.vertices(), g.normal).max(0.0)
+            crate::geometry::form_factor::form_factor_point_polygon(
+                eg.center,
+                eg.normal,
+                g.vertices(),
+                g.normal,
+            )
+            .max(0.0)
         });
         let sum: f32 = f.iter().sum();
         if !(sum > 0.0 && sum.is_finite()) {
             return NO_SHARES;
         }
-        let shares = f.map(|x| (x / sum * f32::from(u16::MAX)).round() as u16);
-        if shares == NO_SHARES {
-            NO_SHARES
-        } else {
-            shares
-        }
+        f.map(|x| (x / sum * f32::from(u16::MAX)).round() as u16)
     }
 }
