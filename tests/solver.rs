@@ -540,3 +540,32 @@ fn a_white_room_lit_by_one_lamp_keeps_the_light_its_lamp_gives() {
     eprintln!("white room: mean ratio {ratio:.4}");
     assert!((ratio - 1.0).abs() < 0.015, "mean ratio {ratio}");
 }
+
+#[test]
+fn a_half_hidden_pair_of_squares_is_seen_half_with_little_spread_over_seeds() {
+    // Two unit squares a metre apart, facing, and between them a wall over the half x < 0 of
+    // the middle plane: a segment passes when its ends' x sum to 0 or more, half of them. With
+    // the far end's points uniform, `normal`'s 36 rays spread the estimate by 0.069 over 64
+    // seeds (0.047 with both ends stratified), and the refinement's choices (subdivide, keep,
+    // which parts are in shadow) moved with it.
+    let v = Vec3::new;
+    let lamb = Material::lambertian("m", Rgb::splat(0.5));
+    let near = rect(v(0.0, 0.0, 0.0), v(0.5, 0.0, 0.0), v(0.0, 0.5, 0.0), Vec3::Z, 0, Rgb::BLACK);
+    let far = rect(v(0.0, 0.0, 1.0), v(0.5, 0.0, 0.0), v(0.0, 0.5, 0.0), -Vec3::Z, 0, Rgb::BLACK);
+    let wall = rect(v(-1.0, 0.0, 0.5), v(1.0, 0.0, 0.0), v(0.0, 2.0, 0.0), Vec3::Z, 0, Rgb::BLACK);
+    let scene = room(
+        vec![near.clone(), far.clone(), wall],
+        vec![lamb],
+        Camera::look_at(v(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 30f32.to_radians()),
+    );
+    let tracer = Tracer::new(&scene);
+    let (a, b) = (PatchGeom::root(0, &near), PatchGeom::root(1, &far));
+    let rays = Quality::Normal.params().visibility_rays;
+    let estimates: Vec<f32> =
+        (1..=64).map(|seed| trirad::solver::estimate::visibility(&tracer, &a, &b, rays, seed)).collect();
+    let mean = estimates.iter().sum::<f32>() / estimates.len() as f32;
+    let spread = (estimates.iter().map(|e| (e - mean).powi(2)).sum::<f32>() / estimates.len() as f32).sqrt();
+    eprintln!("visible fraction over 64 seeds: mean {mean:.4}, standard deviation {spread:.4}");
+    assert!((mean - 0.5).abs() < 0.02, "mean {mean}");
+    assert!(spread < 0.055, "standard deviation over seeds {spread}");
+}

@@ -148,12 +148,30 @@ struct EdgeHint {
     differ: bool,
     /// One of those surfaces emits.
     emitter: bool,
+    /// The pixel's corners meet one polygon but different elements of it.
+    elements: bool,
 }
 
-/// The surface through each pixel's centre (`u32::MAX` for none), and from it each pixel's
-/// [`EdgeHint`].
-fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u32, u32)) -> Vec<EdgeHint> {
+/// The surface through each pixel's centre (`u32::MAX` for none) and the element at each
+/// pixel corner, and from them each pixel's [`EdgeHint`].
+fn edge_hints(
+    scene: &Scene,
+    tracer: &Tracer,
+    h: &Hierarchy,
+    cam: &Camera,
+    (width, height): (u32, u32),
+) -> Vec<EdgeHint> {
     let aspect = width as f32 / height as f32;
+    let corner: Vec<(u32, u32)> = (0..(width + 1) * (height + 1))
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|i| {
+            let (x, y) = (i % (width + 1), i / (width + 1));
+            let (sx, sy) = (x as f32 / width as f32, y as f32 / height as f32);
+            surface_point(scene, tracer, cam.position, cam.ray_direction(sx, sy, aspect))
+                .map_or((u32::MAX, u32::MAX), |sp| (sp.input, element_at(scene, h, &sp)))
+        })
+        .collect();
     let centre: Vec<u32> = (0..width * height)
         .into_par_iter()
         .with_min_len(256)
@@ -180,6 +198,9 @@ fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u3
                     }
                 }
             }
+            let at = |dx: u32, dy: u32| corner[((y + dy) * (width + 1) + x + dx) as usize];
+            let cs = [at(0, 0), at(1, 0), at(0, 1), at(1, 1)];
+            hint.elements = cs.iter().all(|c| c.0 == cs[0].0) && cs.iter().any(|c| c.1 != cs[0].1);
             hint
         })
         .collect()
@@ -187,8 +208,9 @@ fn edge_hints(scene: &Scene, tracer: &Tracer, cam: &Camera, (width, height): (u3
 
 /// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
 /// jittered samples, box filtered; `(4 spp_side)²`, at most `EDGE_SPP_SIDE²`, where the pixel's
-/// samples or its neighbours' centres meet different surfaces, and `EMITTER_EDGE_SPP_SIDE²` (one shadow ray a
-/// sample) where one of those surfaces emits.
+/// samples or its neighbours' centres meet different surfaces, `EMITTER_EDGE_SPP_SIDE²` (one
+/// shadow ray a sample) where one of those surfaces emits, and `(spp_side + 1)²` where its
+/// corners meet one surface but different elements of it.
 #[allow(clippy::too_many_arguments)]
 fn pixel_terms(
     scene: &Scene,
@@ -400,6 +422,11 @@ fn pixel_terms(
         if edge_side > side || emitter {
             pass(edge_side.max(side), edge_shadow_side, emitter, &mut rng, terms);
         }
+    } else if hint.elements {
+        // The pixel straddles elements of one polygon, whose radiances step between them: its
+        // few samples weigh the two sides by how many fall on each, which swings with the seed
+        // more than anything else in a Lambertian room's image.
+        pass(side + 1, shadow_side, false, &mut rng, terms);
     }
 }
 
@@ -419,7 +446,7 @@ fn for_pixels<T: Send>(
         // Nothing emits, so every pixel is black: no rays to cast.
         return Ok((0..width as usize * height as usize).map(|_| f(&[])).collect());
     }
-    let hints = edge_hints(scene, tracer, &view.camera, (width, height));
+    let hints = edge_hints(scene, tracer, h, &view.camera, (width, height));
     let footprints = Footprints::of_view(scene, &view.camera, (width, height));
     let rows: Vec<Option<Vec<T>>> = (0..height)
         .into_par_iter()

@@ -188,10 +188,8 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
     let ([a0, a1], [b0, b1]) = (a.key.words(), b.key.words());
     let rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1]));
     let eps = tracer.epsilon();
-    // Stratified on the first end, uniform on the second.
-    visible_fraction(tracer, a, rays, rng, |rng| {
-        (b.point(Vec2::new(rng.next_f32(), rng.next_f32())) + b.normal * eps, Some(b.normal))
-    })
+    // Stratified on both ends, the second's strata shuffled against the first's.
+    visible_fraction(tracer, a, rays, rng, |ub| (b.point(ub) + b.normal * eps, Some(b.normal)))
 }
 
 /// The points of patch `a` that the scene's back faces do not enclose (floor under a box that
@@ -277,15 +275,24 @@ fn visible_fraction(
     a: &PatchGeom,
     rays: u32,
     mut rng: Rng,
-    target: impl Fn(&mut Rng) -> (Vec3, Option<Vec3>),
+    target: impl Fn(Vec2) -> (Vec3, Option<Vec3>),
 ) -> f32 {
     let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
+    let n = side * side;
     let eps = tracer.epsilon();
-    let pairs = (0..side * side).map(move |s| {
+    // A random permutation of the far end's strata (Fisher-Yates), so that each end is
+    // stratified and the pairs between them are not.
+    let mut order: Vec<u32> = (0..n).collect();
+    for k in (1..n).rev() {
+        order.swap(k as usize, rng.below(k + 1) as usize);
+    }
+    let jitter = |s: u32, rng: &mut Rng| {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
-        let ua = Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32);
-        let pa = a.point(ua) + a.normal * eps;
-        let (pb, nb) = target(&mut rng);
+        Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32)
+    };
+    let pairs = (0..n).map(move |s| {
+        let pa = a.point(jitter(s, &mut rng)) + a.normal * eps;
+        let (pb, nb) = target(jitter(order[s as usize], &mut rng));
         (pa, pb, nb)
     });
     fraction_seen(tracer, a.normal, pairs)
