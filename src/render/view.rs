@@ -412,21 +412,20 @@ fn pixel_terms(
     let shadow_side = params.shadow_side.max(1);
     // Where an emitter's footprint has an edge inside the pixel, its coverage is known exactly.
     let emitter_edge = covers.iter().any(|c| c.area < 1.0 - 1e-9);
-    let (mixed, emits) = pass(side, shadow_side, false, &mut rng, terms);
+    // A pixel straddling elements of one polygon, whose radiances step between them, takes one
+    // more sample a side: its few samples would weigh the two sides by how many fall on each,
+    // which swings with the seed more than anything else in a Lambertian room's image.
+    let first = if hint.elements && !hint.differ && !emitter_edge { side + 1 } else { side };
+    let (mixed, emits) = pass(first, shadow_side, false, &mut rng, terms);
     if mixed || hint.differ || emitter_edge {
         // The pixel straddles an edge between surfaces (or a silhouette): its value is a
         // coverage fraction, which a few samples estimate poorly.
         let emitter = (mixed && emits) || hint.emitter || emitter_edge;
         let (edge_side, edge_shadow_side) =
             if emitter { (EMITTER_EDGE_SPP_SIDE, 1) } else { ((4 * side).min(EDGE_SPP_SIDE), shadow_side) };
-        if edge_side > side || emitter {
-            pass(edge_side.max(side), edge_shadow_side, emitter, &mut rng, terms);
+        if edge_side > first || emitter {
+            pass(edge_side.max(first), edge_shadow_side, emitter, &mut rng, terms);
         }
-    } else if hint.elements {
-        // The pixel straddles elements of one polygon, whose radiances step between them: its
-        // few samples weigh the two sides by how many fall on each, which swings with the seed
-        // more than anything else in a Lambertian room's image.
-        pass(side + 1, shadow_side, false, &mut rng, terms);
     }
 }
 
