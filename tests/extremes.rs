@@ -339,6 +339,26 @@ fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image() 
     assert!(bad.is_empty(), "(scale, block rel RMSE, pixel rel RMSE) over 1%: {bad:?}");
 }
 
+#[test]
+fn cornell_box_scaled_by_a_thousandth_and_ten_thousand_is_within_two_percent_at_normal() {
+    // The bound on whole images at `normal`, 64x64 and 256x256: the scaled scene is
+    // refined, solved and sampled as the unscaled one, so what differs is where rounding moves
+    // a sample or a ray (1.5% and 0.3% at 64x64, 1.0% and 0.1% at 256x256).
+    let base = cornell();
+    let mut worst = Vec::new();
+    for size in [64, 256] {
+        let st = settings(size, Quality::Normal);
+        let one = render(&base, &st);
+        for k in [1e-3f32, 1e4] {
+            let s = common::transform(&base, &|p| p * k, &|d| d);
+            let d = relative_rmse(&render(&s, &st).image, &one.image);
+            eprintln!("{size}x{size}, scale {k}: rel RMSE {d:.4}");
+            worst.push((size, k, d));
+        }
+    }
+    assert!(worst.iter().all(|w| w.2 < 0.02), "(size, scale, rel RMSE): {worst:?}");
+}
+
 /// The pixels within 1.5 pixels of the image of one of `scene`'s emitters' edges (their
 /// centres' signed distance to the projected convex outline), for a `size x size` image.
 fn emitter_edge_pixels(scene: &Scene, size: u32) -> Vec<usize> {
