@@ -162,16 +162,17 @@ fn edge_hints(
     (width, height): (u32, u32),
 ) -> Vec<EdgeHint> {
     let aspect = width as f32 / height as f32;
-    let corner: Vec<(u32, u32)> = (0..(width + 1) * (height + 1))
+    let corner: Vec<u32> = (0..(width + 1) * (height + 1))
         .into_par_iter()
         .with_min_len(256)
         .map(|i| {
             let (x, y) = (i % (width + 1), i / (width + 1));
             let (sx, sy) = (x as f32 / width as f32, y as f32 / height as f32);
             surface_point(scene, tracer, cam.position, cam.ray_direction(sx, sy, aspect))
-                .map_or((u32::MAX, u32::MAX), |sp| (sp.input, element_at(scene, h, &sp)))
+                .map_or(u32::MAX, |sp| element_at(scene, h, &sp))
         })
         .collect();
+    let polygon = |e: u32| if e == u32::MAX { u32::MAX } else { h.patches[e as usize].geom.key.input };
     let centre: Vec<u32> = (0..width * height)
         .into_par_iter()
         .with_min_len(256)
@@ -200,7 +201,8 @@ fn edge_hints(
             }
             let at = |dx: u32, dy: u32| corner[((y + dy) * (width + 1) + x + dx) as usize];
             let cs = [at(0, 0), at(1, 0), at(0, 1), at(1, 1)];
-            hint.elements = cs.iter().all(|c| c.0 == cs[0].0) && cs.iter().any(|c| c.1 != cs[0].1);
+            hint.elements =
+                cs.iter().all(|&c| polygon(c) == polygon(cs[0])) && cs.iter().any(|&c| c != cs[0]);
             hint
         })
         .collect()
