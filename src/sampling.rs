@@ -53,6 +53,13 @@ impl Rng {
     pub fn below(&mut self, n: u32) -> u32 {
         ((u64::from(self.next_u32()) * u64::from(n.max(1))) >> 32) as u32
     }
+
+    /// Put `items` in a uniformly random order (Fisher-Yates, one draw an item after the first).
+    pub fn shuffle<T>(&mut self, items: &mut [T]) {
+        for s in 1..items.len() {
+            items.swap(s, self.below(s as u32 + 1) as usize);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -70,5 +77,20 @@ mod tests {
         // 10^4 uniforms: the mean's standard deviation is 0.0029; allow 5 sigma.
         assert!((mean - 0.5).abs() < 0.015, "mean {mean}");
         assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));
+    }
+
+    #[test]
+    fn shuffles_are_permutations_with_every_order_about_as_likely() {
+        let mut rng = Rng::new(3);
+        let mut counts = [0u32; 6];
+        let orders = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+        for _ in 0..60_000 {
+            let mut v = [0u32, 1, 2];
+            rng.shuffle(&mut v);
+            let k = orders.iter().position(|o| *o == v).expect("a permutation of 0, 1, 2");
+            counts[k] += 1;
+        }
+        // 10^4 expected each, standard deviation 91: allow 5 of them.
+        assert!(counts.iter().all(|&c| c.abs_diff(10_000) < 460), "{counts:?}");
     }
 }

@@ -280,12 +280,10 @@ fn visible_fraction(
     let side = (rays as f32).sqrt().ceil().max(1.0) as u32;
     let n = side * side;
     let eps = tracer.epsilon();
-    // A random permutation of the far end's strata (Fisher-Yates), so that each end is
-    // stratified and the pairs between them are not.
+    // The far end's strata in a random order, so that each end is stratified and the pairs
+    // between them are not.
     let mut order: Vec<u32> = (0..n).collect();
-    for k in (1..n).rev() {
-        order.swap(k as usize, rng.below(k + 1) as usize);
-    }
+    rng.shuffle(&mut order);
     let jitter = |s: u32, rng: &mut Rng| {
         let (sx, sy) = ((s % side) as f32, (s / side) as f32);
         Vec2::new((sx + rng.next_f32()) / side as f32, (sy + rng.next_f32()) / side as f32)

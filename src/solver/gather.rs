@@ -21,11 +21,16 @@ impl Hierarchy {
     /// part plus, for a glossy source, its interaction's glossy radiance.
     #[inline]
     pub fn source_radiance(&self, src: u32, src_node: u32) -> Rgb {
-        let b = self.patches[src as usize].b;
-        if src_node == NONE {
-            b
+        self.patches[src as usize].b + self.glossy_radiance(src_node)
+    }
+
+    /// The glossy radiance of interaction `node` toward its receiver; black for [`NONE`].
+    #[inline]
+    fn glossy_radiance(&self, node: u32) -> Rgb {
+        if node == NONE {
+            Rgb::BLACK
         } else {
-            b + self.nodes[src_node as usize].l
+            self.nodes[node as usize].l
         }
     }
 
@@ -43,8 +48,7 @@ impl Hierarchy {
         for (c, s) in kids.into_iter().zip(shares) {
             b += self.patches[c as usize].b * (f32::from(s) * w);
         }
-        let glossy = if l.src_node == NONE { Rgb::BLACK } else { self.nodes[l.src_node as usize].l };
-        (b + glossy) * l.ff
+        (b + self.glossy_radiance(l.src_node)) * l.ff
     }
 
     /// The radiance of element `p` that has gathered `gathered` (reflected radiance at its

@@ -452,9 +452,7 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         // The strata of `k` in a fresh random order at each point: paired stratum for stratum
         // with those of `i`, a corner of `i` would only ever be weighed against the same corner
         // of `k`, and the mean would be over those pairs, not over both patches.
-        for s in 1..order.len() {
-            order.swap(s, rng.below(s as u32 + 1) as usize);
-        }
+        rng.shuffle(&mut order);
         let (mut sum, mut kernel) = (0.0f32, 0.0f32);
         for s in 0..nsamp {
             let (wi, w) = match &seen {
