@@ -69,9 +69,6 @@ pub struct TripleEstimate {
     pub reflection: f32,
     /// The two secant terms of the appendix (`Δsec θi`, `Δsec θr`), tested against Ceps.
     pub secant: f32,
-    /// `π S F` at the bounds' maxima: a bound on the triple's whole transport, in the same
-    /// units as the errors.
-    pub value: f32,
     /// Half-angle of the half-vector cone, for band limiting.
     pub gamma_m: f32,
     /// `Fd_ji`, the disk estimate of the form factor from `j` to `i`.
@@ -174,8 +171,7 @@ pub fn lobe_bounds(
     let reflection = c * fd_ji * cos_m.half_width() * sec_i.max * sec_r.max;
     let secant =
         c * fd_ji * (sec_i.half_width() * cos_m.max * sec_r.max + sec_r.half_width() * cos_m.max * sec_i.max);
-    let value = c * fd_ji * cos_m.max * sec_i.max * sec_r.max;
-    Some(TripleEstimate { geometric, reflection, secant, value, gamma_m, fd_ji, fd_jk: 0.0 })
+    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk: 0.0 })
 }
 
 /// True when some corner of `p` lies strictly in front of the plane of `q`.

@@ -129,10 +129,6 @@ impl RefineContext<'_> {
         };
         let (mut eg, es, ec) =
             (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
-        // A triple whose whole transport is a small share of the error budget needs few lobe
-        // samples: its noise stays far below what a triple at the bound may err.
-        let samples =
-            if est.value * w * reach < LIGHT_SHARE * self.params.seps { LIGHT_SAMPLES } else { LOBE_SAMPLES };
         // A source straddling the reflector's plane (or the reflector the source's) is only
         // partly in front: the centre-based estimates can read zero while half of it shines.
         // Split it until it is clear of the plane, as the Lambertian refinement does.
@@ -168,7 +164,7 @@ impl RefineContext<'_> {
                 FarGeom::Patch(_) => band_limited_exponent(info.alpha, est.gamma_m),
                 FarGeom::Eye(_) => info.alpha,
             };
-            self.link_triple(i, j, k, vis_ij, alpha, samples, out);
+            self.link_triple(i, j, k, vis_ij, alpha, out);
             return;
         }
         // The secant errors are errors of reflection too: SubdivS handles both.
@@ -208,7 +204,7 @@ impl RefineContext<'_> {
                 } else {
                     info.alpha
                 };
-                self.link_triple(i, j, k, vis_ij, alpha, samples, out);
+                self.link_triple(i, j, k, vis_ij, alpha, out);
             }
             Split::I => {
                 let tasks: Vec<TripleTask> = i
@@ -330,7 +326,6 @@ impl RefineContext<'_> {
         k: FarGeom,
         vis: f32,
         alpha: f32,
-        samples: u32,
         out: &mut Vec<TripleLink>,
     ) {
         let info = &self.inputs[j.key.input as usize];
@@ -353,7 +348,7 @@ impl RefineContext<'_> {
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
         let mut s = match k {
-            FarGeom::Patch(pk) if alpha < info.alpha => mean_lobe(i, j, &pk, info, samples, self.params.seed),
+            FarGeom::Patch(pk) if alpha < info.alpha => mean_lobe(i, j, &pk, info, self.params.seed),
             _ => glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound),
         };
         if let FarGeom::Patch(pk) = k {
@@ -393,13 +388,6 @@ impl RefineContext<'_> {
 const LOBE_POINT_SIDE: u32 = 2;
 const LOBE_SAMPLES: u32 = 16;
 
-/// A triple whose bound on its whole transport is under this share of Seps takes its lobe mean
-/// from `LIGHT_SAMPLES` a point: a quarter of the samples doubles its noise, which stays under
-/// an eighth of what a triple at the bound may carry. Most leaves of a glossy room are such:
-/// refinement about a quarter faster on the glossy suite, the errors within 0.001.
-const LIGHT_SHARE: f32 = 0.25;
-const LIGHT_SAMPLES: u32 = 4;
-
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
 const NEAR_RADII: f32 = 3.0;
 
@@ -414,11 +402,11 @@ const NEAR_RADII: f32 = 3.0;
 /// pair's angular size instead sent a sharp lobe's light to every patch the blur reached in
 /// proportion to its form factor, and near a contact line (a box on a glossy floor) the
 /// adjacent face got it as from a diffuse reflector.
-fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, nsamp: u32, seed: u64) -> f32 {
+fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
     use crate::geometry::form_factor::form_factor_point_polygon;
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
     let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
-    let side = LOBE_POINT_SIDE;
+    let (side, nsamp) = (LOBE_POINT_SIDE, LOBE_SAMPLES);
     let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
     let cb = theta_bound.cos().max(0.0);
     let n = j.normal;
@@ -656,17 +644,11 @@ mod tests {
                     theta_bound: 85f32.to_radians(),
                     emits: false,
                 };
+                let seeds = 256;
+                let mean = (0..seeds).map(|s| f64::from(mean_lobe(&i, &j, &k, &info, s))).sum::<f64>()
+                    / f64::from(seeds as u32);
                 let exact = quadrature(c, j.normal, &i, &k, alpha, info.theta_bound);
-                // The light triples' quarter of the samples must not bias the mean either.
-                for (samples, seeds) in [(LOBE_SAMPLES, 256u64), (LIGHT_SAMPLES, 1024)] {
-                    let mean =
-                        (0..seeds).map(|s| f64::from(mean_lobe(&i, &j, &k, &info, samples, s))).sum::<f64>()
-                            / seeds as f64;
-                    assert!(
-                        (mean / exact - 1.0).abs() < 0.025,
-                        "{name}, α = {alpha}, {samples} samples: {mean} against {exact}"
-                    );
-                }
+                assert!((mean / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {mean} against {exact}");
             }
         }
     }
