@@ -385,8 +385,14 @@ impl RefineContext<'_> {
 }
 
 /// Points per side on the reflector for [`mean_lobe`], and samples of each strategy per point.
-const LOBE_POINT_SIDE: u32 = 2;
-const LOBE_SAMPLES: u32 = 16;
+/// Where the lobe is narrow, where on `j` the light reflects decides where its footprint falls
+/// on `k`: the points on `j` matter more than the directions at each. Cube-slabs at 128x128
+/// `normal`, seeds 1-5, erred 0.059-0.093 (mean 0.073, block 16 0.030) with 2x2 points of 16
+/// samples, nearly all of it the lobe means' noise (with their seed fixed the image seeds
+/// agreed within 0.002), and 0.055-0.059 (mean 0.057, block 0.022) with 4x4 of 2, for a
+/// quarter less refinement time.
+const LOBE_POINT_SIDE: u32 = 4;
+const LOBE_SAMPLES: u32 = 2;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
 const NEAR_RADII: f32 = 3.0;
@@ -403,10 +409,21 @@ const NEAR_RADII: f32 = 3.0;
 /// proportion to its form factor, and near a contact line (a box on a glossy floor) the
 /// adjacent face got it as from a diffuse reflector.
 fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed: u64) -> f32 {
+    mean_lobe_sampled(i, j, k, info, seed, (LOBE_POINT_SIDE, LOBE_SAMPLES))
+}
+
+/// [`mean_lobe`] with `side²` points on `j` and `nsamp` samples of each strategy a point.
+fn mean_lobe_sampled(
+    i: &PatchGeom,
+    j: &PatchGeom,
+    k: &PatchGeom,
+    info: &InputInfo,
+    seed: u64,
+    (side, nsamp): (u32, u32),
+) -> f32 {
     use crate::geometry::form_factor::form_factor_point_polygon;
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
     let mut rng = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
-    let (side, nsamp) = (LOBE_POINT_SIDE, LOBE_SAMPLES);
     let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
     let cb = theta_bound.cos().max(0.0);
     let n = j.normal;
@@ -424,11 +441,12 @@ fn mean_lobe(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, info: &InputInfo, seed
         }
     };
     // A 4 x (LOBE_SAMPLES / 4) grid over a patch's parameter square.
-    let rows = (nsamp / 4).max(1);
+    let cols = nsamp.clamp(1, 4);
+    let rows = (nsamp / cols).max(1);
     let stratum = |rng: &mut Rng, s: u32| {
         Vec2::new(
-            ((s % 4) as f32 + rng.next_f32()) / 4.0,
-            ((s / 4 % rows) as f32 + rng.next_f32()) / rows as f32,
+            ((s % cols) as f32 + rng.next_f32()) / cols as f32,
+            ((s / cols % rows) as f32 + rng.next_f32()) / rows as f32,
         )
     };
     let (mut lobe, mut proj) = (0.0f32, 0.0f32);
@@ -593,6 +611,56 @@ mod tests {
         }
         let proj = PI * crate::geometry::form_factor::form_factor_point_polygon(y, n, k.vertices(), k.normal);
         num / den / f64::from(proj)
+    }
+
+    #[test]
+    fn points_on_the_reflector_steady_a_narrow_lobe_mean_whose_footprint_crosses_the_receiver() {
+        // A lamp above a reflector j whose α = 500 reflection sweeps across the top edge of a
+        // wall k as the point on j moves: where on j the light reflects decides how much of
+        // the footprint lands on k. Over 200 seeds the estimate's relative spread is 0.112 with
+        // 4x4 points of 2 samples, 0.158 with 2x2 of 16 (4x4 of 4: 0.077; 8x8 of 1: 0.084).
+        let j = patch(
+            0,
+            &[
+                Vec3::new(-0.5, 0., -0.5),
+                Vec3::new(-0.5, 0., 0.5),
+                Vec3::new(0.5, 0., 0.5),
+                Vec3::new(0.5, 0., -0.5),
+            ],
+        );
+        let lamp = patch(
+            1,
+            &[
+                Vec3::new(-1.6, 2., -0.1),
+                Vec3::new(-1.4, 2., -0.1),
+                Vec3::new(-1.4, 2., 0.1),
+                Vec3::new(-1.6, 2., 0.1),
+            ],
+        );
+        let wall = patch(
+            2,
+            &[Vec3::new(2., 1., -1.), Vec3::new(2., 1., 1.), Vec3::new(2., 3., 1.), Vec3::new(2., 3., -1.)],
+        );
+        let info = InputInfo {
+            root: j,
+            rho_d: Rgb::splat(0.1),
+            rho_s: Rgb::splat(0.6),
+            alpha: 500.0,
+            theta_bound: 85f32.to_radians(),
+            emits: false,
+        };
+        let spread = |sampling: (u32, u32)| {
+            let v: Vec<f64> = (0..200)
+                .map(|s| f64::from(mean_lobe_sampled(&lamp, &j, &wall, &info, s, sampling)))
+                .collect();
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
+            (mean, var.sqrt() / mean)
+        };
+        let (old_mean, old) = spread((2, 16));
+        let (new_mean, new) = spread((LOBE_POINT_SIDE, LOBE_SAMPLES));
+        assert!(old_mean > 0.0 && (new_mean / old_mean - 1.0).abs() < 0.05, "{new_mean} against {old_mean}");
+        assert!(new < 0.8 * old, "relative spread {new} with the points, {old} with 2x2 of 16");
     }
 
     #[test]
