@@ -440,7 +440,7 @@ fn mean_lobe_sampled(
             (z - y).length_squared() / (k.area.max(f32::MIN_POSITIVE) * cz)
         }
     };
-    // A 4 x (LOBE_SAMPLES / 4) grid over a patch's parameter square.
+    // A grid of `nsamp` strata over a patch's parameter square, at most 4 columns wide.
     let cols = nsamp.clamp(1, 4);
     let rows = (nsamp / cols).max(1);
     let stratum = |rng: &mut Rng, s: u32| {
