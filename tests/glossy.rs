@@ -166,3 +166,24 @@ fn a_wall_on_a_glossy_floor_that_runs_behind_it_gets_the_floors_reflection() {
     eprintln!("the wall's face over the path tracer's: {ratio:.3}");
     assert!((0.98..1.02).contains(&ratio), "the wall's face over the path tracer's: {ratio}");
 }
+
+#[test]
+fn a_glossy_wall_seen_at_grazing_reflects_a_smooth_band_not_a_comb() {
+    // facing-walls' green wall (α = 200) seen at grazing reflects the red wall and the back
+    // wall. Read at each source piece's centre, the lobe's sum over the pieces swelled and
+    // shrank as the mirror direction swept across their centres, row by row: horizontal
+    // stripes two pixels apart. Measured as the RMS of each row's second difference down the
+    // wall (columns 114-121, rows 30-95 at 128x128 `draft`) over the rows' mean: 0.0085-0.0090
+    // over seeds 1-3 with the lobe read at the centres, 0.0024-0.0032 with its mean over each
+    // piece's quarters; the path tracer's 2048 samples a pixel leave 0.015 of noise in it.
+    let scene = suite_scene("facing-walls");
+    let mut settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
+    settings.params = trirad::solver::Quality::Draft.params();
+    let image = render_scene(&scene, &settings, &Silent).expect("render").image;
+    let rows: Vec<f32> = (30..96).map(|y| image.crop((114, y), (122, y + 1)).mean_luminance()).collect();
+    let mean = rows.iter().sum::<f32>() / rows.len() as f32;
+    let second: Vec<f32> = rows.windows(3).map(|w| w[1] - 0.5 * (w[0] + w[2])).collect();
+    let comb = (second.iter().map(|d| d * d).sum::<f32>() / second.len() as f32).sqrt() / mean;
+    eprintln!("facing-walls' green wall: row-to-row comb {comb:.4} of its mean");
+    assert!(comb < 0.005, "the reflection's rows swing by {comb} of their mean");
+}

@@ -1,9 +1,9 @@
 //! The glossy part of a pixel: the transport toward the eye through one reflector point from
 //! an eye link's source, read finer or split where the lobe resolves the source.
 
-use std::f32::consts::PI;
+use std::f32::consts::{FRAC_PI_2, PI};
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use super::eye::{EyeSource, View};
 use super::view::{element_terms, ShadowSampler, SurfacePoint, Term, TermKind};
@@ -11,6 +11,7 @@ use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
 use crate::geometry::patch::locate_child;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use crate::sampling::Rng;
 use crate::scene::Scene;
 use crate::solver::Hierarchy;
 
@@ -35,8 +36,14 @@ struct GlossyPoint<'h> {
     wr: Vec3,
     alpha: f32,
     theta_bound: f32,
-    /// Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
-    lobe: f32,
+    /// The mirror direction of `wr` about `n`.
+    mirror: Vec3,
+    /// Sine of the angular size (`RESOLVED_FRACTION` of the lobe) from which a piece is
+    /// resolved by it, or more than 1 where none is.
+    sin_resolved: f32,
+    /// `cos` and `sin` of four lobe widths: how far off the mirror direction a piece's edge may
+    /// be and still matter (`None` when that takes in every direction).
+    reach: Option<(f32, f32)>,
 }
 
 /// Levels of the hierarchy below an eye link's source that a pixel descends to read the
@@ -51,10 +58,27 @@ const SOURCE_SPLITS: u32 = 3;
 /// stripes where the lobe swept across piece centres.
 const RESOLVED_FRACTION: f32 = 0.5;
 
+/// Where the lobe is read on a source piece, in its parameters: the midpoints of its 2x2
+/// quarters. Fixed rather than jittered: a random offset a pixel turned the comb on grazing
+/// glossy faces into noise as large (grazing-block 128x128 0.038 -> 0.043).
+const PIECE_POINTS: [Vec2; 4] =
+    [Vec2::new(0.25, 0.25), Vec2::new(0.75, 0.25), Vec2::new(0.25, 0.75), Vec2::new(0.75, 0.75)];
+
 impl<'h> GlossyPoint<'h> {
-    fn new(h: &'h Hierarchy, x: Vec3, n: Vec3, wr: Vec3, alpha: f32, theta_bound: f32) -> GlossyPoint<'h> {
+    fn new(
+        h: &'h Hierarchy,
+        x: Vec3,
+        n: Vec3,
+        wr: Vec3,
+        (alpha, theta_bound): (f32, f32),
+    ) -> GlossyPoint<'h> {
+        // Half-angle at half maximum of the lobe in the half vector, doubled for the incidence.
         let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
-        GlossyPoint { h, x, n, wr, alpha, theta_bound, lobe }
+        let resolved = RESOLVED_FRACTION * lobe;
+        let sin_resolved = if resolved < FRAC_PI_2 { resolved.sin() } else { 2.0 };
+        let reach = (4.0 * lobe < PI).then(|| ((4.0 * lobe).cos(), (4.0 * lobe).sin()));
+        let mirror = 2.0 * n.dot(wr) * n - wr;
+        GlossyPoint { h, x, n, wr, alpha, theta_bound, mirror, sin_resolved, reach }
     }
 
     /// True when `src` has corners on both sides of the reflector's tangent plane at `x`.
@@ -127,21 +151,25 @@ impl<'h> GlossyPoint<'h> {
         if dist <= 0.0 {
             return;
         }
-        let size = (src.radius / dist).min(1.0).asin();
-        let mirror = 2.0 * self.n.dot(self.wr) * self.n - self.wr;
-        let off = mirror.dot(d / dist).clamp(-1.0, 1.0).acos();
+        // The piece's angular size, by its sine (the comparisons below in cosines and sines
+        // rather than angles: the inverse functions were a tenth of the image's time).
+        let sin_size = (src.radius / dist).min(1.0);
+        let resolved = sin_size > self.sin_resolved;
         // A piece whose bounding sphere holds the point surrounds it: its centre's direction
-        // says nothing (the floor piece a slab stands in, seen from the slab's foot).
-        if src.radius < dist && off > size + 4.0 * self.lobe {
-            return;
+        // says nothing (the floor piece a slab stands in, seen from the slab's foot). Else it
+        // is skipped when its centre is more than its size and four lobes off the mirror
+        // direction: `cos off < cos(size + reach)`, where that sum is less than π.
+        if let (true, Some((cos_reach, sin_reach))) = (src.radius < dist, self.reach) {
+            let cos_size = (1.0 - sin_size * sin_size).max(0.0).sqrt();
+            let within_pi = cos_reach >= 0.0 || sin_size < sin_reach;
+            let cos_far = cos_size * cos_reach - sin_size * sin_reach;
+            if within_pi && self.mirror.dot(d / dist) < cos_far {
+                return;
+            }
         }
         let patch = &self.h.patches[idx as usize];
         let straddles = self.straddles(src);
-        if in_h
-            && !patch.is_leaf()
-            && descent < SOURCE_DESCENT
-            && (size > RESOLVED_FRACTION * self.lobe || straddles)
-        {
+        if in_h && !patch.is_leaf() && descent < SOURCE_DESCENT && (resolved || straddles) {
             for &c in &patch.children {
                 self.pieces(&self.h.patches[c as usize].geom, (c, true, false), (descent + 1, splits), out);
             }
@@ -151,7 +179,7 @@ impl<'h> GlossyPoint<'h> {
         // under a slab standing on it, in the slab's shadow): its average radiance is not what
         // the reflection shows. Its pieces in front are evaluated at their own points.
         let exact = exact || (in_h && patch.is_leaf() && straddles);
-        if (size > RESOLVED_FRACTION * self.lobe || (exact && straddles)) && splits < SOURCE_SPLITS {
+        if (resolved || (exact && straddles)) && splits < SOURCE_SPLITS {
             for c in src.children() {
                 self.pieces(&c, (idx, false, exact), (descent, splits + 1), out);
             }
@@ -161,17 +189,114 @@ impl<'h> GlossyPoint<'h> {
         if f <= 0.0 {
             return;
         }
-        let alpha = if size > RESOLVED_FRACTION * self.lobe {
-            band_limited_exponent(self.alpha, 0.5 * size)
-        } else {
-            self.alpha
-        };
+        let alpha =
+            if resolved { band_limited_exponent(self.alpha, 0.5 * sin_size.asin()) } else { self.alpha };
         let point = exact.then(|| self.front_point(src));
-        out(idx, PI * f * glossy_lobe(self.n, d / dist, self.wr, alpha, self.theta_bound), point);
+        // The lobe's mean over the piece, weighted by the point form factor's density: read
+        // at the centre alone, the sum over pieces swells and shrinks as the mirror direction
+        // sweeps across their centres, which a glossy wall seen at grazing showed as a comb of
+        // stripes a few pixels apart.
+        let (mut lobe, mut weight) = (0.0, 0.0);
+        for uv in PIECE_POINTS {
+            let d = src.point(uv) - self.x;
+            let r2 = d.length_squared();
+            let wi = d / r2.sqrt();
+            let df = self.n.dot(wi).max(0.0) * src.normal.dot(-wi).max(0.0) / r2;
+            if df > 0.0 {
+                lobe += df * glossy_lobe(self.n, wi, self.wr, alpha, self.theta_bound);
+                weight += df;
+            }
+        }
+        if weight <= 0.0 {
+            return;
+        }
+        out(idx, PI * f * lobe / weight, point);
     }
 }
 
-/// The glossy part of the radiance toward the eye at surface point `sp`, as terms.
+/// The samples of a pixel that see one glossy reflector patch through the same eye links.
+/// Their glossy part is evaluated once, at their centroid: the lobe is wider than a pixel's
+/// footprint at every exponent the suite holds (at α = 2000 its half-width at half maximum,
+/// 0.053 rad, is twenty pixels of a 256x256 view with a 39° field), so a pixel's samples differ
+/// in it by far less than its quadrature over a source piece errs; their shadow rays stay per
+/// sample, stratified over the pixel. Grouped so, with the lobe read at four points of each
+/// piece rather than at its centre, the suite's image took 0.28-0.42 of its time at 128x128 for
+/// the same error or less.
+pub(super) struct GlossySamples {
+    input: u32,
+    /// The deepest patch along the samples' path that the view's eye links may hang from.
+    key: PatchKey,
+    /// The first sample's coordinates on its polygon, which lead down to `key`.
+    uv: Vec2,
+    normal: Vec3,
+    point_sum: Vec3,
+    shading_sum: Vec3,
+    /// Each sample's index in the pixel and its offset point.
+    samples: Vec<(u32, Vec3)>,
+}
+
+impl GlossySamples {
+    /// Add sample `s` (offset point `xs`) at `sp` to the group of its eye patch in `groups`;
+    /// nothing when the surface there is not glossy or the view has no eye links.
+    pub(super) fn add(
+        groups: &mut Vec<GlossySamples>,
+        scene: &Scene,
+        view: &View,
+        sp: &SurfacePoint,
+        s: u32,
+        xs: Vec3,
+    ) {
+        let poly = &scene.polygons[sp.input as usize];
+        if !scene.material_of(poly).is_glossy() || view.by_patch.is_empty() {
+            return;
+        }
+        let tri = poly.is_triangle();
+        let (mut key, mut uv) = (PatchKey::root(sp.input), sp.uv);
+        while view.eye_patches.contains_key(&key) && key.depth < crate::geometry::patch::MAX_DEPTH {
+            let (c, local) = locate_child(tri, uv);
+            key = key.child(c);
+            uv = local;
+        }
+        match groups.iter_mut().find(|g| g.key == key) {
+            Some(g) => {
+                g.point_sum += sp.point;
+                g.shading_sum += sp.shading;
+                g.samples.push((s, xs));
+            }
+            None => groups.push(GlossySamples {
+                input: sp.input,
+                key,
+                uv: sp.uv,
+                normal: sp.normal,
+                point_sum: sp.point,
+                shading_sum: sp.shading,
+                samples: vec![(s, xs)],
+            }),
+        }
+    }
+
+    /// The polygon the samples lie on.
+    pub(super) fn input(&self) -> u32 {
+        self.input
+    }
+}
+
+/// How a pixel's shadow rays are laid out: its random numbers, its samples per side and the
+/// rays per side of each sample (see [`ShadowSampler`]).
+pub(super) struct PixelShadows<'r> {
+    pub(super) rng: &'r mut Rng,
+    pub(super) spp_side: u32,
+    pub(super) ray_side: u32,
+}
+
+impl PixelShadows<'_> {
+    fn sampler(&mut self, s: u32) -> ShadowSampler<'_> {
+        ShadowSampler::new(self.rng, (s % self.spp_side, s / self.spp_side), self.spp_side, self.ray_side)
+    }
+}
+
+/// The glossy part of the radiance toward the eye of the samples `g`, as terms weighted by
+/// their count.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn glossy_terms(
     scene: &Scene,
@@ -179,88 +304,94 @@ pub(super) fn glossy_terms(
     h: &Hierarchy,
     view: &View,
     eye: Vec3,
-    sp: &SurfacePoint,
-    shadow: &mut ShadowSampler<'_>,
+    g: &GlossySamples,
+    shadows: &mut PixelShadows<'_>,
     detail_share: f32,
     terms: &mut Vec<Term>,
 ) {
     let eps = tracer.epsilon();
-    let x = sp.point + sp.normal * eps;
-    // Glossy part: the eye triples into the reflector's patches along the path to the point.
-    // Each is evaluated with this pixel's own eye direction and the material's exponent: band
-    // limiting (section 4.3) stands in for a lobe the mesh cannot resolve, which the view,
-    // evaluated per pixel with the source split where near, does not need.
-    let mat = scene.material_of(&scene.polygons[sp.input as usize]);
-    if mat.is_glossy() && !view.by_patch.is_empty() {
-        let wr = (eye - sp.point).normalize_or_zero();
-        let gp = GlossyPoint::new(h, x, sp.shading, wr, mat.exponent, mat.theta_bound);
-        let tri = scene.polygons[sp.input as usize].is_triangle();
-        let mut key = PatchKey::root(sp.input);
-        let mut uv = sp.uv;
-        loop {
-            if let Some(&(s, e)) = view.by_patch.get(&key) {
-                for l in &view.links[s as usize..e as usize] {
-                    let src = match l.src {
-                        EyeSource::Patch(g) => g,
-                        EyeSource::Cluster(slot) => {
-                            if let Some(t) = gp.cluster(&view.cluster_sources, slot, l.vis) {
-                                terms.push(Term {
-                                    src: slot,
-                                    node: u32::MAX,
-                                    kind: TermKind::Cluster,
-                                    w: mat.specular * t,
-                                });
-                            }
-                            continue;
+    let count = g.samples.len() as f32;
+    let centroid = g.point_sum / count;
+    let x = centroid + g.normal * eps;
+    let shading = g.shading_sum.normalize_or(g.normal);
+    // The eye triples into the reflector's patches along the path to the point. Each is
+    // evaluated with this pixel's own eye direction and the material's exponent: band limiting
+    // (section 4.3) stands in for a lobe the mesh cannot resolve, which the view, evaluated per
+    // pixel with the source split where near, does not need.
+    let mat = scene.material_of(&scene.polygons[g.input as usize]);
+    let wr = (eye - centroid).normalize_or_zero();
+    let gp = GlossyPoint::new(h, x, shading, wr, (mat.exponent, mat.theta_bound));
+    let tri = scene.polygons[g.input as usize].is_triangle();
+    let mut key = PatchKey::root(g.input);
+    let mut uv = g.uv;
+    loop {
+        if let Some(&(s, e)) = view.by_patch.get(&key) {
+            for l in &view.links[s as usize..e as usize] {
+                let src = match l.src {
+                    EyeSource::Patch(g) => g,
+                    EyeSource::Cluster(slot) => {
+                        if let Some(t) = gp.cluster(&view.cluster_sources, slot, l.vis) {
+                            terms.push(Term {
+                                src: slot,
+                                node: u32::MAX,
+                                kind: TermKind::Cluster,
+                                w: mat.specular * (count * t),
+                            });
                         }
-                    };
-                    let src = &src;
-                    // A glossy source's radiance toward this reflector is its interaction's, which
-                    // its finer patches do not hold: only a Lambertian source is descended.
-                    let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == src.key;
-                    let first = terms.len();
-                    // Pieces of a cut element, by element: their transport and its centroid.
-                    let mut exact: Vec<(u32, f32, Vec3)> = Vec::new();
-                    gp.pieces(src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
-                        if t > 0.0 {
-                            match point {
-                                Some(y) => match exact.iter_mut().find(|e| e.0 == idx) {
-                                    Some(e) => {
-                                        e.1 += t;
-                                        e.2 += y * t;
-                                    }
-                                    None => exact.push((idx, t, y * t)),
-                                },
-                                None => terms.push(Term::radiance(idx, l.src_node, mat.specular * t)),
-                            }
-                        }
-                    });
-                    // Each cut element is evaluated once, at the centroid of what the lobe sees of
-                    // it in front of the plane.
-                    for (idx, t, ty) in exact {
-                        let ny = h.patches[idx as usize].geom.normal;
-                        let y = ty / t + ny * eps;
-                        let w = mat.specular * t;
-                        element_terms(h, tracer, idx, (y, ny), shadow, detail_share, w, terms);
+                        continue;
                     }
-                    if terms.len() > first && l.vis < 1.0 {
-                        let v = shadow.visible_fraction(tracer, x, sp.normal, src);
-                        if v <= 0.0 {
-                            terms.truncate(first);
-                        } else {
-                            for t in &mut terms[first..] {
-                                t.w *= v;
-                            }
+                };
+                let src = &src;
+                // A glossy source's radiance toward this reflector is its interaction's, which
+                // its finer patches do not hold: only a Lambertian source is descended.
+                let in_h = l.src_node == u32::MAX && h.patches[l.src_idx as usize].geom.key == src.key;
+                let first = terms.len();
+                // Pieces of a cut element, by element: their transport and its centroid.
+                let mut exact: Vec<(u32, f32, Vec3)> = Vec::new();
+                gp.pieces(src, (l.src_idx, in_h, false), (0, 0), &mut |idx, t, point| {
+                    if t > 0.0 {
+                        match point {
+                            Some(y) => match exact.iter_mut().find(|e| e.0 == idx) {
+                                Some(e) => {
+                                    e.1 += t;
+                                    e.2 += y * t;
+                                }
+                                None => exact.push((idx, t, y * t)),
+                            },
+                            None => terms.push(Term::radiance(idx, l.src_node, mat.specular * (count * t))),
+                        }
+                    }
+                });
+                // Each cut element is evaluated once, at the centroid of what the lobe sees of
+                // it in front of the plane.
+                for (idx, t, ty) in exact {
+                    let ny = h.patches[idx as usize].geom.normal;
+                    let y = ty / t + ny * eps;
+                    let w = mat.specular * (count * t);
+                    let mut shadow = shadows.sampler(g.samples[0].0);
+                    element_terms(h, tracer, idx, (y, ny), &mut shadow, detail_share, w, terms);
+                }
+                if terms.len() > first && l.vis < 1.0 {
+                    let mut v = 0.0;
+                    for &(s, xs) in &g.samples {
+                        v += shadows.sampler(s).visible_fraction(tracer, xs, g.normal, src);
+                    }
+                    let v = v / count;
+                    if v <= 0.0 {
+                        terms.truncate(first);
+                    } else {
+                        for t in &mut terms[first..] {
+                            t.w *= v;
                         }
                     }
                 }
             }
-            if !view.eye_patches.contains_key(&key) || key.depth >= crate::geometry::patch::MAX_DEPTH {
-                break;
-            }
-            let (c, local) = locate_child(tri, uv);
-            key = key.child(c);
-            uv = local;
         }
+        if key == g.key {
+            break;
+        }
+        let (c, local) = locate_child(tri, uv);
+        key = key.child(c);
+        uv = local;
     }
 }

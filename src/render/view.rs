@@ -8,7 +8,7 @@ use glam::{DVec2, Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, Footprints};
-use super::glossy_point::{glossy_terms, point_form_factor};
+use super::glossy_point::{glossy_terms, point_form_factor, GlossySamples, PixelShadows};
 use super::lights::{light_terms, sky_terms};
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, Tracer};
@@ -313,6 +313,7 @@ fn pixel_terms(
                 g.links.push(LinkSum { link: k as u32, ff: f, seen: 0.0, lit: false, shadowed: false });
             }
         }
+        let mut glossy: Vec<GlossySamples> = Vec::new();
         for (s, hit) in hits.iter().enumerate() {
             let start = terms.len();
             let Some((sp, p, tex)) = hit else {
@@ -362,8 +363,14 @@ fn pixel_terms(
                 let w = scene.emission_ratio(poly, sp.uv) - counted;
                 terms.push(Term { src: sp.input, node: u32::MAX, kind: TermKind::Emission, w });
             }
-            glossy_terms(scene, tracer, h, view, cam.position, sp, &mut shadow, params.detail_share, terms);
+            GlossySamples::add(&mut glossy, scene, view, sp, s, xs);
             scale_from(terms, start, Some(sp.input));
+        }
+        for g in &glossy {
+            let start = terms.len();
+            let mut shadows = PixelShadows { rng, spp_side: side, ray_side: shadow_side };
+            glossy_terms(scene, tracer, h, view, cam.position, g, &mut shadows, params.detail_share, terms);
+            scale_from(terms, start, Some(g.input()));
         }
         for g in &groups {
             let start = terms.len();
@@ -625,7 +632,16 @@ pub(super) struct ShadowSampler<'r> {
     ray_side: u32,
 }
 
-impl ShadowSampler<'_> {
+impl<'r> ShadowSampler<'r> {
+    pub(super) fn new(
+        rng: &'r mut Rng,
+        sample: (u32, u32),
+        spp_side: u32,
+        ray_side: u32,
+    ) -> ShadowSampler<'r> {
+        ShadowSampler { rng, sample, spp_side, ray_side }
+    }
+
     pub(super) fn visible_fraction(
         &mut self,
         tracer: &Tracer,
