@@ -6,12 +6,11 @@ use std::f32::consts::{FRAC_PI_2, PI};
 use glam::{Vec2, Vec3};
 
 use super::eye::{EyeSource, View};
-use super::view::{element_terms, ShadowSampler, SurfacePoint, Term, TermKind};
+use super::view::{element_terms, PixelShadows, SurfacePoint, Term, TermKind};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
 use crate::geometry::patch::locate_child;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
-use crate::sampling::Rng;
 use crate::scene::Scene;
 use crate::solver::Hierarchy;
 
@@ -60,7 +59,8 @@ const RESOLVED_FRACTION: f32 = 0.5;
 
 /// Where the lobe is read on a source piece, in its parameters: the midpoints of its 2x2
 /// quarters. Fixed rather than jittered: a random offset a pixel turned the comb on grazing
-/// glossy faces into noise as large (grazing-block 128x128 0.038 -> 0.043).
+/// glossy faces into noise (grazing-block 128x128 against 2048 spp, `trirad compare`: 0.053
+/// with these points, 0.060 with them offset at random).
 const PIECE_POINTS: [Vec2; 4] =
     [Vec2::new(0.25, 0.25), Vec2::new(0.75, 0.25), Vec2::new(0.25, 0.75), Vec2::new(0.75, 0.75)];
 
@@ -198,9 +198,9 @@ impl<'h> GlossyPoint<'h> {
         // stripes a few pixels apart.
         let (mut lobe, mut weight) = (0.0, 0.0);
         for uv in PIECE_POINTS {
-            let d = src.point(uv) - self.x;
-            let r2 = d.length_squared();
-            let wi = d / r2.sqrt();
+            let to = src.point(uv) - self.x;
+            let r2 = to.length_squared();
+            let wi = to / r2.sqrt();
             let df = self.n.dot(wi).max(0.0) * src.normal.dot(-wi).max(0.0) / r2;
             if df > 0.0 {
                 lobe += df * glossy_lobe(self.n, wi, self.wr, alpha, self.theta_bound);
@@ -220,8 +220,8 @@ impl<'h> GlossyPoint<'h> {
 /// 0.053 rad, is twenty pixels of a 256x256 view with a 39° field), so a pixel's samples differ
 /// in it by far less than its quadrature over a source piece errs; their shadow rays stay per
 /// sample, stratified over the pixel. Grouped so, with the lobe read at four points of each
-/// piece rather than at its centre, the suite's image took 0.28-0.42 of its time at 128x128 for
-/// the same error or less.
+/// piece rather than at its centre, the suite's image took 0.28-0.42 of its time at 128x128,
+/// errors moving by -3.8% to +0.7%.
 pub(super) struct GlossySamples {
     input: u32,
     /// The deepest patch along the samples' path that the view's eye links may hang from.
@@ -278,20 +278,6 @@ impl GlossySamples {
     /// The polygon the samples lie on.
     pub(super) fn input(&self) -> u32 {
         self.input
-    }
-}
-
-/// How a pixel's shadow rays are laid out: its random numbers, its samples per side and the
-/// rays per side of each sample (see [`ShadowSampler`]).
-pub(super) struct PixelShadows<'r> {
-    pub(super) rng: &'r mut Rng,
-    pub(super) spp_side: u32,
-    pub(super) ray_side: u32,
-}
-
-impl PixelShadows<'_> {
-    fn sampler(&mut self, s: u32) -> ShadowSampler<'_> {
-        ShadowSampler::new(self.rng, (s % self.spp_side, s / self.spp_side), self.spp_side, self.ray_side)
     }
 }
 

@@ -8,7 +8,7 @@ use glam::{DVec2, Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, Footprints};
-use super::glossy_point::{glossy_terms, point_form_factor, GlossySamples, PixelShadows};
+use super::glossy_point::{glossy_terms, point_form_factor, GlossySamples};
 use super::lights::{light_terms, sky_terms};
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, Tracer};
@@ -325,8 +325,8 @@ fn pixel_terms(
             };
             let tex = *tex;
             let s = s as u32;
-            let mut shadow =
-                ShadowSampler { rng, sample: (s % side, s / side), spp_side: side, ray_side: shadow_side };
+            let mut shadows = PixelShadows { rng, spp_side: side, ray_side: shadow_side };
+            let mut shadow = shadows.sampler(s);
             let xs = sp.point + sp.normal * eps;
             let counted = groups.iter().any(|g| g.element == *p);
             light_terms(scene, tracer, h, sp, *p, counted, tex, cam.position, shadow.rng, terms);
@@ -384,14 +384,9 @@ fn pixel_terms(
                     // The pixel is in this source's penumbra: its few rays disagree, so the
                     // visible part is estimated again with more of them.
                     let mut fv = 0.0;
+                    let mut shadows = PixelShadows { rng, spp_side: side, ray_side: penumbra_side };
                     for &(s, xs, normal) in &g.points {
-                        let mut shadow = ShadowSampler {
-                            rng,
-                            sample: (s % side, s / side),
-                            spp_side: side,
-                            ray_side: penumbra_side,
-                        };
-                        fv += sum.ff * shadow.visible_fraction(tracer, xs, normal, src);
+                        fv += sum.ff * shadows.sampler(s).visible_fraction(tracer, xs, normal, src);
                     }
                     fv
                 } else {
@@ -620,7 +615,6 @@ fn front_point(scene: &Scene, hit: &crate::geometry::Hit) -> SurfacePoint {
     }
 }
 
-/// Radiance along one eye ray.
 /// Shadow rays toward partly visible sources, stratified over the source across all the eye
 /// samples of a pixel: sample `(sx, sy)`'s ray `(rx, ry)` takes stratum
 /// `(rx * spp_side + sx, ry * spp_side + sy)` of a `(ray_side * spp_side)²` grid, so each sample
@@ -632,16 +626,23 @@ pub(super) struct ShadowSampler<'r> {
     ray_side: u32,
 }
 
-impl<'r> ShadowSampler<'r> {
-    pub(super) fn new(
-        rng: &'r mut Rng,
-        sample: (u32, u32),
-        spp_side: u32,
-        ray_side: u32,
-    ) -> ShadowSampler<'r> {
-        ShadowSampler { rng, sample, spp_side, ray_side }
-    }
+/// How a pixel's shadow rays are laid out: its random numbers, its samples per side and the
+/// rays per side of each sample.
+pub(super) struct PixelShadows<'r> {
+    pub(super) rng: &'r mut Rng,
+    pub(super) spp_side: u32,
+    pub(super) ray_side: u32,
+}
 
+impl PixelShadows<'_> {
+    /// The shadow sampler of the pixel's sample `s` (row-major over its `spp_side²`).
+    pub(super) fn sampler(&mut self, s: u32) -> ShadowSampler<'_> {
+        let sample = (s % self.spp_side, s / self.spp_side);
+        ShadowSampler { rng: self.rng, sample, spp_side: self.spp_side, ray_side: self.ray_side }
+    }
+}
+
+impl ShadowSampler<'_> {
     pub(super) fn visible_fraction(
         &mut self,
         tracer: &Tracer,
