@@ -187,3 +187,27 @@ fn a_glossy_wall_seen_at_grazing_reflects_a_smooth_band_not_a_comb() {
     eprintln!("facing-walls' green wall: row-to-row comb {comb:.4} of its mean");
     assert!(comb < 0.005, "the reflection's rows swing by {comb} of their mean");
 }
+
+#[test]
+fn a_coarse_first_pass_weighs_the_second_as_a_full_one_does() {
+    // The first of the two refinement passes only weighs the second's sources by its solution.
+    // Refined to the second's tolerances it took 0.5-0.6 of the glossy rooms' refinement time;
+    // at ten times them the second pass must refine, and the image come out, as before.
+    use trirad::render::relative_rmse;
+    let scene = suite_scene("facing-walls");
+    let render = |first_pass_tolerance: f32| {
+        let mut settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+        settings.params = trirad::solver::Quality::Draft.params();
+        settings.params.first_pass_tolerance = first_pass_tolerance;
+        render_scene(&scene, &settings, &Silent).expect("render")
+    };
+    let (full, coarse) = (render(1.0), render(trirad::solver::Quality::Draft.params().first_pass_tolerance));
+    let triples = coarse.stats.triples as f32 / full.stats.triples as f32;
+    let pixels = relative_rmse(&coarse.image, &full.image);
+    let blocks = relative_rmse(&coarse.image.block_means(16), &full.image.block_means(16));
+    eprintln!(
+        "coarse first pass: triples {triples:.4} of the full one's, image {pixels:.4}, blocks {blocks:.5}"
+    );
+    assert!((triples - 1.0).abs() < 0.02, "the second pass made {triples} of the triples");
+    assert!(pixels < 0.01 && blocks < 0.002, "the images differ by {pixels} (blocks {blocks})");
+}

@@ -137,11 +137,17 @@ pub fn refine(
     // new light would refine. (Emitters of very different brightness are weighed alike.)
     let unit = unit_emission(scene);
     let tree = Arc::new(ClusterTree::new(scene));
-    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_progress(progress);
-    let refined = ctx.refine_all(progress)?;
     if params.refine_passes < 2 {
+        let ctx = RefineContext::new(&unit, &tree, tracer, params).with_progress(progress);
+        let refined = ctx.refine_all(progress)?;
         return Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined);
     }
+    // The first pass only weighs the second's sources: its glossy triples need not be fine
+    // (at the second's tolerances it took half the refinement time and made more triples).
+    let ctx = RefineContext::new(&unit, &tree, tracer, params)
+        .with_triple_tolerance(params.first_pass_tolerance)
+        .with_progress(progress);
+    let refined = ctx.refine_all(progress)?;
     // Second pass: solve the first hierarchy and refine again weighing each source by its
     // solved radiance and the spread of it (see `RefineContext::with_prior`).
     let mut first = Hierarchy::assemble(&unit, tree.clone(), tracer, params, ctx.aeps_abs, &refined)?;

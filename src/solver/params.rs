@@ -24,6 +24,11 @@ pub struct SolverParams {
     /// refinement and gather.
     #[serde(default = "default_refine_passes")]
     pub refine_passes: u32,
+    /// What the first of two passes multiplies the glossy triples' Feps, Seps and Ceps by (the
+    /// Lambertian links keep theirs). Its solution only weighs the second pass's sources, and
+    /// the glossy light in it reaches them only through the Lambertian surfaces it falls on.
+    #[serde(default = "default_first_pass_tolerance")]
+    pub first_pass_tolerance: f32,
     /// Most Jacobi gather iterations.
     pub max_iterations: u32,
     /// Stop when the relative change of radiance falls under this.
@@ -89,6 +94,7 @@ impl Quality {
             ceps: 0.01,
             aeps: 2e-3,
             refine_passes: default_refine_passes(),
+            first_pass_tolerance: default_first_pass_tolerance(),
             detail_share: default_detail_share(),
             max_iterations: 100,
             tolerance: 1e-4,
@@ -147,6 +153,14 @@ fn default_detail_share() -> f32 {
 
 fn default_refine_passes() -> u32 {
     2
+}
+
+/// The glossy suite at 128x128 (seed 1, `trirad compare --block 16` against 2048 spp) erred
+/// the same to within 0.0001 at 1, 10 and 30 (block errors within 0.0002), the first pass
+/// taking 1.3-9.8 s at 10 against 4.5-38.8 s at 1, and 30 saving little more. Held out, at
+/// 96x96 against 8192 spp: corridor 0.0375 -> 0.0370, wall-lamp-glossy 0.0381 -> 0.0381.
+fn default_first_pass_tolerance() -> f32 {
+    10.0
 }
 
 fn default_max_memory_mb() -> usize {
@@ -208,6 +222,12 @@ impl SolverParams {
             return Err(SolveError::Invalid(format!(
                 "refine_passes must be 1 or 2, got {}",
                 self.refine_passes
+            )));
+        }
+        if !(self.first_pass_tolerance.is_finite() && (1.0..=1000.0).contains(&self.first_pass_tolerance)) {
+            return Err(SolveError::Invalid(format!(
+                "first_pass_tolerance must be in [1, 1000], got {}",
+                self.first_pass_tolerance
             )));
         }
         if self.max_memory_mb == 0 {

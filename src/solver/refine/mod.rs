@@ -69,6 +69,9 @@ pub struct RefineContext<'a> {
     exposed: parking_lot::Mutex<std::collections::HashMap<PatchKey, Option<std::sync::Arc<[Vec3]>>>>,
     /// Pair values the triple refinement asks for once per receiver (see [`memo`]).
     memo: memo::PairMemo,
+    /// What the triples' tolerances (Feps, Seps, Ceps) are multiplied by: above 1 for a first
+    /// pass, whose solution only weighs the second's sources.
+    triple_tolerance: f32,
 }
 
 /// Links between checks of the process's heap against its budget.
@@ -119,7 +122,15 @@ impl<'a> RefineContext<'a> {
             exposed: parking_lot::Mutex::new(std::collections::HashMap::new()),
             // An eighth of the job's memory: the links are admitted half of it.
             memo: memo::PairMemo::new(params.max_memory_mb.saturating_mul(1_000_000) / 8 / memo::ENTRY_BYTES),
+            triple_tolerance: 1.0,
         }
+    }
+
+    /// Refine the triples through glossy reflectors to `factor` times the parameters'
+    /// tolerances; the links between Lambertian ends keep theirs.
+    pub fn with_triple_tolerance(mut self, factor: f32) -> RefineContext<'a> {
+        self.triple_tolerance = factor;
+        self
     }
 
     /// Stop the recursions as soon as `progress` is cancelled (every caller checks

@@ -142,6 +142,8 @@ impl RefineContext<'_> {
         // the face reflects, and the face came out 10-15% dark. That one is split to 4 Aeps: the
         // pieces along the contact line light the receiver's foot, which at 16 Aeps caught a
         // third to a half of its light.
+        let t = self.triple_tolerance;
+        let (feps, seps, ceps) = (t * self.params.feps, t * self.params.seps, t * self.params.ceps);
         let coarse = 16.0 * self.aeps_abs;
         let k_straddles = match k {
             FarGeom::Patch(pk) => {
@@ -154,9 +156,9 @@ impl RefineContext<'_> {
             || (j.area > coarse && self.straddles(j, i))
             || k_straddles
         {
-            eg = eg.max(self.params.feps);
+            eg = eg.max(feps);
         }
-        if eg < self.params.feps && es < self.params.seps && ec < self.params.ceps {
+        if eg < feps && es < seps && ec < ceps {
             // Toward a patch the stored S stands for the lobe's average over the triple's cones:
             // band limit it to the half-vector cone so a lobe narrower than the receiver is not
             // read as zero between the centres (toward the eye the view integrates per pixel).
@@ -168,7 +170,7 @@ impl RefineContext<'_> {
             return;
         }
         // The secant errors are errors of reflection too: SubdivS handles both.
-        let reflection_limited = es >= self.params.seps || ec >= self.params.ceps;
+        let reflection_limited = es >= seps || ec >= ceps;
         let k_geom = k.patch();
         let ij_node = self.is_glossy(i.key.input);
         let cij = canonical_split(i, Some(j), self.aeps_abs);
