@@ -211,3 +211,24 @@ fn a_coarse_first_pass_weighs_the_second_as_a_full_one_does() {
     assert!((triples - 1.0).abs() < 0.02, "the second pass made {triples} of the triples");
     assert!(pixels < 0.01 && blocks < 0.002, "the images differ by {pixels} (blocks {blocks})");
 }
+
+#[test]
+fn a_wall_beside_a_glossy_wall_is_lit_smoothly_across_its_elements() {
+    // facing-walls' back wall by the glossy red wall (α = 200) gets the lamp's reflection in it,
+    // which moves down the red wall as the receiving point does. Each piece of the red wall
+    // brings its radiance toward the whole element; weighed per pixel by its own form factor,
+    // the light of the bright piece above an element faded toward the element's foot and came
+    // back at the next one: a sawtooth down the wall. Measured as the RMS of the rows' second
+    // difference over their mean (columns 14-16, rows 15-42 at 64x64 `normal`): 0.049 with each
+    // piece's own form factor, 0.019 with the pieces sharing their summed one; 0.026 in the
+    // path tracer's image at 4096 samples a pixel.
+    let scene = suite_scene("facing-walls");
+    let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
+    let image = render_scene(&scene, &settings, &Silent).expect("render").image;
+    let rows: Vec<f32> = (15..43).map(|y| image.crop((14, y), (17, y + 1)).mean_luminance()).collect();
+    let mean = rows.iter().sum::<f32>() / rows.len() as f32;
+    let second: Vec<f32> = rows.windows(3).map(|w| w[1] - 0.5 * (w[0] + w[2])).collect();
+    let saw = (second.iter().map(|d| d * d).sum::<f32>() / second.len() as f32).sqrt() / mean;
+    eprintln!("facing-walls' back wall by the red wall: row-to-row {saw:.4} of its mean");
+    assert!(saw < 0.032, "the wall's rows swing by {saw} of their mean");
+}

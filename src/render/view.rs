@@ -16,7 +16,7 @@ use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Camera, Scene};
-use crate::solver::{Hierarchy, Phase, Progress, SolveError, SolverParams};
+use crate::solver::{DLink, Hierarchy, Phase, Progress, SolveError, SolverParams};
 
 // The view and the mesh picture live in their own modules; their paths here stay as they were.
 pub use super::eye::View;
@@ -376,23 +376,32 @@ fn pixel_terms(
             let start = terms.len();
             let rho_d =
                 h.rho_d[h.patches[g.element as usize].geom.key.input as usize] * (g.texture / g.count as f32);
-            for sum in &g.links {
-                let l = &h.detail_links[sum.link as usize];
-                let src = &h.patches[l.src as usize].geom;
-                let emits = !scene.polygons[src.key.input as usize].emission.is_black();
-                let fv = if sum.lit && sum.shadowed && emits && penumbra_side > shadow_side {
-                    // The pixel is in this source's penumbra: its few rays disagree, so the
-                    // visible part is estimated again with more of them.
-                    let mut fv = 0.0;
-                    let mut shadows = PixelShadows { rng, spp_side: side, ray_side: penumbra_side };
-                    for &(s, xs, normal) in &g.points {
-                        fv += sum.ff * shadows.sampler(s).visible_fraction(tracer, xs, normal, src);
+            let mut seen: Vec<f32> = g
+                .links
+                .iter()
+                .map(|sum| {
+                    let l = &h.detail_links[sum.link as usize];
+                    let src = &h.patches[l.src as usize].geom;
+                    let emits = !scene.polygons[src.key.input as usize].emission.is_black();
+                    if sum.lit && sum.shadowed && emits && penumbra_side > shadow_side {
+                        // The pixel is in this source's penumbra: its few rays disagree, so the
+                        // visible part is estimated again with more of them.
+                        let mut fv = 0.0;
+                        let mut shadows = PixelShadows { rng, spp_side: side, ray_side: penumbra_side };
+                        for &(s, xs, normal) in &g.points {
+                            fv += sum.ff * shadows.sampler(s).visible_fraction(tracer, xs, normal, src);
+                        }
+                        fv
+                    } else {
+                        sum.seen
                     }
-                    fv
-                } else {
-                    sum.seen
-                };
-                let w = rho_d * (fv - g.count as f32 * l.ff);
+                })
+                .collect();
+            let count = g.count as f32;
+            share_glossy_variation(h, |k| &h.detail_links[g.links[k].link as usize], &mut seen, count);
+            for (sum, fv) in g.links.iter().zip(seen) {
+                let l = &h.detail_links[sum.link as usize];
+                let w = rho_d * (fv - count * l.ff);
                 terms.push(Term::radiance(l.src, l.src_node, w));
             }
             scale_from(terms, start, Some(h.patches[g.element as usize].geom.key.input));
@@ -695,14 +704,69 @@ pub(super) fn element_terms(
 ) {
     terms.push(Term::radiance(p, u32::MAX, scale));
     let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * h.tint(p)[0] * scale;
-    for k in pixel_detail_links(h, p, detail_share) {
+    let links: Vec<usize> = pixel_detail_links(h, p, detail_share).collect();
+    let mut seen: Vec<f32> = links
+        .iter()
+        .map(|&k| {
+            let l = &h.detail_links[k];
+            let src = &h.patches[l.src as usize].geom;
+            let f = point_form_factor(x, n, src);
+            if l.vis < 1.0 && f > 0.0 {
+                f * shadow.visible_fraction(tracer, x, n, src)
+            } else {
+                f
+            }
+        })
+        .collect();
+    share_glossy_variation(h, |i| &h.detail_links[links[i]], &mut seen, 1.0);
+    for (&k, f) in links.iter().zip(seen) {
         let l = &h.detail_links[k];
-        let src = &h.patches[l.src as usize].geom;
-        let mut f = point_form_factor(x, n, src);
-        if l.vis < 1.0 && f > 0.0 {
-            f *= shadow.visible_fraction(tracer, x, n, src);
-        }
         terms.push(Term::radiance(l.src, l.src_node, rho_d * (f - l.ff)));
+    }
+}
+
+/// The pieces of a glossy source each bring their radiance toward the element, constant over
+/// it, while the light a point receives from each piece shifts with the point: toward a lower
+/// point the bright reflection moves down the source too. Weighing each piece by its own form
+/// factor at the point moved the light between the pieces and not with the reflection (a
+/// sawtooth down every element of a wall beside a glossy one, 6% brighter at its top edge than
+/// at its bottom). So the pieces of one glossy source share the variation of their summed
+/// form factor and visibility across the element, which is geometry alone (a contact line, a
+/// shadow), and each keeps its share of the element's value. `seen[i]` is link `i`'s form
+/// factor times visibility summed over `count` points, replaced by its share.
+fn share_glossy_variation<'a>(
+    h: &Hierarchy,
+    link: impl Fn(usize) -> &'a DLink,
+    seen: &mut [f32],
+    count: f32,
+) {
+    let input = |l: &DLink| h.patches[l.src as usize].geom.key.input;
+    // Per glossy source input: the summed seen form factors and the element's.
+    let mut sums: Vec<(u32, f32, f32)> = Vec::new();
+    for (i, &fv) in seen.iter().enumerate() {
+        let l = link(i);
+        if l.src_node == u32::MAX {
+            continue;
+        }
+        let j = input(l);
+        match sums.iter_mut().find(|s| s.0 == j) {
+            Some(s) => {
+                s.1 += fv;
+                s.2 += count * l.ff;
+            }
+            None => sums.push((j, fv, count * l.ff)),
+        }
+    }
+    for (i, fv) in seen.iter_mut().enumerate() {
+        let l = link(i);
+        if l.src_node == u32::MAX {
+            continue;
+        }
+        if let Some(&(_, got, had)) = sums.iter().find(|s| s.0 == input(l)) {
+            if had > 0.0 {
+                *fv = count * l.ff * (got / had);
+            }
+        }
     }
 }
 

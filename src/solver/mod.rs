@@ -21,7 +21,7 @@ mod params;
 pub mod refine;
 mod weights;
 
-pub use assemble::{Hierarchy, Patch};
+pub use assemble::{DLink, Hierarchy, Patch};
 pub use estimate::{canonical_split, Side, Weights};
 pub use expand::DETAIL_SPREAD;
 pub use interactions::{Node, Target};
