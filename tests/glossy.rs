@@ -167,6 +167,20 @@ fn a_wall_on_a_glossy_floor_that_runs_behind_it_gets_the_floors_reflection() {
     assert!((0.98..1.02).contains(&ratio), "the wall's face over the path tracer's: {ratio}");
 }
 
+/// How much the rows of a strip swing from row to row: the RMS of the second difference of the
+/// rows' mean luminance over `columns`, down `rows`, over their mean.
+fn row_swing(
+    image: &trirad::render::Image,
+    columns: std::ops::Range<u32>,
+    rows: std::ops::Range<u32>,
+) -> f32 {
+    let means: Vec<f32> =
+        rows.map(|y| image.crop((columns.start, y), (columns.end, y + 1)).mean_luminance()).collect();
+    let mean = means.iter().sum::<f32>() / means.len() as f32;
+    let second: Vec<f32> = means.windows(3).map(|w| w[1] - 0.5 * (w[0] + w[2])).collect();
+    (second.iter().map(|d| d * d).sum::<f32>() / second.len() as f32).sqrt() / mean
+}
+
 #[test]
 fn a_glossy_wall_seen_at_grazing_reflects_a_smooth_band_not_a_comb() {
     // facing-walls' green wall (α = 200) seen at grazing reflects the red wall and the back
@@ -180,10 +194,7 @@ fn a_glossy_wall_seen_at_grazing_reflects_a_smooth_band_not_a_comb() {
     let mut settings = RenderSettings { width: 128, height: 128, ..RenderSettings::default() };
     settings.params = trirad::solver::Quality::Draft.params();
     let image = render_scene(&scene, &settings, &Silent).expect("render").image;
-    let rows: Vec<f32> = (30..96).map(|y| image.crop((114, y), (122, y + 1)).mean_luminance()).collect();
-    let mean = rows.iter().sum::<f32>() / rows.len() as f32;
-    let second: Vec<f32> = rows.windows(3).map(|w| w[1] - 0.5 * (w[0] + w[2])).collect();
-    let comb = (second.iter().map(|d| d * d).sum::<f32>() / second.len() as f32).sqrt() / mean;
+    let comb = row_swing(&image, 114..122, 30..96);
     eprintln!("facing-walls' green wall: row-to-row comb {comb:.4} of its mean");
     assert!(comb < 0.005, "the reflection's rows swing by {comb} of their mean");
 }
@@ -225,10 +236,7 @@ fn a_wall_beside_a_glossy_wall_is_lit_smoothly_across_its_elements() {
     let scene = suite_scene("facing-walls");
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let image = render_scene(&scene, &settings, &Silent).expect("render").image;
-    let rows: Vec<f32> = (15..43).map(|y| image.crop((14, y), (17, y + 1)).mean_luminance()).collect();
-    let mean = rows.iter().sum::<f32>() / rows.len() as f32;
-    let second: Vec<f32> = rows.windows(3).map(|w| w[1] - 0.5 * (w[0] + w[2])).collect();
-    let saw = (second.iter().map(|d| d * d).sum::<f32>() / second.len() as f32).sqrt() / mean;
+    let saw = row_swing(&image, 14..17, 15..43);
     eprintln!("facing-walls' back wall by the red wall: row-to-row {saw:.4} of its mean");
     assert!(saw < 0.032, "the wall's rows swing by {saw} of their mean");
 }
