@@ -202,8 +202,9 @@ fn a_glossy_wall_seen_at_grazing_reflects_a_smooth_band_not_a_comb() {
 #[test]
 fn a_coarse_first_pass_weighs_the_second_as_a_full_one_does() {
     // The first of the two refinement passes only weighs the second's sources by its solution.
-    // Refined to the second's tolerances it took 0.5-0.6 of the glossy rooms' refinement time;
-    // at ten times them the second pass must refine, and the image come out, as before.
+    // Refined to the second's tolerances it took 0.52-0.62 of the glossy rooms' refinement time
+    // at `normal`; at ten times them the second pass must refine, and the image come out, as
+    // before.
     use trirad::render::relative_rmse;
     let scene = suite_scene("facing-walls");
     let render = |first_pass_tolerance: f32| {

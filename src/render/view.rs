@@ -729,10 +729,10 @@ pub(super) fn element_terms(
 /// it, while the light a point receives from each piece shifts with the point: toward a lower
 /// point the bright reflection moves down the source too. Weighing each piece by its own form
 /// factor at the point moved the light between the pieces and not with the reflection (a
-/// sawtooth down every element of a wall beside a glossy one, 6% brighter at its top edge than
-/// at its bottom). So the pieces of one glossy source share the variation of their summed
-/// form factor and visibility across the element, which is geometry alone (a contact line, a
-/// shadow), and each keeps its share of the element's value. `seen[i]` is link `i`'s form
+/// sawtooth down every element of a wall beside a glossy one, 6% bright at its top edge and
+/// 8-10% dark at its foot at 256x256). So the pieces of one glossy source share the variation
+/// of their summed form factor and visibility across the element, which is geometry alone (a
+/// contact line, a shadow), and each keeps its share of the element's value. `seen[i]` is link `i`'s form
 /// factor times visibility summed over `count` points, replaced by its share.
 fn share_glossy_variation<'a>(
     h: &Hierarchy,
