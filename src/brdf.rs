@@ -18,7 +18,19 @@ pub fn glossy_lobe(n: Vec3, wi: Vec3, wr: Vec3, exponent: f32, theta_bound: f32)
     }
     let h = (wi + wr).normalize_or_zero();
     let cm = n.dot(h).max(0.0);
-    (exponent + 2.0) / (8.0 * PI) * cm.powf(exponent) / (ci * cr)
+    (exponent + 2.0) / (8.0 * PI) * lobe_power(cm, exponent) / (ci * cr)
+}
+
+/// `c^α` for `c` in `[0, 1]` and `α ≥ 0`, zero without calling `powf` where it is below what
+/// `f32` holds: `ln c ≤ c - 1`, so `α (1 - c) > 104` puts `c^α` under `e^-104`, past the
+/// smallest subnormal. A sharp lobe's far side (most directions at α in the thousands) costs
+/// `powf` its slow underflow path otherwise.
+pub fn lobe_power(c: f32, alpha: f32) -> f32 {
+    if alpha * (1.0 - c) > 104.0 {
+        0.0
+    } else {
+        c.powf(alpha)
+    }
 }
 
 /// The Blinn half-vector distribution `(α + 1) / 2π cos^α θm` about normal `n` (in the frame
@@ -53,6 +65,23 @@ impl HalfVectorLobe {
         (c > 0.0).then(|| 2.0 * c * h - w)
     }
 
+    /// Direction `w` reflected about the half vector drawn for `u`, with what
+    /// [`Self::lobe_cos_and_pdf`] gives for it: the half vector's `cos^α θm` is `u.x / cos θm`
+    /// by construction, so no power beyond the draw's own.
+    pub fn reflect_with_lobe(&self, w: Vec3, u: Vec2, cos_bound: f32) -> Option<(Vec3, f32, f32)> {
+        let (h, cos_m) = self.half_vector(u);
+        let c = w.dot(h);
+        if c <= 0.0 || cos_m <= 0.0 {
+            return None;
+        }
+        let wo = 2.0 * c * h - w;
+        let p = u.x / cos_m;
+        let pdf = (self.alpha + 1.0) / (2.0 * PI) * p / (4.0 * c);
+        let (ci, co, cb) = (self.n.dot(w), self.n.dot(wo), cos_bound.max(0.0));
+        let lobe = if ci <= cb || co <= cb { 0.0 } else { (self.alpha + 2.0) / (8.0 * PI) * p / ci };
+        Some((wo, lobe, pdf))
+    }
+
     /// The half vector drawn for `u`, and its cosine to the normal.
     fn half_vector(&self, u: Vec2) -> (Vec3, f32) {
         let cos_m = u.x.powf(1.0 / (self.alpha + 1.0));
@@ -71,7 +100,7 @@ impl HalfVectorLobe {
         let h = (wi + wo).normalize_or_zero();
         let c = wi.dot(h);
         let (ci, co) = (self.n.dot(wi), self.n.dot(wo));
-        let p = self.n.dot(h).max(0.0).powf(self.alpha);
+        let p = lobe_power(self.n.dot(h).max(0.0), self.alpha);
         let pdf = if c > 0.0 { (self.alpha + 1.0) / (2.0 * PI) * p / (4.0 * c) } else { 0.0 };
         let cb = cos_bound.max(0.0);
         let lobe = if ci <= cb || co <= cb { 0.0 } else { (self.alpha + 2.0) / (8.0 * PI) * p / ci };
@@ -92,7 +121,7 @@ impl HalfVectorLobe {
     /// `(α + 1) / 2π cos^α θm / (4 w·h)`: the half vector's density over the reflection's
     /// Jacobian.
     fn density(&self, cos_m: f32, w_dot_h: f32) -> f32 {
-        (self.alpha + 1.0) / (2.0 * PI) * cos_m.powf(self.alpha) / (4.0 * w_dot_h)
+        (self.alpha + 1.0) / (2.0 * PI) * lobe_power(cos_m, self.alpha) / (4.0 * w_dot_h)
     }
 }
 
@@ -204,6 +233,54 @@ pub fn half_vector_cone(gamma_i: f32, gamma_r: f32, wi_dot_wm: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_drawn_reflection_carries_the_lobe_and_density_evaluated_for_it() {
+        let n = Vec3::new(0.3, 0.9, -0.2).normalize();
+        let t = n.any_orthonormal_vector();
+        let wi = (n + Vec3::new(0.6, -0.1, 0.4)).normalize();
+        let cb = 85f32.to_radians().cos();
+        let mut rng = crate::sampling::Rng::new(11);
+        let mut drawn = 0;
+        for alpha in [0.0f32, 1.0, 25.0, 600.0, 1e4] {
+            let lobe = HalfVectorLobe::new(n, (t, n.cross(t)), alpha);
+            for _ in 0..500 {
+                let u = Vec2::new(rng.next_f32(), rng.next_f32());
+                let Some((wo, f, pdf)) = lobe.reflect_with_lobe(wi, u, cb) else { continue };
+                // Where the half vector nearly grazes `wi`, `wo` nearly opposes it and the
+                // evaluation's own `normalize(wi + wo)` loses the digits: compare elsewhere.
+                if (wi + wo).length() < 0.2 {
+                    continue;
+                }
+                drawn += 1;
+                let (f_eval, pdf_eval) = lobe.lobe_cos_and_pdf(wi, wo, cb);
+                // cos^α θm carries α times the cosine's rounding either way.
+                let tol = 1e-3 + 4.0 * alpha * f32::EPSILON;
+                let close = |a: f32, b: f32| (a - b).abs() <= tol * b.abs().max(1e-30);
+                assert!(close(f, f_eval), "α = {alpha}: lobe {f} against {f_eval}");
+                assert!(close(pdf, pdf_eval), "α = {alpha}: density {pdf} against {pdf_eval}");
+            }
+        }
+        assert!(drawn > 2000, "{drawn} reflections drawn");
+    }
+
+    #[test]
+    fn the_cut_lobe_power_drops_only_what_f32_cannot_hold() {
+        let mut underflows = 0;
+        for a in [0.0f32, 0.5, 1.0, 25.0, 104.0, 105.0, 600.0, 1e4, 1e6] {
+            for s in 0..=4000 {
+                let c = s as f32 / 4000.0;
+                let (fast, full) = (lobe_power(c, a), c.powf(a));
+                if c > 0.0 && full < f32::MIN_POSITIVE {
+                    underflows += 1;
+                }
+                if fast != full {
+                    assert!(fast == 0.0 && full < f32::MIN_POSITIVE, "{c}^{a}: {fast} against {full}");
+                }
+            }
+        }
+        assert!(underflows > 1000, "{underflows} powers underflow: the grid misses the cut");
+    }
 
     #[test]
     fn albedo_matches_design_figures() {

@@ -155,7 +155,10 @@ pub fn refine(
     first.iterate(params.max_iterations, params.tolerance, progress)?;
     let prior = first.prior_radiance();
     drop(first);
-    let ctx = RefineContext::new(&unit, &tree, tracer, params).with_prior(&prior).with_progress(progress);
+    let ctx = RefineContext::new(&unit, &tree, tracer, params)
+        .with_prior(&prior)
+        .sharing_pair_values_with(&ctx)
+        .with_progress(progress);
     let refined = ctx.refine_all(progress)?;
     Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
 }

@@ -25,6 +25,8 @@ pub(super) enum PairValue {
     ExposedVisibility,
     /// `patch_form_factor(a, b)`'s mean.
     FormFactor,
+    /// The lobe mean's denominator for reflector `a` and receiver `b`, the same for every source.
+    LobeProjection,
 }
 
 type Key = (PairValue, PatchKey, PatchKey);

@@ -7,6 +7,7 @@
 //! depend on the thread count.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -68,7 +69,7 @@ pub struct RefineContext<'a> {
     /// enclosed reflector is in a triple with every source it sees.
     exposed: parking_lot::Mutex<std::collections::HashMap<PatchKey, Option<std::sync::Arc<[Vec3]>>>>,
     /// Pair values the triple refinement asks for once per receiver (see [`memo`]).
-    memo: memo::PairMemo,
+    memo: Arc<memo::PairMemo>,
     /// What the triples' tolerances (Feps, Seps, Ceps) are multiplied by: above 1 for a first
     /// pass, whose solution only weighs the second's sources.
     triple_tolerance: f32,
@@ -121,7 +122,9 @@ impl<'a> RefineContext<'a> {
             progress: None,
             exposed: parking_lot::Mutex::new(std::collections::HashMap::new()),
             // An eighth of the job's memory: the links are admitted half of it.
-            memo: memo::PairMemo::new(params.max_memory_mb.saturating_mul(1_000_000) / 8 / memo::ENTRY_BYTES),
+            memo: Arc::new(memo::PairMemo::new(
+                params.max_memory_mb.saturating_mul(1_000_000) / 8 / memo::ENTRY_BYTES,
+            )),
             triple_tolerance: 1.0,
         }
     }
@@ -137,6 +140,13 @@ impl<'a> RefineContext<'a> {
     /// cancellation before it reports a limit).
     pub fn with_progress(mut self, progress: &'a dyn Progress) -> RefineContext<'a> {
         self.progress = Some(progress);
+        self
+    }
+
+    /// Keep pair values in `earlier`'s table: they depend on the two patches and the seed only,
+    /// so a second pass over the same scene finds those of the first's pairs there.
+    pub fn sharing_pair_values_with(mut self, earlier: &RefineContext<'_>) -> RefineContext<'a> {
+        self.memo = earlier.memo.clone();
         self
     }
 
