@@ -455,7 +455,10 @@ fn mean_lobe_sampled(
             ))
         })
         .collect();
-    let mut rng = Rng::new(hash_words(&[seed, 0x10BF, j0, j1, k0, k1]));
+    // The directions from a stream of the whole triple's: the sources of a pair share the
+    // points, not the draws at them.
+    let [i0, i1] = i.key.words();
+    let mut rng = Rng::new(hash_words(&[seed, 0x10BF, i0, i1, j0, j1, k0, k1]));
     let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
     let cb = theta_bound.cos().max(0.0);
     let n = j.normal;
