@@ -57,14 +57,6 @@ impl HalfVectorLobe {
         (c > 0.0).then(|| (2.0 * c * h - w, self.density(cos_m, c)))
     }
 
-    /// Direction `w` reflected about the half vector drawn for `u`, as [`Self::reflect`]
-    /// without its density (for a caller that may not need it).
-    pub fn reflect_direction(&self, w: Vec3, u: Vec2) -> Option<Vec3> {
-        let (h, _) = self.half_vector(u);
-        let c = w.dot(h);
-        (c > 0.0).then(|| 2.0 * c * h - w)
-    }
-
     /// Direction `w` reflected about the half vector drawn for `u`, with what
     /// [`Self::lobe_cos_and_pdf`] gives for it: the half vector's `cos^α θm` is `u.x / cos θm`
     /// by construction, so no power beyond the draw's own.

@@ -702,9 +702,9 @@ mod tests {
         // A small floor patch j at the foot of a wall k, lit by a ceiling i above it (near: its
         // directions are drawn over its solid angle) and by a small far patch (drawn by area).
         // Pairing the strata of i and k one for one made the mean over corresponding corners
-        // only: 0.671 where the two patches' mean is 0.714. Over 4096 seeds the estimate stands
-        // 1-2% above the quadrature from the ceiling (each point's mean is a ratio to its own
-        // kernel sum) and within 0.1% from the far patch.
+        // only: 0.671 where the two patches' mean is 0.714. From the ceiling the estimate stands
+        // 1.4-2.1% above the quadrature (each point's mean is a ratio to its own kernel sum;
+        // 2.1% at α = 300 over 4096 seeds too), from the far patch within 0.1%.
         let c = Vec3::new(0.25, 0.0, 0.25);
         let h = 0.01;
         let j = patch(
@@ -756,7 +756,7 @@ mod tests {
                     .sum::<f64>()
                     / f64::from(seeds as u32);
                 let exact = quadrature(c, j.normal, &i, &k, alpha, info.theta_bound);
-                assert!((mean / exact - 1.0).abs() < 0.03, "{name}, α = {alpha}: {mean} against {exact}");
+                assert!((mean / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {mean} against {exact}");
             }
         }
     }
