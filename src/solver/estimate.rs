@@ -75,6 +75,9 @@ pub struct TripleEstimate {
     pub fd_ji: f32,
     /// `Fd_jk`, the disk estimate from `j` to `k` (0 for the eye).
     pub fd_jk: f32,
+    /// `π S ρs / F`-free bound: the lobe's factor at the cones' largest `cos^α θm` and secants,
+    /// so that `peak · F` is the most a triple of form factor `F` can carry.
+    pub peak: f32,
 }
 
 /// The far end of a triple: a patch, or the eye (a point).
@@ -171,7 +174,8 @@ pub fn lobe_bounds(
     let reflection = c * fd_ji * cos_m.half_width() * sec_i.max * sec_r.max;
     let secant =
         c * fd_ji * (sec_i.half_width() * cos_m.max * sec_r.max + sec_r.half_width() * cos_m.max * sec_i.max);
-    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk: 0.0 })
+    let peak = c * cos_m.max * sec_i.max * sec_r.max;
+    Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk: 0.0, peak })
 }
 
 /// True when some corner of `p` lies strictly in front of the plane of `q`.

@@ -166,7 +166,8 @@ impl RefineContext<'_> {
                 FarGeom::Patch(_) => band_limited_exponent(info.alpha, est.gamma_m),
                 FarGeom::Eye(_) => info.alpha,
             };
-            self.link_triple(i, j, k, vis_ij, alpha, out);
+            let share = est.peak * w * reach / seps;
+            self.link_triple(i, j, k, vis_ij, alpha, share, out);
             return;
         }
         // The secant errors are errors of reflection too: SubdivS handles both.
@@ -206,7 +207,8 @@ impl RefineContext<'_> {
                 } else {
                     info.alpha
                 };
-                self.link_triple(i, j, k, vis_ij, alpha, out);
+                let share = est.peak * w * reach / seps;
+                self.link_triple(i, j, k, vis_ij, alpha, share, out);
             }
             Split::I => {
                 let tasks: Vec<TripleTask> = i
@@ -321,6 +323,9 @@ impl RefineContext<'_> {
 
     /// `Link(ij, jk)`: record `R_kji = π F_ji S_kji` with `S` the glossy lobe at the patch
     /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
+    /// `share` is the cones' bound on what the triple carries per unit `F_ji`, weighed as its
+    /// errors are and over Seps: how many points a lobe mean reads.
+    #[allow(clippy::too_many_arguments)]
     fn link_triple(
         &self,
         i: &PatchGeom,
@@ -328,6 +333,7 @@ impl RefineContext<'_> {
         k: FarGeom,
         vis: f32,
         alpha: f32,
+        share: f32,
         out: &mut Vec<TripleLink>,
     ) {
         let info = &self.inputs[j.key.input as usize];
@@ -350,10 +356,13 @@ impl RefineContext<'_> {
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
         let mut s = match k {
-            FarGeom::Patch(pk) if alpha < info.alpha => mean_lobe(i, j, &pk, info, self.params.seed, |ys| {
-                self.memo
-                    .get_or(PairValue::LobeProjection, j.key, pk.key, || lobe_projection(ys, j.normal, &pk))
-            }),
+            FarGeom::Patch(pk) if alpha < info.alpha => {
+                mean_lobe(i, j, &pk, info, self.params.seed, share * f, |ys| {
+                    self.memo.get_or(PairValue::LobeProjection, j.key, pk.key, || {
+                        lobe_projection(ys, j.normal, &pk)
+                    })
+                })
+            }
             _ => glossy_lobe(j.normal, wi, wr, alpha, info.theta_bound),
         };
         if let FarGeom::Patch(pk) = k {
@@ -399,6 +408,14 @@ impl RefineContext<'_> {
 const LOBE_POINT_SIDE: u32 = 4;
 const LOBE_SAMPLES: u32 = 2;
 
+/// The share of Seps, bound on what a triple can carry, from which its lobe mean reads all
+/// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
+/// Samples in proportion to what a triple carries leave its noise's weight in the image
+/// where it was: on mixed-exponents' second pass (32x32 seed 1) the triples under this share
+/// were 2.8 of 4.3 M lobe means and carried 13% of the light, those under a thirty-second of it
+/// 1.5 M and 0.2%.
+const FULL_SHARE: f32 = 0.5;
+
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
 const NEAR_RADII: f32 = 3.0;
 
@@ -422,9 +439,17 @@ fn mean_lobe(
     k: &PatchGeom,
     info: &InputInfo,
     seed: u64,
+    share: f32,
     projection: impl FnOnce(&[Vec3]) -> f32,
 ) -> f32 {
-    mean_lobe_sampled(i, j, k, info, seed, (LOBE_POINT_SIDE, LOBE_SAMPLES), projection)
+    let subset = if share >= FULL_SHARE {
+        LOBE_POINT_SIDE
+    } else if share >= FULL_SHARE / 16.0 {
+        LOBE_POINT_SIDE / 2
+    } else {
+        1
+    };
+    mean_lobe_sampled(i, j, k, info, seed, (LOBE_POINT_SIDE, LOBE_SAMPLES, subset), projection)
 }
 
 /// `π` times the summed point-to-polygon form factors to `k` from points `ys` of a reflector
@@ -434,14 +459,15 @@ fn lobe_projection(ys: &[Vec3], n: Vec3, k: &PatchGeom) -> f32 {
     ys.iter().map(|&y| PI * form_factor_point_polygon(y, n, k.vertices(), k.normal)).sum()
 }
 
-/// [`mean_lobe`] with `side²` points on `j` and `nsamp` samples of each strategy a point.
+/// [`mean_lobe`] with `side²` points on `j` (of which `subset²` are read) and `nsamp` samples of
+/// each strategy a point.
 fn mean_lobe_sampled(
     i: &PatchGeom,
     j: &PatchGeom,
     k: &PatchGeom,
     info: &InputInfo,
     seed: u64,
-    (side, nsamp): (u32, u32),
+    (side, nsamp, subset): (u32, u32, u32),
     projection: impl FnOnce(&[Vec3]) -> f32,
 ) -> f32 {
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
@@ -484,9 +510,24 @@ fn mean_lobe_sampled(
             ((s / cols % rows) as f32 + rng.next_f32()) / rows as f32,
         )
     };
+    // A triple that can carry little reads its numerator at `subset²` of the points, one in
+    // each block of a coarser grid (the denominator keeps all of them): its noise weighs in
+    // the image only in proportion to what it carries.
+    let sub = subset.clamp(1, side);
+    let block = side / sub;
+    let used: Vec<Vec3> = if sub == side {
+        ys.clone()
+    } else {
+        (0..sub * sub)
+            .map(|b| {
+                let (bx, by) = (b % sub * block + rng.below(block), b / sub * block + rng.below(block));
+                ys[(by * side + bx) as usize]
+            })
+            .collect()
+    };
     let mut lobe = 0.0f32;
     let mut order: Vec<u32> = (0..nsamp).collect();
-    for &y in &ys {
+    for &y in &used {
         // Points of `i` weighed by the form-factor kernel cos θi cos θx / r², so that the mean
         // is over the light arriving from `i`, not over its area. Near `i` (a wall standing on
         // the reflector) points of its area crowd the `1/r²` into the few by the contact line,
@@ -550,7 +591,7 @@ fn mean_lobe_sampled(
     if proj <= 0.0 {
         return 0.0;
     }
-    lobe / proj
+    lobe * (ys.len() as f32 / used.len() as f32) / proj
 }
 
 /// Where the ray from `y` along `d` meets the front of planar convex patch `k`, if it does.
@@ -682,9 +723,15 @@ mod tests {
         let spread = |sampling: (u32, u32)| {
             let v: Vec<f64> = (0..200)
                 .map(|s| {
-                    f64::from(mean_lobe_sampled(&lamp, &j, &wall, &info, s, sampling, |ys| {
-                        lobe_projection(ys, j.normal, &wall)
-                    }))
+                    f64::from(mean_lobe_sampled(
+                        &lamp,
+                        &j,
+                        &wall,
+                        &info,
+                        s,
+                        (sampling.0, sampling.1, sampling.0),
+                        |ys| lobe_projection(ys, j.normal, &wall),
+                    ))
                 })
                 .collect();
             let mean = v.iter().sum::<f64>() / v.len() as f64;
@@ -748,15 +795,29 @@ mod tests {
                     theta_bound: 85f32.to_radians(),
                     emits: false,
                 };
-                let seeds = 1024;
-                let mean = (0..seeds)
-                    .map(|s| {
-                        f64::from(mean_lobe(&i, &j, &k, &info, s, |ys| lobe_projection(ys, j.normal, &k)))
-                    })
-                    .sum::<f64>()
-                    / f64::from(seeds as u32);
                 let exact = quadrature(c, j.normal, &i, &k, alpha, info.theta_bound);
-                assert!((mean / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {mean} against {exact}");
+                let mean = |share: f32, seeds: u64| {
+                    (0..seeds)
+                        .map(|s| {
+                            f64::from(mean_lobe(&i, &j, &k, &info, s, share, |ys| {
+                                lobe_projection(ys, j.normal, &k)
+                            }))
+                        })
+                        .sum::<f64>()
+                        / seeds as f64
+                };
+                let full = mean(1.0, 1024);
+                assert!((full / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {full} against {exact}");
+                // A triple that carries little reads a quarter of the points or one: that costs
+                // noise, not bias (over 16384 seeds all three within 0.5% of each other).
+                let full = mean(1.0, 16384);
+                for share in [0.1, 0.001] {
+                    let part = mean(share, 16384);
+                    assert!(
+                        (part / full - 1.0).abs() < 0.015,
+                        "{name}, α = {alpha}, share {share}: {part} against {full} with all points"
+                    );
+                }
             }
         }
     }
