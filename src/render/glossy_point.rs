@@ -40,7 +40,7 @@ struct GlossyPoint<'h> {
     /// Sine of the angular size (`RESOLVED_FRACTION` of the lobe) from which a piece is
     /// resolved by it, or more than 1 where none is.
     sin_resolved: f32,
-    /// `cos` and `sin` of four lobe widths: how far off the mirror direction a piece's edge may
+    /// `cos` and `sin` of `REACH_LOBES` lobe widths: how far off the mirror direction a piece's edge may
     /// be and still matter (`None` when that takes in every direction).
     reach: Option<(f32, f32)>,
 }
@@ -53,9 +53,16 @@ const SOURCE_DESCENT: u32 = 4;
 const SOURCE_SPLITS: u32 = 3;
 
 /// A source piece wider (in bounding angle) than this share of the lobe is resolved by it: the
-/// pixel reads its finer elements, or splits it. At 1 the α = 500 cube top of cube-slabs showed
-/// stripes where the lobe swept across piece centres.
-const RESOLVED_FRACTION: f32 = 0.5;
+/// pixel reads its finer elements, or splits it. With the lobe read at the piece's centre, 1
+/// left stripes on cube-slabs' α = 500 cube top where the lobe swept across the centres; read
+/// at four points of each piece, 0.7 leaves the suite's errors within 0.0003 of 0.5's for
+/// 20-40% less image time (128x128 seed 1), 1 moved them by up to 0.0008.
+const RESOLVED_FRACTION: f32 = 0.7;
+
+/// Lobe widths (half width at half maximum, in directions) off the mirror direction past which
+/// a source piece is skipped: a Gaussian-like lobe keeps 2^-(REACH_LOBES²) of its light beyond,
+/// 0.2% at 3 (at 4 the suite's image took 1.2-1.6 times as long, errors within 0.0002).
+const REACH_LOBES: f32 = 3.0;
 
 /// Where the lobe is read on a source piece, in its parameters: the midpoints of its 2x2
 /// quarters. Fixed rather than jittered: a random offset a pixel turned the comb on grazing
@@ -76,7 +83,8 @@ impl<'h> GlossyPoint<'h> {
         let lobe = 2.0 * 0.5f32.powf(1.0 / alpha.max(1e-3)).clamp(-1.0, 1.0).acos();
         let resolved = RESOLVED_FRACTION * lobe;
         let sin_resolved = if resolved < FRAC_PI_2 { resolved.sin() } else { 2.0 };
-        let reach = (4.0 * lobe < PI).then(|| ((4.0 * lobe).cos(), (4.0 * lobe).sin()));
+        let far = REACH_LOBES * lobe;
+        let reach = (far < PI).then(|| (far.cos(), far.sin()));
         let mirror = 2.0 * n.dot(wr) * n - wr;
         GlossyPoint { h, x, n, wr, alpha, theta_bound, mirror, sin_resolved, reach }
     }
@@ -157,7 +165,7 @@ impl<'h> GlossyPoint<'h> {
         let resolved = sin_size > self.sin_resolved;
         // A piece whose bounding sphere holds the point surrounds it: its centre's direction
         // says nothing (the floor piece a slab stands in, seen from the slab's foot). Else it
-        // is skipped when its centre is more than its size and four lobes off the mirror
+        // is skipped when its centre is more than its size and `REACH_LOBES` lobes off the mirror
         // direction: `cos off < cos(size + reach)`, where that sum is less than π.
         if let (true, Some((cos_reach, sin_reach))) = (src.radius < dist, self.reach) {
             let cos_size = (1.0 - sin_size * sin_size).max(0.0).sqrt();
