@@ -412,9 +412,10 @@ const LOBE_SAMPLES: u32 = 2;
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
 /// Samples in proportion to what a triple carries leave its noise's weight in the image
 /// where it was: on mixed-exponents' second pass (32x32 seed 1) the triples under this share
-/// were 2.8 of 4.3 M lobe means and carried 13% of the light, those under a thirty-second of it
-/// 1.5 M and 0.2%.
-const FULL_SHARE: f32 = 0.5;
+/// were 4.0 of 4.3 M lobe means and carried 48% of the light, those under a sixteenth of it
+/// 1.8 M and 1.3%. At 0.5 instead the suite's refinement took 1.1-1.3 times as long (128x128,
+/// seed 2) for errors 0.0000-0.0004 lower.
+const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
 const NEAR_RADII: f32 = 3.0;
@@ -806,12 +807,12 @@ mod tests {
                         .sum::<f64>()
                         / seeds as f64
                 };
-                let full = mean(1.0, 1024);
+                let full = mean(FULL_SHARE, 1024);
                 assert!((full / exact - 1.0).abs() < 0.025, "{name}, α = {alpha}: {full} against {exact}");
                 // A triple that carries little reads a quarter of the points or one: that costs
                 // noise, not bias (over 16384 seeds all three within 0.5% of each other).
-                let full = mean(1.0, 16384);
-                for share in [0.1, 0.001] {
+                let full = mean(FULL_SHARE, 16384);
+                for share in [FULL_SHARE / 4.0, FULL_SHARE / 1000.0] {
                     let part = mean(share, 16384);
                     assert!(
                         (part / full - 1.0).abs() < 0.015,
