@@ -284,6 +284,13 @@ struct RenderArgs {
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
+    /// Most linked triples the refinement may create; past it the render fails naming it.
+    #[arg(long, default_value_t = 200_000_000, value_parser = clap::value_parser!(u64).range(1..))]
+    max_triples: u64,
+    /// Most megabytes the refinement's links may take [default: three quarters of the
+    /// machine's memory]; past it the render fails naming it.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    max_memory_mb: Option<u64>,
     #[command(flatten)]
     light: LightArgs,
     /// Write the statistics as JSON.
@@ -422,7 +429,15 @@ fn render(a: RenderArgs) -> Result<(), String> {
     let t0 = Instant::now();
     let scene = load_scene(&a.scene)?;
     let load_s = t0.elapsed().as_secs_f64();
-    let mut params = a.quality.params();
+    // A local render, not a service's: its limits are the machine's unless given.
+    let mut params = trirad::solver::SolverParams {
+        max_triples: usize::try_from(a.max_triples).unwrap_or(usize::MAX),
+        max_memory_mb: a.max_memory_mb.map_or_else(
+            || trirad::memory::machine_memory().map_or(4096, |b| b / 1_000_000 * 3 / 4),
+            |v| usize::try_from(v).unwrap_or(usize::MAX),
+        ),
+        ..a.quality.params()
+    };
     if let Some(v) = a.feps {
         params.feps = v;
     }
