@@ -355,9 +355,13 @@ impl RefineContext<'_> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
+        // Only a first pass reads subsets: its solution only weighs the second's sources. In
+        // the second, cube-slabs (256x256, seeds 1 and 3) erred 0.076 and 0.086 with them
+        // against 0.063 and 0.052 without, even with the shares' thresholds 64 times lower.
+        let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
-                mean_lobe(i, j, &pk, info, self.params.seed, share * f, |ys| {
+                mean_lobe(i, j, &pk, info, self.params.seed, share, |ys| {
                     self.memo.get_or(PairValue::LobeProjection, j.key, pk.key, || {
                         lobe_projection(ys, j.normal, &pk)
                     })
@@ -410,11 +414,10 @@ const LOBE_SAMPLES: u32 = 2;
 
 /// The share of Seps, bound on what a triple can carry, from which its lobe mean reads all
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
-/// Samples in proportion to what a triple carries leave its noise's weight in the image
-/// where it was: on mixed-exponents' second pass (32x32 seed 1) the triples under this share
-/// were 4.0 of 4.3 M lobe means and carried 48% of the light, those under a sixteenth of it
-/// 1.8 M and 1.3%. At 0.5 instead the suite's refinement took 1.1-1.3 times as long (128x128,
-/// seed 2) for errors 0.0000-0.0004 lower.
+/// Samples in proportion to what a triple carries (on mixed-exponents' second pass, 32x32
+/// seed 1, the triples under this share were 4.0 of 4.3 M lobe means and carried 48% of the
+/// light, those under a sixteenth of it 1.8 M and 1.3%). Read so in a first pass only (see
+/// `link_triple`).
 const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
