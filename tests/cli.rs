@@ -3,8 +3,15 @@
 
 use std::process::Command;
 
-fn trirad() -> Command {
+/// `trirad render SCENE` at 16x16 with `limits`, to `out`.
+fn render(scene: &str, limits: &[&str], out: &std::path::Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_trirad"))
+        .args(["render", scene, "--width", "16", "--height", "16"])
+        .args(limits)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("trirad runs")
 }
 
 /// A fresh directory of this test's own, removed when dropped.
@@ -28,40 +35,29 @@ impl Drop for Scratch {
     }
 }
 
+/// Render `scene` with `limits` and check it fails with an error that `names` the limit, leaving
+/// no image behind.
+fn refused(scene: &str, limits: &[&str], out: &std::path::Path, names: &str) {
+    let run = render(scene, limits, out);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "{scene} rendered within {limits:?}: {stderr}");
+    assert!(stderr.contains(names), "the error does not name the limit ({names}): {stderr}");
+    assert!(!out.exists(), "an image was written by a failed render");
+}
+
 #[test]
 fn a_render_past_its_triple_limit_fails_naming_it_and_writes_nothing() {
     let dir = Scratch::new("triples");
     let out = dir.path().join("cornell.png");
-    let run = trirad()
-        .args(["render", "cornell", "--width", "16", "--height", "16", "--max-triples", "50", "--out"])
-        .arg(&out)
-        .output()
-        .expect("trirad runs");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(!run.status.success(), "the render succeeded past 50 triples: {stderr}");
-    assert!(stderr.contains("limit of 50 triples"), "the error does not name the limit: {stderr}");
-    assert!(!out.exists(), "an image was written by a failed render");
-
+    refused("cornell", &["--max-triples", "50"], &out, "limit of 50 triples");
     // The same render within a limit it fits in.
-    let run = trirad()
-        .args(["render", "cornell", "--width", "16", "--height", "16", "--max-triples", "10000000", "--out"])
-        .arg(&out)
-        .output()
-        .expect("trirad runs");
+    let run = render("cornell", &["--max-triples", "10000000"], &out);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     assert!(out.exists());
 }
 
 #[test]
-fn a_render_past_its_link_memory_fails_naming_it() {
+fn a_render_past_its_link_memory_fails_naming_it_and_writes_nothing() {
     let dir = Scratch::new("memory");
-    let out = dir.path().join("cube.png");
-    let run = trirad()
-        .args(["render", "cube-slabs", "--width", "16", "--height", "16", "--max-memory-mb", "1", "--out"])
-        .arg(&out)
-        .output()
-        .expect("trirad runs");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(!run.status.success(), "the render succeeded in 1 MB of links: {stderr}");
-    assert!(stderr.contains("MB of link memory"), "the error does not name the limit: {stderr}");
+    refused("cube-slabs", &["--max-memory-mb", "1"], &dir.path().join("cube.png"), "MB of link memory");
 }
