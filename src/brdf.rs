@@ -216,10 +216,13 @@ pub fn facet_range(theta_lo: f32, theta_hi: f32, exponent: f32) -> Interval {
 /// `γm ≤ arcsin(min((sin(γi/2) + sin(γr/2)) / (wi·wm), 1))`.
 pub fn half_vector_cone(gamma_i: f32, gamma_r: f32, wi_dot_wm: f32) -> f32 {
     if wi_dot_wm <= 0.0 {
-        return 0.5 * PI;
+        return PI;
     }
     let s = ((0.5 * gamma_i.min(PI)).sin() + (0.5 * gamma_r.min(PI)).sin()) / wi_dot_wm;
-    s.clamp(0.0, 1.0).asin()
+    if s >= 1.0 {
+        return PI;
+    }
+    s.max(0.0).asin()
 }
 
 #[cfg(test)]

@@ -354,3 +354,67 @@ pub fn pair_disk_form_factor(i: &PatchGeom, j: &PatchGeom) -> f32 {
     let ij = form_factor_disk(i.center, i.normal, j.center, j.normal, j.area);
     ji.max(ij)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rgb::Rgb;
+    use crate::scene::{MaterialId, Polygon};
+
+    /// A parallelogram of random size and orientation about a random centre in a 4-unit box.
+    fn random_patch(rng: &mut Rng, input: u32) -> PatchGeom {
+        let unit = |rng: &mut Rng| {
+            Vec3::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5, rng.next_f32() - 0.5).normalize_or(Vec3::Z)
+        };
+        let c = 4.0 * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let n = unit(rng);
+        let a = n.any_orthonormal_vector();
+        let b = n.cross(a);
+        let (sa, sb) = (0.05 + 2.0 * rng.next_f32(), 0.05 + 2.0 * rng.next_f32());
+        let corners = [c - sa * a - sb * b, c + sa * a - sb * b, c + sa * a + sb * b, c - sa * a + sb * b];
+        let poly = Polygon::new(&corners, MaterialId(0), Rgb::BLACK, String::new()).expect("a valid quad");
+        PatchGeom::root(input, &poly)
+    }
+
+    /// The peak (and so every estimate built on the same cones) bounds the lobe factor
+    /// `c cos^α θm sec θi sec θr` at every pair of directions between points of the three
+    /// patches, however near they lie: where a receiver's sphere met the reflector's, the
+    /// half-vector cone was capped at a right angle and a receiver round a slab's edge read
+    /// zero while its light was a few times the lobe's mean.
+    #[test]
+    fn the_peak_bounds_the_lobe_between_any_points_of_the_three_patches() {
+        let mut rng = Rng::new(5);
+        let (alpha, bound) = (100.0f32, 85f32.to_radians());
+        let mut checked = 0;
+        for _ in 0..3000 {
+            let (i, j, k) = (random_patch(&mut rng, 0), random_patch(&mut rng, 1), random_patch(&mut rng, 2));
+            let lobe = Lobe { rho_s: 1.0, alpha, theta_bound: bound };
+            let Some(est) = lobe_bounds(&j, (i.center, i.radius), (k.center, k.radius), (1.0, 0.0), lobe)
+            else {
+                continue;
+            };
+            for _ in 0..32 {
+                let x = i.point(Vec2::new(rng.next_f32(), rng.next_f32()));
+                let y = j.point(Vec2::new(rng.next_f32(), rng.next_f32()));
+                let z = k.point(Vec2::new(rng.next_f32(), rng.next_f32()));
+                let (wi, wr) = ((x - y).normalize(), (z - y).normalize());
+                let (ci, cr) = (j.normal.dot(wi), j.normal.dot(wr));
+                if ci <= bound.cos() || cr <= bound.cos() {
+                    continue;
+                }
+                let cm = j.normal.dot((wi + wr).normalize()).max(0.0);
+                let value = (alpha + 2.0) / 8.0 * cm.powf(alpha) / (ci * cr);
+                assert!(
+                    value <= est.peak * 1.001 + 1e-30,
+                    "lobe {value} past the peak {} (i {:?}, j {:?}, k {:?})",
+                    est.peak,
+                    i.center,
+                    j.center,
+                    k.center
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 10_000, "only {checked} point triples in front");
+    }
+}

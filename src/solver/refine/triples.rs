@@ -355,10 +355,7 @@ impl RefineContext<'_> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        // Only a first pass reads subsets: its solution only weighs the second's sources. In
-        // the second, cube-slabs (256x256, seeds 1 and 3) erred 0.076 and 0.086 with them
-        // against 0.063 and 0.052 without, even with the shares' thresholds 64 times lower.
-        let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
+        let share = share * f;
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
                 mean_lobe(i, j, &pk, info, self.params.seed, share, |ys| {
@@ -416,8 +413,7 @@ const LOBE_SAMPLES: u32 = 2;
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
 /// Samples in proportion to what a triple carries (on mixed-exponents' second pass, 32x32
 /// seed 1, the triples under this share were 4.0 of 4.3 M lobe means and carried 48% of the
-/// light, those under a sixteenth of it 1.8 M and 1.3%). Read so in a first pass only (see
-/// `link_triple`).
+/// light, those under a sixteenth of it 1.8 M and 1.3%).
 const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
