@@ -449,15 +449,14 @@ fn two_seeds_of_the_cornell_box_agree_within_two_percent_at_256() {
 }
 
 #[test]
-fn two_seeds_of_the_cornell_box_agree_within_two_and_a_half_percent_at_64() {
-    // The issue asks 2%. At 64x64 an element spans a few pixels, so many pixels straddle two
-    // whose radiances step: with four samples their value swung with how many fell on each
-    // side (3.2% between seeds 1 and 2, 3.0% with the solution held fixed). Such pixels now
-    // take one more sample a side, and the solver's visibility rays are stratified at both
-    // ends; what is left is mostly the solution itself (its elements move with the seed).
+fn two_seeds_of_the_cornell_box_agree_within_two_percent_at_64() {
+    // The issue's bound. At 64x64 a fifth of the pixels straddle a silhouette or a step between
+    // elements, and they held 72% of the squared difference between seeds: their 36 samples
+    // weighed each surface by how many fell on it (2.3% between seeds 1 and 2). A silhouette's
+    // surfaces are now weighed by the share 16x16 eye rays find each covers (1.4%).
     let d = seed_difference(64);
     eprintln!("seeds 1 and 2 at 64x64: rel RMSE {d:.4}");
-    assert!(d < 0.025, "seeds 1 and 2 differ by {d}");
+    assert!(d < 0.02, "seeds 1 and 2 differ by {d}");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -238,7 +238,7 @@ const HIDDEN_SIDE: u32 = 4;
 /// How the samples of a pixel on an emitter's edge are re-weighed so that each emitter counts
 /// its exact visible coverage and the rest of the pixel the remainder.
 pub(super) struct CoverWeights {
-    /// Per emitter: its polygon, the factor on the terms of the samples that met it, and the
+    /// Per emitter (or per surface, from dense rays): its polygon, the factor on the terms of the samples that met it, and the
     /// coverage to add as bare emission when no sample met it.
     emitters: Vec<(u32, f32, f32)>,
     /// The factor on every other sample's terms.
@@ -249,6 +249,37 @@ impl CoverWeights {
     /// The factor on the terms of a sample that met `polygon` (`None`: met nothing).
     pub(super) fn factor(&self, polygon: Option<u32>) -> f32 {
         polygon.and_then(|p| self.emitters.iter().find(|e| e.0 == p)).map_or(self.background, |e| e.1)
+    }
+
+    /// Weights that give each surface a pixel's samples met the share of the pixel that
+    /// `dense`, many more eye rays, found it covers: where a pixel straddles a silhouette its
+    /// value is mostly that share, and its few shaded samples estimate it poorly. A surface the
+    /// dense rays met and no sample did is left out, the others scaled up to fill the pixel.
+    pub(super) fn from_dense(seen: &[Option<u32>], dense: &[Option<u32>]) -> CoverWeights {
+        let mut kinds: Vec<(Option<u32>, usize, usize)> = Vec::new();
+        for s in seen {
+            match kinds.iter_mut().find(|k| k.0 == *s) {
+                Some(k) => k.1 += 1,
+                None => kinds.push((*s, 1, 0)),
+            }
+        }
+        for d in dense {
+            if let Some(k) = kinds.iter_mut().find(|k| k.0 == *d) {
+                k.2 += 1;
+            }
+        }
+        let met: usize = kinds.iter().map(|k| k.2).sum();
+        let factor = |count: usize, hits: usize| {
+            if met == 0 {
+                1.0
+            } else {
+                (hits as f64 / met as f64 * seen.len() as f64 / count as f64) as f32
+            }
+        };
+        CoverWeights {
+            emitters: kinds.iter().filter_map(|k| Some((k.0?, factor(k.1, k.2), 0.0))).collect(),
+            background: kinds.iter().find(|k| k.0.is_none()).map_or(1.0, |k| factor(k.1, k.2)),
+        }
     }
 
     /// The emitters no sample met, with the coverage each must add.

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use glam::{DVec2, Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::coverage::{cover_weights, Footprints};
+use super::coverage::{cover_weights, CoverWeights, Footprints};
 use super::glossy_point::{glossy_terms, point_form_factor, GlossySamples};
 use super::lights::{light_terms, sky_terms};
 use crate::geometry::patch::{locate_child, polygon_uv};
@@ -140,6 +140,11 @@ const PENUMBRA_RAYS: u32 = 64;
 /// of the pixel sees, and are the coverage itself for an emitter with an emissive texture.
 const EMITTER_EDGE_SPP_SIDE: u32 = 10;
 
+/// Eye rays a side that measure, on a pixel straddling a silhouette between surfaces none of
+/// which emits, the share of the pixel each surface covers (its shaded samples are re-weighed
+/// to it): cheap against shading, which takes shadow rays and form factors at every sample.
+const DENSE_SIDE: u32 = 16;
+
 /// What a pixel's neighbourhood says about edges, from one ray through each pixel's centre: a
 /// pixel whose own samples all meet one surface may still hold a sliver of another.
 #[derive(Clone, Copy, Debug, Default)]
@@ -230,7 +235,12 @@ fn pixel_terms(
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
     let covers = footprints.in_pixel((x, y));
-    let pass = |side: u32, shadow_side: u32, exact: bool, rng: &mut Rng, terms: &mut Vec<Term>| {
+    let pass = |side: u32,
+                shadow_side: u32,
+                exact: bool,
+                dense: bool,
+                rng: &mut Rng,
+                terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
         let penumbra_side = ((PENUMBRA_RAYS as f32 / n as f32).sqrt().round() as u32).max(1);
@@ -261,15 +271,34 @@ fn pixel_terms(
         let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _, _)| sp.input) != first);
         let emits =
             hits.iter().flatten().any(|(sp, _, _)| !scene.polygons[sp.input as usize].emission.is_black());
-        let weights = (exact && !covers.is_empty()).then(|| {
+        let dense_weights = (dense && mixed).then(|| {
             let seen: Vec<Option<u32>> = hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect();
-            cover_weights(&covers, &seen, &positions, rng, |p| {
-                let dir = cam.ray_direction(
-                    (p.x / f64::from(width)) as f32,
-                    (p.y / f64::from(height)) as f32,
-                    aspect,
-                );
-                surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+            let met: Vec<Option<u32>> = (0..DENSE_SIDE * DENSE_SIDE)
+                .map(|s| {
+                    let fx = ((s % DENSE_SIDE) as f32 + rng.next_f32()) / DENSE_SIDE as f32;
+                    let fy = ((s / DENSE_SIDE) as f32 + rng.next_f32()) / DENSE_SIDE as f32;
+                    let dir = cam.ray_direction(
+                        (x as f32 + fx) / width as f32,
+                        (y as f32 + fy) / height as f32,
+                        aspect,
+                    );
+                    surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+                })
+                .collect();
+            CoverWeights::from_dense(&seen, &met)
+        });
+        let weights = dense_weights.or_else(|| {
+            (exact && !covers.is_empty()).then(|| {
+                let seen: Vec<Option<u32>> =
+                    hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect();
+                cover_weights(&covers, &seen, &positions, rng, |p| {
+                    let dir = cam.ray_direction(
+                        (p.x / f64::from(width)) as f32,
+                        (p.y / f64::from(height)) as f32,
+                        aspect,
+                    );
+                    surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+                })
             })
         });
         let scale_from = |terms: &mut Vec<Term>, start: usize, polygon: Option<u32>| {
@@ -429,7 +458,7 @@ fn pixel_terms(
     // more sample a side: its few samples would weigh the two sides by how many fall on each,
     // which swings with the seed more than anything else in a Lambertian room's image.
     let first = if hint.elements && !hint.differ && !emitter_edge { side + 1 } else { side };
-    let (mixed, emits) = pass(first, shadow_side, false, &mut rng, terms);
+    let (mixed, emits) = pass(first, shadow_side, false, false, &mut rng, terms);
     if mixed || hint.differ || emitter_edge {
         // The pixel straddles an edge between surfaces (or a silhouette): its value is a
         // coverage fraction, which a few samples estimate poorly.
@@ -437,7 +466,7 @@ fn pixel_terms(
         let (edge_side, edge_shadow_side) =
             if emitter { (EMITTER_EDGE_SPP_SIDE, 1) } else { ((4 * side).min(EDGE_SPP_SIDE), shadow_side) };
         if edge_side > first || emitter {
-            pass(edge_side.max(first), edge_shadow_side, emitter, &mut rng, terms);
+            pass(edge_side.max(first), edge_shadow_side, emitter, !emitter, &mut rng, terms);
         }
     }
 }

@@ -355,7 +355,11 @@ impl RefineContext<'_> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        let share = share * f;
+        // Only a first pass reads subsets: its solution only weighs the second's sources. In the
+        // second, which triple reads how many points turns on rounding at the thresholds, and a
+        // room of black glossy walls moved and scaled by 29 (tests/properties.rs) came out 6-8%
+        // different over 4x4 blocks, where reading every point keeps it under 0.5%.
+        let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
                 mean_lobe(i, j, &pk, info, self.params.seed, share, |ys| {
@@ -413,7 +417,8 @@ const LOBE_SAMPLES: u32 = 2;
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
 /// Samples in proportion to what a triple carries (on mixed-exponents' second pass, 32x32
 /// seed 1, the triples under this share were 4.0 of 4.3 M lobe means and carried 48% of the
-/// light, those under a sixteenth of it 1.8 M and 1.3%).
+/// light, those under a sixteenth of it 1.8 M and 1.3%). Read so in a first pass only (see
+/// `link_triple`).
 const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
