@@ -357,6 +357,31 @@ mod tests {
         vec![DVec2::new(x0, y0), DVec2::new(x0 + s, y0), DVec2::new(x0 + s, y0 + s), DVec2::new(x0, y0 + s)]
     }
 
+    /// The dense rays' shares replace the samples' counts, the pixel still sums to one, and a
+    /// surface only the dense rays met is left out with the rest scaled to fill the pixel.
+    #[test]
+    fn dense_weights_give_each_surface_the_share_the_dense_rays_found() {
+        let seen: Vec<Option<u32>> = std::iter::repeat_n(Some(3), 9)
+            .chain(std::iter::repeat_n(Some(5), 23))
+            .chain([None; 4])
+            .collect();
+        // Dense: 40% polygon 3, 40% polygon 5, 10% escaped, 10% polygon 8 (no sample met it).
+        let dense: Vec<Option<u32>> = std::iter::repeat_n(Some(3), 40)
+            .chain(std::iter::repeat_n(Some(5), 40))
+            .chain([None; 10])
+            .chain(std::iter::repeat_n(Some(8), 10))
+            .collect();
+        let w = CoverWeights::from_dense(&seen, &dense);
+        let n = seen.len() as f32;
+        let share = |p: Option<u32>, count: f32| w.factor(p) * count / n;
+        assert!((share(Some(3), 9.0) - 40.0 / 90.0).abs() < 1e-5, "{}", share(Some(3), 9.0));
+        assert!((share(Some(5), 23.0) - 40.0 / 90.0).abs() < 1e-5);
+        assert!((share(None, 4.0) - 10.0 / 90.0).abs() < 1e-5);
+        let total: f32 = seen.iter().map(|s| w.factor(*s)).sum::<f32>() / n;
+        assert!((total - 1.0).abs() < 1e-5, "{total}");
+        assert_eq!(w.unseen().count(), 0);
+    }
+
     #[test]
     fn a_polygon_clipped_to_a_pixel_keeps_the_area_inside_it() {
         // A 2x2 square from (0.25, 0.5): a quarter past the pixel's left edge is outside, the

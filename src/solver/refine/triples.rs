@@ -358,7 +358,7 @@ impl RefineContext<'_> {
         // Only a first pass reads subsets: its solution only weighs the second's sources. In the
         // second, which triple reads how many points turns on rounding at the thresholds, and a
         // room of black glossy walls moved and scaled by 29 (tests/properties.rs) came out 6-8%
-        // different over 4x4 blocks, where reading every point keeps it under 0.5%.
+        // different over 4x4 blocks, against 3.3% reading every point there.
         let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
