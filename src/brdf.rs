@@ -213,7 +213,8 @@ pub fn facet_range(theta_lo: f32, theta_hi: f32, exponent: f32) -> Interval {
 }
 
 /// Half-angle bound of the half-vector cone (appendix):
-/// `γm ≤ arcsin(min((sin(γi/2) + sin(γr/2)) / (wi·wm), 1))`.
+/// `γm ≤ arcsin((sin(γi/2) + sin(γr/2)) / (wi·wm))`; where that passes 1 (cones as wide as
+/// spheres that meet) it bounds nothing and the cone is every direction, `π`.
 pub fn half_vector_cone(gamma_i: f32, gamma_r: f32, wi_dot_wm: f32) -> f32 {
     if wi_dot_wm <= 0.0 {
         return PI;

@@ -236,11 +236,13 @@ fn point_in(poly: &[DVec2], u: DVec2) -> DVec2 {
 const HIDDEN_SIDE: u32 = 4;
 
 /// How the samples of a pixel on an emitter's edge are re-weighed so that each emitter counts
-/// its exact visible coverage and the rest of the pixel the remainder.
+/// its exact visible coverage and the rest of the pixel the remainder (or, on a silhouette
+/// between other surfaces, each surface the share dense eye rays found it covers).
 pub(super) struct CoverWeights {
-    /// Per emitter (or per surface, from dense rays): its polygon, the factor on the terms of the samples that met it, and the
-    /// coverage to add as bare emission when no sample met it.
-    emitters: Vec<(u32, f32, f32)>,
+    /// Per emitter (per surface, for [`CoverWeights::from_dense`]): its polygon, the factor on
+    /// the terms of the samples that met it, and the coverage to add as bare emission when no
+    /// sample met it.
+    polygons: Vec<(u32, f32, f32)>,
     /// The factor on every other sample's terms.
     background: f32,
 }
@@ -248,7 +250,7 @@ pub(super) struct CoverWeights {
 impl CoverWeights {
     /// The factor on the terms of a sample that met `polygon` (`None`: met nothing).
     pub(super) fn factor(&self, polygon: Option<u32>) -> f32 {
-        polygon.and_then(|p| self.emitters.iter().find(|e| e.0 == p)).map_or(self.background, |e| e.1)
+        polygon.and_then(|p| self.polygons.iter().find(|e| e.0 == p)).map_or(self.background, |e| e.1)
     }
 
     /// Weights that give each surface a pixel's samples met the share of the pixel that
@@ -277,14 +279,14 @@ impl CoverWeights {
             }
         };
         CoverWeights {
-            emitters: kinds.iter().filter_map(|k| Some((k.0?, factor(k.1, k.2), 0.0))).collect(),
+            polygons: kinds.iter().filter_map(|k| Some((k.0?, factor(k.1, k.2), 0.0))).collect(),
             background: kinds.iter().find(|k| k.0.is_none()).map_or(1.0, |k| factor(k.1, k.2)),
         }
     }
 
     /// The emitters no sample met, with the coverage each must add.
     pub(super) fn unseen(&self) -> impl Iterator<Item = (u32, f32)> + '_ {
-        self.emitters.iter().filter(|e| e.2 > 0.0).map(|e| (e.0, e.2))
+        self.polygons.iter().filter(|e| e.2 > 0.0).map(|e| (e.0, e.2))
     }
 }
 
@@ -341,7 +343,7 @@ pub(super) fn cover_weights(
     let counted: usize = emitters.iter().map(|e| e.2).sum();
     let rest = seen.len() - counted;
     CoverWeights {
-        emitters: emitters
+        polygons: emitters
             .into_iter()
             .map(|(e, c, k)| if k > 0 { (e, (c * n / k as f64) as f32, 0.0) } else { (e, 0.0, c as f32) })
             .collect(),

@@ -40,8 +40,8 @@ struct GlossyPoint<'h> {
     /// Sine of the angular size (`RESOLVED_FRACTION` of the lobe) from which a piece is
     /// resolved by it, or more than 1 where none is.
     sin_resolved: f32,
-    /// `cos` and `sin` of `REACH_LOBES` lobe widths: how far off the mirror direction a piece's edge may
-    /// be and still matter (`None` when that takes in every direction).
+    /// `cos` and `sin` of `REACH_LOBES` lobe widths: how far off the mirror direction a piece's
+    /// edge may be and still matter (`None` when that takes in every direction).
     reach: Option<(f32, f32)>,
 }
 
@@ -165,8 +165,8 @@ impl<'h> GlossyPoint<'h> {
         let resolved = sin_size > self.sin_resolved;
         // A piece whose bounding sphere holds the point surrounds it: its centre's direction
         // says nothing (the floor piece a slab stands in, seen from the slab's foot). Else it
-        // is skipped when its centre is more than its size and `REACH_LOBES` lobes off the mirror
-        // direction: `cos off < cos(size + reach)`, where that sum is less than π.
+        // is skipped when its centre is more than its size and `REACH_LOBES` lobes off the
+        // mirror direction: `cos off < cos(size + reach)`, where that sum is less than π.
         if let (true, Some((cos_reach, sin_reach))) = (src.radius < dist, self.reach) {
             let cos_size = (1.0 - sin_size * sin_size).max(0.0).sqrt();
             let within_pi = cos_reach >= 0.0 || sin_size < sin_reach;

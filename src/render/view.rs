@@ -215,7 +215,8 @@ fn edge_hints(
 
 /// The terms of pixel `(x, y)`, weights already divided by the sample count: `spp_side²`
 /// jittered samples, box filtered; `(4 spp_side)²`, at most `EDGE_SPP_SIDE²`, where the pixel's
-/// samples or its neighbours' centres meet different surfaces, `EMITTER_EDGE_SPP_SIDE²` (one
+/// samples or its neighbours' centres meet different surfaces (each surface's samples weighed
+/// by the share of `DENSE_SIDE²` eye rays that meet it), `EMITTER_EDGE_SPP_SIDE²` (one
 /// shadow ray a sample) where one of those surfaces emits, and `(spp_side + 1)²` where its
 /// corners meet one surface but different elements of it.
 #[allow(clippy::too_many_arguments)]
@@ -271,36 +272,29 @@ fn pixel_terms(
         let mixed = hits.iter().any(|hit| hit.as_ref().map(|(sp, _, _)| sp.input) != first);
         let emits =
             hits.iter().flatten().any(|(sp, _, _)| !scene.polygons[sp.input as usize].emission.is_black());
-        let dense_weights = (dense && mixed).then(|| {
-            let seen: Vec<Option<u32>> = hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect();
+        // The polygon an eye ray through pixel coordinates `p` meets.
+        let polygon_at = |p: DVec2| {
+            let dir =
+                cam.ray_direction((p.x / f64::from(width)) as f32, (p.y / f64::from(height)) as f32, aspect);
+            surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+        };
+        let seen =
+            || -> Vec<Option<u32>> { hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect() };
+        let weights = if dense && mixed {
+            let side = f64::from(DENSE_SIDE);
             let met: Vec<Option<u32>> = (0..DENSE_SIDE * DENSE_SIDE)
                 .map(|s| {
-                    let fx = ((s % DENSE_SIDE) as f32 + rng.next_f32()) / DENSE_SIDE as f32;
-                    let fy = ((s / DENSE_SIDE) as f32 + rng.next_f32()) / DENSE_SIDE as f32;
-                    let dir = cam.ray_direction(
-                        (x as f32 + fx) / width as f32,
-                        (y as f32 + fy) / height as f32,
-                        aspect,
-                    );
-                    surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
+                    let fx = (f64::from(s % DENSE_SIDE) + f64::from(rng.next_f32())) / side;
+                    let fy = (f64::from(s / DENSE_SIDE) + f64::from(rng.next_f32())) / side;
+                    polygon_at(DVec2::new(f64::from(x) + fx, f64::from(y) + fy))
                 })
                 .collect();
-            CoverWeights::from_dense(&seen, &met)
-        });
-        let weights = dense_weights.or_else(|| {
-            (exact && !covers.is_empty()).then(|| {
-                let seen: Vec<Option<u32>> =
-                    hits.iter().map(|h| h.as_ref().map(|(sp, _, _)| sp.input)).collect();
-                cover_weights(&covers, &seen, &positions, rng, |p| {
-                    let dir = cam.ray_direction(
-                        (p.x / f64::from(width)) as f32,
-                        (p.y / f64::from(height)) as f32,
-                        aspect,
-                    );
-                    surface_point(scene, tracer, cam.position, dir).map(|sp| sp.input)
-                })
-            })
-        });
+            Some(CoverWeights::from_dense(&seen(), &met))
+        } else if exact && !covers.is_empty() {
+            Some(cover_weights(&covers, &seen(), &positions, rng, polygon_at))
+        } else {
+            None
+        };
         let scale_from = |terms: &mut Vec<Term>, start: usize, polygon: Option<u32>| {
             if let Some(w) = &weights {
                 let f = w.factor(polygon);

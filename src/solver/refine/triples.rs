@@ -355,10 +355,10 @@ impl RefineContext<'_> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        // Only a first pass reads subsets: its solution only weighs the second's sources. In the
-        // second, which triple reads how many points turns on rounding at the thresholds, and a
-        // room of black glossy walls moved and scaled by 29 (tests/properties.rs) came out 6-8%
-        // different over 4x4 blocks, against 3.3% reading every point there.
+        // Only a first pass reads subsets: its solution only weighs the second's sources. With
+        // them in the second, a room of black glossy walls moved and scaled by 29
+        // (tests/properties.rs) came out 6-8% different over 4x4 blocks, against 3.3% reading
+        // every point there; what in a subset's reading moves with the scene is not known yet.
         let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
