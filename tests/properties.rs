@@ -344,7 +344,61 @@ proptest! {
         }).sum::<f32>() / a.pixels.len() as f32).sqrt();
         let mean2 = b.pixels.iter().map(|p| p.mean()).sum::<f32>() / b.pixels.len() as f32;
         eprintln!("scale {k:.3e}: block rel RMSE {:.4}, mean ratio {:.4}", rms / mean, mean2 / mean);
-        prop_assert!((mean2 / mean - 1.0).abs() < 0.02, "mean ratio {}", mean2 / mean);
-        prop_assert!(rms / mean < 0.05, "block rel RMSE {}", rms / mean);
+        // At seed 7 the eight cases come within 0.0002 of each other.
+        prop_assert!((mean2 / mean - 1.0).abs() < 0.005, "mean ratio {}", mean2 / mean);
+        prop_assert!(rms / mean < 0.01, "block rel RMSE {}", rms / mean);
+    }
+}
+
+/// Equal patches (a box's six walls, the children of any patch) must choose the same split
+/// wherever the scene stands. This room (proptest's shrunk case: black glossy walls, α ≈ 100,
+/// a glossy emitting quad) refined 135 k triples in place and 168 k and 187 k translated or
+/// rotated, when ties between equal areas followed the last bits of the coordinates.
+#[test]
+fn a_room_of_equal_walls_refines_the_same_triples_wherever_it_stands() {
+    let walls = MatSpec { diffuse: [0.0; 3], glossy_share: 0.7695, log_exponent: 1.998, total: 0.5818 };
+    let quad = QuadSpec {
+        center: [0.355, -0.3297, 0.2161],
+        a: [0.0; 3],
+        b: [0.0, 0.5439, 0.1032],
+        size: (0.1738, 0.2668),
+        emission: 0.866,
+        mat: MatSpec {
+            diffuse: [0.36, 0.217, 0.883],
+            glossy_share: 0.56,
+            log_exponent: 2.224,
+            total: 0.2641,
+        },
+    };
+    let spec = SceneSpec {
+        walls,
+        lamp_at: (0.0, 0.2722),
+        lamp_half: 0.1,
+        lamp_emission: [0.1; 3],
+        quads: vec![quad],
+        eye: [-0.1165, -0.1012, 0.006],
+        target: [-0.026, 0.0193],
+    };
+    let scene = spec.scene();
+    let mut st =
+        settings(SolverParams { feps: 0.2, seps: 0.2, ceps: 0.2, aeps: 1e-2, ..Quality::Draft.params() });
+    st.width = 32;
+    st.height = 32;
+    let Ok(out) = render(&scene, &st) else { panic!("the room in place did not render") };
+    let q = Quat::from_xyzw(-0.3578, -0.7135, -0.0673, -0.5987).normalize();
+    let t = Vec3::new(4.64, -0.52, 3.747);
+    for (name, moved) in [
+        ("translated", common::transform(&scene, &|p| p + t, &|d| d)),
+        ("rotated", common::transform(&scene, &|p| q * p, &|d| q * d)),
+    ] {
+        let Ok(out2) = render(&moved, &st) else { panic!("the room {name} did not render") };
+        let (n, n2) = (out.stats.triples as f64, out2.stats.triples as f64);
+        assert!((n2 / n - 1.0).abs() < 1e-3, "{name}: {n2} triples against {n} in place");
+        let (a, b) = (out.image.block_means(4), out2.image.block_means(4));
+        let mean = a.pixels.iter().map(|p| p.mean()).sum::<f32>() / a.pixels.len() as f32;
+        let rms = (a.pixels.iter().zip(&b.pixels).map(|(x, y)| (*x - *y).mean().powi(2)).sum::<f32>()
+            / a.pixels.len() as f32)
+            .sqrt();
+        assert!(rms / mean < 0.005, "{name}: block rel RMSE {}", rms / mean);
     }
 }

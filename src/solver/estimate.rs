@@ -20,6 +20,18 @@ pub enum Side {
     None,
 }
 
+/// Relative difference below which two sizes (areas, radii, form factors) choosing a split
+/// count as equal.
+const TIE: f32 = 1e-3;
+
+/// `a` at least `b`, with sizes within [`TIE`] of each other taken as equal. Equal patches are
+/// common (a box's walls, the four children of any patch), and a split chosen by a plain
+/// `a >= b` between them followed the last bits of their rounded coordinates: a room of
+/// black glossy walls moved by a few room sizes refined 24% more triples than in place.
+pub fn at_least(a: f32, b: f32) -> bool {
+    a >= b * (1.0 - TIE)
+}
+
 /// True when a patch of this geometry may still be split: area above Aeps (section 3.2).
 pub fn splittable(p: &PatchGeom, aeps_abs: f32) -> bool {
     p.area > aeps_abs && p.key.depth < MAX_DEPTH
@@ -39,7 +51,7 @@ pub fn canonical_split(from: &PatchGeom, to: Option<&PatchGeom>, aeps_abs: f32) 
         (false, true) => Side::To,
         (true, true) => {
             let to_area = to.map_or(0.0, |t| t.area);
-            if from.area >= to_area {
+            if at_least(from.area, to_area) {
                 Side::From
             } else {
                 Side::To

@@ -59,7 +59,7 @@ use crate::geometry::cluster::{Child, ClusterTree};
 use crate::geometry::cone::{sphere_cone, Cone};
 use crate::geometry::PatchKey;
 use crate::sampling::{hash_words, Rng};
-use crate::solver::estimate::{in_front_of, splittable, visibility};
+use crate::solver::estimate::{at_least, in_front_of, splittable, visibility};
 use crate::solver::links::{normal_bin, ClusterLink, DiffuseLink, End, NearLink, NORMAL_BINS};
 use crate::solver::{Phase, Progress, SolveError};
 
@@ -411,7 +411,7 @@ impl Walk<'_, '_> {
     /// Split the larger cluster end, below Aeps (see [`FINE_TOLERANCE`]).
     fn split_fine(&self, s: End, r: End, a: &EndView, b: &EndView) -> Vec<Task> {
         let (sc, rc) = (matches!(s, End::Cluster(_)), matches!(r, End::Cluster(_)));
-        if sc && (!rc || a.radius >= b.radius) {
+        if sc && (!rc || at_least(a.radius, b.radius)) {
             self.ctx.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
         } else {
             self.ctx.children(r).into_iter().map(|c| Task::Pair(s, c)).collect()
@@ -420,7 +420,7 @@ impl Walk<'_, '_> {
 
     /// Split the larger end that may be split (a cluster always may; a patch above Aeps).
     fn split(&self, s: End, r: End, a: &EndView, b: &EndView) -> Vec<Task> {
-        let split_source = self.may_split(s, r) && (!self.may_split(r, s) || a.radius >= b.radius);
+        let split_source = self.may_split(s, r) && (!self.may_split(r, s) || at_least(a.radius, b.radius));
         if split_source {
             self.ctx.children(s).into_iter().map(|c| Task::Pair(c, r)).collect()
         } else if self.may_split(r, s) {

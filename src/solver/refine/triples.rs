@@ -15,8 +15,8 @@ use crate::geometry::solid_angle::SphericalPolygon;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{
-    canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate, visibility,
-    visibility_from_points, visibility_to_point, Far, Side, EXPOSURE_POINTS,
+    at_least, canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate,
+    visibility, visibility_from_points, visibility_to_point, Far, Side, EXPOSURE_POINTS,
 };
 use crate::solver::links::{End, TripleLink};
 
@@ -180,12 +180,13 @@ impl RefineContext<'_> {
         let can_j = cjk == Side::From && (!ij_node || cij == Side::To);
         let can_k = cjk == Side::To;
         let k_area = k_geom.map_or(0.0, |p| p.area);
-        let choice = if can_j && (!can_i || j.area >= i.area) && (!can_k || j.area >= k_area) {
+        let choice = if can_j && (!can_i || at_least(j.area, i.area)) && (!can_k || at_least(j.area, k_area))
+        {
             Split::J
         } else if can_i && can_k {
             // SubdivS: the outside patch of larger form factor relative to j; SubdivG prefers i,
             // as k has no direct effect on geometric accuracy.
-            if !reflection_limited || est.fd_ji >= est.fd_jk {
+            if !reflection_limited || at_least(est.fd_ji, est.fd_jk) {
                 Split::I
             } else {
                 Split::K
@@ -355,11 +356,7 @@ impl RefineContext<'_> {
         let (kc, _) = k.as_far().sphere();
         let wi = (i.center - j.center).normalize_or_zero();
         let wr = (kc - j.center).normalize_or_zero();
-        // Only a first pass reads subsets: its solution only weighs the second's sources. With
-        // them in the second, a room of black glossy walls moved and scaled by 29
-        // (tests/properties.rs) came out 6-8% different over 4x4 blocks, against 3.3% reading
-        // every point there; what in a subset's reading moves with the scene is not known yet.
-        let share = if self.triple_tolerance > 1.0 { share * f } else { f32::INFINITY };
+        let share = share * f;
         let mut s = match k {
             FarGeom::Patch(pk) if alpha < info.alpha => {
                 mean_lobe(i, j, &pk, info, self.params.seed, share, |ys| {
@@ -417,8 +414,7 @@ const LOBE_SAMPLES: u32 = 2;
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
 /// Samples in proportion to what a triple carries (on mixed-exponents' second pass, 32x32
 /// seed 1, the triples under this share were 4.0 of 4.3 M lobe means and carried 48% of the
-/// light, those under a sixteenth of it 1.8 M and 1.3%). Read so in a first pass only (see
-/// `link_triple`).
+/// light, those under a sixteenth of it 1.8 M and 1.3%).
 const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
