@@ -26,7 +26,15 @@ fn cornell() -> Scene {
 }
 
 fn scene(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
-    Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new(), lights: Vec::new() }
+    Scene {
+        polygons,
+        materials,
+        camera,
+        degenerate_dropped: 0,
+        warnings: Vec::new(),
+        lights: Vec::new(),
+        origin: glam::DVec3::ZERO,
+    }
 }
 
 fn settings(size: u32, quality: Quality) -> RenderSettings {

@@ -126,6 +126,7 @@ fn face_over_the_floor(boxed: bool) -> f32 {
         materials,
         camera,
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     };

@@ -330,8 +330,9 @@ fn node_transforms_compose_down_the_tree() {
     doc.nodes =
         r#"[{"translation": [10, 0, 0], "children": [1]}, {"mesh": 0, "translation": [0, 5, 0]}]"#.into();
     let scene = doc.load().unwrap();
-    let c = scene.polygons[0].centroid();
-    assert!((c - glam::Vec3::new(10.5, 5.0, 0.5)).length() < 1e-5, "{c:?}");
+    // Eight of its sizes from the origin, the square is moved there: `origin` says by how much.
+    let c = scene.polygons[0].centroid().as_dvec3() + scene.origin;
+    assert!((c - glam::DVec3::new(10.5, 5.0, 0.5)).length() < 1e-5, "{c:?}");
 }
 
 #[test]
@@ -725,4 +726,35 @@ fn more_triangles_than_the_limit_is_too_large() {
     let e = load_slice(json.as_bytes()).unwrap_err();
     assert!(matches!(e, SceneError::TooLarge(_)), "{e}");
     assert_mentions(&e.to_string(), &["mesh \"floor\", primitive 0", "triangles"]);
+}
+
+/// A scene far from the origin renders as it does at the origin: the importer moves it there
+/// before its transforms leave double precision. The Cornell box under a root node 10^6 m off
+/// came out 23% off (mean 0.95) with its corners rounded at f32, 10^7 m off 75%.
+#[test]
+fn a_scene_a_million_metres_from_the_origin_renders_as_at_the_origin() {
+    use trirad::pipeline::{render_scene, RenderSettings};
+    use trirad::render::relative_rmse;
+    use trirad::solver::{Quality, Silent};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell.gltf");
+    let text = std::fs::read_to_string(&path).expect("scenes/cornell.gltf is in the checkout");
+    let mut doc: serde_json::Value = serde_json::from_str(&text).expect("scenes/cornell.gltf is JSON");
+    let scene_index = doc["scene"].as_u64().unwrap_or(0) as usize;
+    let roots = doc["scenes"][scene_index]["nodes"].clone();
+    let Some(nodes) = doc["nodes"].as_array_mut() else { panic!("scenes/cornell.gltf has no nodes") };
+    nodes.push(serde_json::json!({"name": "offset", "translation": [1e6, 0.0, -1e6], "children": roots}));
+    let root = nodes.len() - 1;
+    doc["scenes"][scene_index]["nodes"] = serde_json::json!([root]);
+    let far = load_slice(doc.to_string().as_bytes()).expect("the moved box imports");
+    let near = load_path(&path).expect("the box imports");
+    let settings = RenderSettings {
+        width: 48,
+        height: 48,
+        params: Quality::Draft.params(),
+        ..RenderSettings::default()
+    };
+    let a = render_scene(&near, &settings, &Silent).expect("the box renders");
+    let b = render_scene(&far, &settings, &Silent).expect("the moved box renders");
+    let err = relative_rmse(&b.image, &a.image);
+    assert!(err < 1e-3, "10^6 m off the box differs by {err}");
 }

@@ -42,6 +42,7 @@ fn lamp_over_glossy_floor() -> Scene {
         materials: vec![glossy, Material::lambertian("lamp", Rgb::BLACK)],
         camera: Camera::look_at(Vec3::new(0.0, 0.5, 2.0), Vec3::new(0.0, 0.3, 0.0), Vec3::Y, 1.0),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     }

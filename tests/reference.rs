@@ -50,6 +50,7 @@ fn closed_box(material: Material, emission: Rgb) -> Scene {
         materials: vec![material],
         camera: Camera::look_at(Vec3::new(0.1, -0.2, 0.3), Vec3::new(1.0, 0.4, -0.7), Vec3::Y, 1.6),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     }
@@ -111,6 +112,7 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
             55f32.to_radians(),
         ),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     }
@@ -211,6 +213,7 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
         ],
         camera: camera.clone(),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     };

@@ -175,3 +175,40 @@ fn the_default_camera_as_a_look_at_renders_the_scene_s_own_view() {
     let mean = diff as f64 / own.as_raw().len() as f64;
     assert!(mean < 0.25, "mean difference {mean} of 255");
 }
+
+/// A scene the importer moved to the origin (the Cornell box under a node 10^6 m off) still
+/// gives and takes cameras in the file's coordinates: its look-at is where the file puts the
+/// eye, and renders the scene's own view.
+#[test]
+fn a_far_scene_s_look_at_is_in_the_file_s_coordinates_and_renders_its_own_view() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.gltf")).unwrap();
+    let mut doc: Value = serde_json::from_str(&text).unwrap();
+    let s = doc["scene"].as_u64().unwrap_or(0) as usize;
+    let roots = doc["scenes"][s]["nodes"].clone();
+    let nodes = doc["nodes"].as_array_mut().unwrap();
+    nodes.push(json!({"name": "offset", "translation": [1e6, 0.0, -1e6], "children": roots}));
+    let root = nodes.len() - 1;
+    doc["scenes"][s]["nodes"] = json!([root]);
+    let c = client();
+    let r = c
+        .post(format!("{}/v1/scenes", base()))
+        .header("content-type", "model/gltf+json")
+        .body(doc.to_string())
+        .send()
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.text().unwrap());
+    let id = r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string();
+    let near = get("/viewer/scenes/{id}/camera", "/viewer/scenes/cornell/camera").json.unwrap();
+    let far = get("/viewer/scenes/{id}/camera", &format!("/viewer/scenes/{id}/camera")).json.unwrap();
+    for (axis, off) in [(0, 1e6), (1, 0.0), (2, -1e6)] {
+        let (a, b) = (near["position"][axis].as_f64().unwrap(), far["position"][axis].as_f64().unwrap());
+        assert!((b - a - off).abs() < 1e-3, "axis {axis}: {a} at home, {b} moved");
+    }
+    let body = json!({"scene": id, "width": 32, "height": 32, "quality": "draft"});
+    let mut with_camera = body.clone();
+    with_camera["camera"] = far;
+    let (own, looked) = (png(&c, &body), png(&c, &with_camera));
+    let diff: u64 = own.as_raw().iter().zip(looked.as_raw()).map(|(a, b)| u64::from(a.abs_diff(*b))).sum();
+    let mean = diff as f64 / own.as_raw().len() as f64;
+    assert!(mean < 0.25, "mean difference {mean} of 255");
+}

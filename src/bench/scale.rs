@@ -202,6 +202,7 @@ pub fn scale_scene(triangles: usize) -> Scene {
             1.0,
         ),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     }

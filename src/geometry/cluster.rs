@@ -393,6 +393,7 @@ mod tests {
             materials: vec![Material::lambertian("m", Rgb::splat(0.5))],
             camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
             degenerate_dropped: 0,
+            origin: glam::DVec3::ZERO,
             warnings: Vec::new(),
             lights: Vec::new(),
         }

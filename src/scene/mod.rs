@@ -249,6 +249,10 @@ pub struct Scene {
     pub warnings: Vec<String>,
     /// Lights that are not surfaces: punctual lights and the sky's parts.
     pub lights: Vec<Light>,
+    /// Where this scene's origin lies in the file's coordinates: zero, unless the importer moved
+    /// a scene far from the origin to it (coordinates a user gives or reads, such as a
+    /// request's camera, are the file's).
+    pub origin: glam::DVec3,
 }
 
 impl Scene {

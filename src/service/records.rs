@@ -213,6 +213,6 @@ fn source_of(
 ) -> Option<Source> {
     let scene = scenes.get(scene)?;
     let request = RenderRequest::deserialize(request?).ok()?;
-    let settings = request.settings(limits, &scene.scene.camera).ok()?;
+    let settings = request.settings(limits, &scene.scene).ok()?;
     Some(Source { scene, settings })
 }

@@ -44,7 +44,7 @@ pub async fn create(
     let entry = state.scenes.get_for(&req.scene, &caller).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
     })?;
-    let settings = req.settings(&state.config.limits, &entry.scene.camera)?;
+    let settings = req.settings(&state.config.limits, &entry.scene)?;
     super::prune(&state).await;
     let store = state.workers.store.clone();
     // The request is kept with the render's record (its mesh can be drawn after a restart).

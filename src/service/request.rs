@@ -12,7 +12,7 @@ use serde::Deserialize;
 use super::{ApiError, Limits};
 use crate::pipeline::{validate, RenderSettings, MAX_EXPOSURE};
 use crate::rgb::Rgb;
-use crate::scene::{Camera, Sky};
+use crate::scene::{Camera, Scene, Sky};
 use crate::solver::Quality;
 
 /// Largest emitted radiance component (`Rgb` in `openapi.yaml`).
@@ -136,7 +136,9 @@ fn bounded(what: &str, v: f64, lo: f64, hi: f64) -> Result<f32, ApiError> {
 
 impl RenderRequest {
     /// The pipeline settings, checked against the service limits and the pipeline's rules.
-    pub fn settings(&self, limits: &Limits, default_camera: &Camera) -> Result<RenderSettings, ApiError> {
+    /// A camera is in the file's coordinates (`scene.origin` says where the scene's lie in them).
+    pub fn settings(&self, limits: &Limits, scene: &Scene) -> Result<RenderSettings, ApiError> {
+        let default_camera = &scene.camera;
         let max_dim = limits.max_dimension;
         if !(1..=max_dim).contains(&self.width) || !(1..=max_dim).contains(&self.height) {
             return Err(ApiError::BadRequest(format!(
@@ -180,7 +182,7 @@ impl RenderRequest {
         }
         let camera = match &self.camera {
             None => None,
-            Some(c) => Some(camera(c, default_camera)?),
+            Some(c) => Some(camera(c, default_camera, scene.origin)?),
         };
         let radiance = |what: &str, c: &[f64; 3]| -> Result<Rgb, ApiError> {
             let mut rgb = [0.0f32; 3];
@@ -218,7 +220,7 @@ impl RenderRequest {
 
 /// The camera, with its degenerate cases found in `f64` (where coordinates up to the bound
 /// cannot overflow) before it becomes the renderer's `f32` camera.
-fn camera(c: &CameraSpec, default: &Camera) -> Result<Camera, ApiError> {
+fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, ApiError> {
     let vec = |what: &str, v: [f64; 3]| -> Result<DVec3, ApiError> {
         for x in v {
             bounded(&format!("camera.{what} coordinates"), x, -MAX_COORDINATE, MAX_COORDINATE)?;
@@ -245,5 +247,5 @@ fn camera(c: &CameraSpec, default: &Camera) -> Result<Camera, ApiError> {
         Some(d) => bounded("camera.yfov_deg", d, 0.01, 179.9)?.to_radians(),
     };
     let to32 = |v: DVec3| -> Vec3 { v.as_vec3() };
-    Ok(Camera::look_at(to32(position), to32(target), to32(up.normalize()), yfov))
+    Ok(Camera::look_at(to32(position - origin), to32(target - origin), to32(up.normalize()), yfov))
 }

@@ -105,14 +105,15 @@ fn serve(asset: &Asset, headers: &HeaderMap) -> Result<Response, ApiError> {
 /// the view axis at the depth of the scene's centre, the point an orbit turns around.
 #[derive(Serialize)]
 struct LookAt {
-    position: [f32; 3],
-    target: [f32; 3],
+    position: [f64; 3],
+    target: [f64; 3],
     up: [f32; 3],
     yfov_deg: f32,
 }
 
 impl LookAt {
-    fn of(camera: &Camera, (lo, hi): (Vec3, Vec3)) -> LookAt {
+    /// In the file's coordinates: the scene's own moved by `origin` (see `Scene::origin`).
+    fn of(camera: &Camera, (lo, hi): (Vec3, Vec3), origin: glam::DVec3) -> LookAt {
         let depth = (0.5 * (lo + hi) - camera.position).dot(camera.forward);
         // A centre behind the eye (or no geometry) still needs a pivot in front of it.
         let depth = if depth.is_finite() && depth > 1e-3 * (hi - lo).length() {
@@ -127,8 +128,8 @@ impl LookAt {
             camera.position + camera.forward
         };
         LookAt {
-            position: camera.position.to_array(),
-            target: target.to_array(),
+            position: (camera.position.as_dvec3() + origin).to_array(),
+            target: (target.as_dvec3() + origin).to_array(),
             up: camera.up.to_array(),
             yfov_deg: camera.yfov.to_degrees(),
         }
@@ -146,5 +147,5 @@ async fn camera(
         .scenes
         .get_for(&id, &caller)
         .ok_or_else(|| ApiError::NotFound(format!("no scene with id {id:?}")))?;
-    Ok(Json(LookAt::of(&entry.scene.camera, entry.scene.bounds())))
+    Ok(Json(LookAt::of(&entry.scene.camera, entry.scene.bounds(), entry.scene.origin)))
 }

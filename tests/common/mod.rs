@@ -43,6 +43,7 @@ pub fn furnace(e: f32, rho: f32) -> Scene {
         materials: vec![Material::lambertian("walls", Rgb::splat(rho))],
         camera: Camera::look_at(Vec3::new(0.2, 0.1, 0.8), Vec3::new(-0.3, -0.2, -1.0), Vec3::Y, 1.2),
         degenerate_dropped: 0,
+        origin: glam::DVec3::ZERO,
         warnings: Vec::new(),
         lights: Vec::new(),
     }

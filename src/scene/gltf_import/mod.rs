@@ -29,7 +29,7 @@ use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{DMat4, DVec3, Mat4, Vec2, Vec3};
 use gltf::accessor::{sparse::IndexType, DataType, Dimensions};
 use gltf::mesh::Mode;
 use rayon::prelude::*;
@@ -196,6 +196,62 @@ fn check_required_extensions(root: &gltf::json::Root) -> Result<(), SceneError> 
         _ => "it is not supported; export without it",
     };
     Err(SceneError::Format(format!("the file requires the extension {ext}: {advice}")))
+}
+
+/// How many of its own sizes (bounding-box diagonals) from the origin a scene's centre may be
+/// before the importer moves the scene to the origin.
+const FAR_SIZES: f64 = 8.0;
+
+/// The centre of `scene`'s bounds when it lies more than [`FAR_SIZES`] of their diagonal from the
+/// origin, from the position accessors' `min`/`max` under the nodes' transforms (in f64). A
+/// Cornell box 1800 of its sizes away (10^4 m off) came out 16% off with its corners rounded at
+/// f32; moved, radiance is the same, as the renderer does not depend on where a scene stands.
+/// `None` too where the bounds cannot be read (the import then reports what is wrong).
+fn far_centre(scene: &gltf::Scene) -> Option<DVec3> {
+    fn corner(v: Option<gltf::json::Value>) -> Option<DVec3> {
+        let a = v?;
+        let a = a.as_array()?;
+        let c = |i: usize| a.get(i).and_then(|x| x.as_f64());
+        Some(DVec3::new(c(0)?, c(1)?, c(2)?))
+    }
+    fn walk(
+        node: &gltf::Node,
+        parent: DMat4,
+        depth: usize,
+        seen: &mut usize,
+        b: &mut (DVec3, DVec3),
+    ) -> Option<()> {
+        *seen += 1;
+        if depth > MAX_NODE_DEPTH || *seen > MAX_NODE_INSTANCES {
+            return None;
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
+        for prim in node.mesh().iter().flat_map(|m| m.primitives()) {
+            let Some(acc) = prim.get(&gltf::Semantic::Positions) else { continue };
+            let (Some(lo), Some(hi)) = (corner(acc.min()), corner(acc.max())) else { continue };
+            for k in 0..8 {
+                let p = DVec3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                let q = world.transform_point3(p);
+                b.0 = b.0.min(q);
+                b.1 = b.1.max(q);
+            }
+        }
+        for child in node.children() {
+            walk(&child, world, depth + 1, seen, b)?;
+        }
+        Some(())
+    }
+    let mut b = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    let mut seen = 0;
+    for node in scene.nodes() {
+        walk(&node, DMat4::IDENTITY, 1, &mut seen, &mut b)?;
+    }
+    let (centre, size) = (0.5 * (b.0 + b.1), (b.1 - b.0).length());
+    (centre.is_finite() && size.is_finite() && centre.length() > FAR_SIZES * size).then_some(centre)
 }
 
 /// The validator of gltf-json 1.4 indexes the accessor a primitive's POSITION names before it
@@ -670,8 +726,12 @@ impl<'a> Importer<'a> {
 
     fn run(mut self) -> Result<Scene, SceneError> {
         let scene = self.doc.default_scene().or_else(|| self.doc.scenes().next()).ok_or(SceneError::Empty)?;
+        // A scene far from the origin is moved to it before its transforms leave double precision:
+        // at f32 its corners would be rounded to the ulp of its offset.
+        let origin = far_centre(&scene).unwrap_or(DVec3::ZERO);
+        let root = DMat4::from_translation(-origin);
         for node in scene.nodes() {
-            self.visit(&node, Mat4::IDENTITY, 1)?;
+            self.visit(&node, root, 1)?;
         }
         if self.polygons.is_empty() {
             return Err(SceneError::Empty);
@@ -684,6 +744,7 @@ impl<'a> Importer<'a> {
             degenerate_dropped: self.degenerate_dropped,
             warnings: self.warnings,
             lights: self.lights,
+            origin,
         };
         scene.camera = match self.camera {
             Some(camera) => camera,
@@ -726,7 +787,7 @@ impl<'a> Importer<'a> {
         Ok(())
     }
 
-    fn visit(&mut self, node: &gltf::Node<'a>, parent: Mat4, depth: usize) -> Result<(), SceneError> {
+    fn visit(&mut self, node: &gltf::Node<'a>, parent: DMat4, depth: usize) -> Result<(), SceneError> {
         let what = label("node", node.index(), node.name());
         if self.on_path[node.index()] {
             return Err(invalid(format!("node cycle: {what} is its own ancestor")));
@@ -738,8 +799,9 @@ impl<'a> Importer<'a> {
         if self.instances > MAX_NODE_INSTANCES {
             return Err(SceneError::TooLarge(format!("more than {MAX_NODE_INSTANCES} node instances")));
         }
-        let local = Mat4::from_cols_array_2d(&node.transform().matrix());
-        let world = parent * local;
+        let local = Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
+        let world_f64 = parent * local;
+        let world = world_f64.as_mat4();
         if !world.is_finite() {
             return Err(invalid(format!("{what}: non-finite transform")));
         }
@@ -758,7 +820,7 @@ impl<'a> Importer<'a> {
         }
         self.on_path[node.index()] = true;
         for child in node.children() {
-            self.visit(&child, world, depth + 1)?;
+            self.visit(&child, world_f64, depth + 1)?;
         }
         self.on_path[node.index()] = false;
         Ok(())
