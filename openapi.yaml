@@ -599,6 +599,7 @@ components:
           maximum: 40
           default: 0
         camera:
+          description: A look-at in the glTF file's world coordinates (as the viewer's camera route gives it).
           type: object
           additionalProperties: false
           required: [position, target]

@@ -26,15 +26,7 @@ fn cornell() -> Scene {
 }
 
 fn scene(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
-    Scene {
-        polygons,
-        materials,
-        camera,
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-        origin: glam::DVec3::ZERO,
-    }
+    Scene::new(polygons, materials, camera)
 }
 
 fn settings(size: u32, quality: Quality) -> RenderSettings {

@@ -121,15 +121,7 @@ fn face_over_the_floor(boxed: bool) -> f32 {
         }
     }
     let camera = Camera::look_at(Vec3::new(0.0, 0.5, 2.5), Vec3::new(0.0, 0.3, 0.0), y, 40f32.to_radians());
-    let scene = Scene {
-        polygons,
-        materials,
-        camera,
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    };
+    let scene = Scene::new(polygons, materials, camera);
     let settings = RenderSettings { width: 64, height: 64, ..RenderSettings::default() };
     let ours = render_scene(&scene, &settings, &Silent).expect("render");
     let params = ReferenceParams { width: 64, height: 64, spp: 512, seed: 6, max_depth: 16 };

@@ -37,15 +37,11 @@ fn lamp_over_glossy_floor() -> Scene {
     let mut glossy = Material::lambertian("floor", Rgb::splat(0.5));
     glossy.specular = Rgb::splat(0.3);
     glossy.exponent = 50.0;
-    Scene {
-        polygons: vec![floor, lamp],
-        materials: vec![glossy, Material::lambertian("lamp", Rgb::BLACK)],
-        camera: Camera::look_at(Vec3::new(0.0, 0.5, 2.0), Vec3::new(0.0, 0.3, 0.0), Vec3::Y, 1.0),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+    Scene::new(
+        vec![floor, lamp],
+        vec![glossy, Material::lambertian("lamp", Rgb::BLACK)],
+        Camera::look_at(Vec3::new(0.0, 0.5, 2.0), Vec3::new(0.0, 0.3, 0.0), Vec3::Y, 1.0),
+    )
 }
 
 #[test]

@@ -165,15 +165,7 @@ impl SceneSpec {
         let t = self.target;
         let camera =
             Camera::look_at(v(self.eye) + Vec3::Z * 0.95, Vec3::new(t[0], t[1] - 0.2, -1.0), Vec3::Y, 1.1);
-        Scene {
-            polygons,
-            materials,
-            camera,
-            degenerate_dropped: 0,
-            warnings: Vec::new(),
-            lights: Vec::new(),
-            origin: glam::DVec3::ZERO,
-        }
+        Scene::new(polygons, materials, camera)
     }
 }
 
@@ -259,7 +251,7 @@ proptest! {
         }
         prop_assume!(e_max > 0.0);
         let camera = Camera::look_at(h * Vec3::new(0.3, 0.2, 0.8), -h * Vec3::new(0.2, 0.3, 1.0), Vec3::Y, 1.2);
-        let scene = Scene { polygons, materials, camera, degenerate_dropped: 0, warnings: Vec::new(), lights: Vec::new(), origin: glam::DVec3::ZERO };
+        let scene = Scene::new(polygons, materials, camera);
         let bound = e_max / (1.0 - a_max);
         let out = render(&scene, &settings(params))?;
         let brightest = out.image.pixels.iter().map(|p| p.max_channel()).fold(0.0f32, f32::max);

@@ -45,15 +45,11 @@ fn closed_box(material: Material, emission: Rgb) -> Scene {
             polygons.push(quad_facing(corners, Vec3::ZERO, 0, emission));
         }
     }
-    Scene {
+    Scene::new(
         polygons,
-        materials: vec![material],
-        camera: Camera::look_at(Vec3::new(0.1, -0.2, 0.3), Vec3::new(1.0, 0.4, -0.7), Vec3::Y, 1.6),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+        vec![material],
+        Camera::look_at(Vec3::new(0.1, -0.2, 0.3), Vec3::new(1.0, 0.4, -0.7), Vec3::Y, 1.6),
+    )
 }
 
 /// A square emitter above a Lambertian floor with an upright glossy plate of exponent `alpha`
@@ -102,20 +98,11 @@ fn open_scene(alpha: f32, theta_bound: f32) -> Scene {
         base_texture: None,
         emissive_texture: None,
     };
-    Scene {
-        polygons: vec![floor, lamp, plate],
-        materials: vec![Material::lambertian("floor", Rgb::new(0.6, 0.5, 0.4)), gloss],
-        camera: Camera::look_at(
-            Vec3::new(0.0, 0.9, 2.6),
-            Vec3::new(0.0, 0.0, -0.5),
-            Vec3::Y,
-            55f32.to_radians(),
-        ),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+    Scene::new(
+        vec![floor, lamp, plate],
+        vec![Material::lambertian("floor", Rgb::new(0.6, 0.5, 0.4)), gloss],
+        Camera::look_at(Vec3::new(0.0, 0.9, 2.6), Vec3::new(0.0, 0.0, -0.5), Vec3::Y, 55f32.to_radians()),
+    )
 }
 
 fn params(width: u32, height: u32, spp: u32, seed: u64) -> ReferenceParams {
@@ -205,18 +192,11 @@ fn floor_under_two_emitters_matches_the_form_factor_formula() {
         polygons.push(quad_facing(corners, Vec3::ZERO, 1, Rgb::splat(le)));
     }
     let camera = Camera::look_at(Vec3::new(0.1, 0.9, 0.0), Vec3::new(0.1, 0.0, 0.0), Vec3::Z, 1.4);
-    let scene = Scene {
+    let scene = Scene::new(
         polygons,
-        materials: vec![
-            Material::lambertian("floor", Rgb::splat(rho as f32)),
-            Material::lambertian("lamp", Rgb::BLACK),
-        ],
-        camera: camera.clone(),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    };
+        vec![Material::lambertian("floor", Rgb::splat(rho as f32)), Material::lambertian("lamp", Rgb::BLACK)],
+        camera.clone(),
+    );
     let tracer = Tracer::new(&scene);
     let (w, hgt) = (32u32, 32u32);
     let (image, variance) =

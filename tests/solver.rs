@@ -266,15 +266,7 @@ fn a_kept_view_relit_equals_a_fresh_render_with_the_new_light() {
 
 /// A scene of `polygons` seen by `camera`, without punctual lights.
 fn room(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
-    Scene {
-        polygons,
-        materials,
-        camera,
-        degenerate_dropped: 0,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-        origin: glam::DVec3::ZERO,
-    }
+    Scene::new(polygons, materials, camera)
 }
 
 /// A quad centred on `c` spanning `c ± u ± v`, facing `n`.

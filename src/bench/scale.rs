@@ -192,20 +192,11 @@ pub fn scale_scene(triangles: usize) -> Scene {
             }
         }
     }
-    Scene {
-        polygons: b.polygons,
-        materials: materials(),
-        camera: Camera::look_at(
-            p(0.5 * ROOM, 2.6, ROOM - 0.2),
-            p(0.5 * ROOM, 0.6, 0.35 * ROOM),
-            Vec3::Y,
-            1.0,
-        ),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+    Scene::new(
+        b.polygons,
+        materials(),
+        Camera::look_at(p(0.5 * ROOM, 2.6, ROOM - 0.2), p(0.5 * ROOM, 0.6, 0.35 * ROOM), Vec3::Y, 1.0),
+    )
 }
 
 /// One size of the scale benchmark.

@@ -385,18 +385,14 @@ mod tests {
     use crate::scene::{Camera, Material, MaterialId, Polygon};
 
     fn scene_of(quads: &[[Vec3; 4]]) -> Scene {
-        Scene {
-            polygons: quads
+        Scene::new(
+            quads
                 .iter()
                 .map(|q| Polygon::new(q, MaterialId(0), Rgb::BLACK, String::new()).unwrap())
                 .collect(),
-            materials: vec![Material::lambertian("m", Rgb::splat(0.5))],
-            camera: Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
-            degenerate_dropped: 0,
-            origin: glam::DVec3::ZERO,
-            warnings: Vec::new(),
-            lights: Vec::new(),
-        }
+            vec![Material::lambertian("m", Rgb::splat(0.5))],
+            Camera::look_at(Vec3::Z, Vec3::ZERO, Vec3::Y, 1.0),
+        )
     }
 
     /// A row of `n` unit squares facing +z, every other one turned to face +x.

@@ -256,6 +256,20 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// A scene of these polygons, materials and camera alone: no other lights, at the file's
+    /// origin, nothing dropped and nothing to warn of.
+    pub fn new(polygons: Vec<Polygon>, materials: Vec<Material>, camera: Camera) -> Scene {
+        Scene {
+            polygons,
+            materials,
+            camera,
+            degenerate_dropped: 0,
+            warnings: Vec::new(),
+            lights: Vec::new(),
+            origin: glam::DVec3::ZERO,
+        }
+    }
+
     /// The material of polygon `p`.
     pub fn material_of(&self, p: &Polygon) -> &Material {
         &self.materials[p.material.0 as usize]

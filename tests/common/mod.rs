@@ -38,15 +38,11 @@ pub fn box_faces(lo: Vec3, hi: Vec3, material: u32, emission: Rgb) -> Vec<Polygo
 /// radiance everywhere is `e / (1 - rho)`.
 pub fn furnace(e: f32, rho: f32) -> Scene {
     let polygons = box_faces(Vec3::splat(-1.0), Vec3::splat(1.0), 0, Rgb::splat(e));
-    Scene {
+    Scene::new(
         polygons,
-        materials: vec![Material::lambertian("walls", Rgb::splat(rho))],
-        camera: Camera::look_at(Vec3::new(0.2, 0.1, 0.8), Vec3::new(-0.3, -0.2, -1.0), Vec3::Y, 1.2),
-        degenerate_dropped: 0,
-        origin: glam::DVec3::ZERO,
-        warnings: Vec::new(),
-        lights: Vec::new(),
-    }
+        vec![Material::lambertian("walls", Rgb::splat(rho))],
+        Camera::look_at(Vec3::new(0.2, 0.1, 0.8), Vec3::new(-0.3, -0.2, -1.0), Vec3::Y, 1.2),
+    )
 }
 
 /// The scene with every vertex and the camera moved by `f` (an affine map) and camera
