@@ -737,15 +737,8 @@ fn a_scene_a_million_metres_from_the_origin_renders_as_at_the_origin() {
     use trirad::render::relative_rmse;
     use trirad::solver::{Quality, Silent};
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell.gltf");
-    let text = std::fs::read_to_string(&path).expect("scenes/cornell.gltf is in the checkout");
-    let mut doc: serde_json::Value = serde_json::from_str(&text).expect("scenes/cornell.gltf is JSON");
-    let scene_index = doc["scene"].as_u64().unwrap_or(0) as usize;
-    let roots = doc["scenes"][scene_index]["nodes"].clone();
-    let Some(nodes) = doc["nodes"].as_array_mut() else { panic!("scenes/cornell.gltf has no nodes") };
-    nodes.push(serde_json::json!({"name": "offset", "translation": [1e6, 0.0, -1e6], "children": roots}));
-    let root = nodes.len() - 1;
-    doc["scenes"][scene_index]["nodes"] = serde_json::json!([root]);
-    let far = load_slice(doc.to_string().as_bytes()).expect("the moved box imports");
+    let far =
+        load_slice(common::cornell_gltf_moved([1e6, 0.0, -1e6]).as_bytes()).expect("the moved box imports");
     let near = load_path(&path).expect("the box imports");
     let settings = RenderSettings {
         width: 48,

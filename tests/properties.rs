@@ -16,6 +16,7 @@ use proptest::test_runner::{Config, RngSeed};
 use trirad::brdf::{glossy_lobe, max_glossy_albedo};
 use trirad::geometry::Tracer;
 use trirad::pipeline::{render_scene, solve_scene, RenderOutput, RenderSettings};
+use trirad::render::relative_rmse;
 use trirad::scene::{Camera, Material, MaterialId, Polygon, Scene};
 use trirad::solver::{Quality, Silent, SolverParams};
 use trirad::Rgb;
@@ -338,15 +339,13 @@ proptest! {
         let b = out2.image.block_means(4);
         let mean = a.pixels.iter().map(|p| p.mean()).sum::<f32>() / a.pixels.len() as f32;
         prop_assume!(mean > 1e-3);
-        let rms = (a.pixels.iter().zip(&b.pixels).map(|(x, y)| {
-            let d = *x - *y;
-            (d.r * d.r + d.g * d.g + d.b * d.b) / 3.0
-        }).sum::<f32>() / a.pixels.len() as f32).sqrt();
+        // Block means are clamped to 1 already: this is `trirad compare`'s block_rel_rmse.
+        let err = relative_rmse(&b, &a);
         let mean2 = b.pixels.iter().map(|p| p.mean()).sum::<f32>() / b.pixels.len() as f32;
-        eprintln!("scale {k:.3e}: block rel RMSE {:.4}, mean ratio {:.4}", rms / mean, mean2 / mean);
+        eprintln!("scale {k:.3e}: block rel RMSE {err:.4}, mean ratio {:.4}", mean2 / mean);
         // At seed 7 the eight cases come within 0.0002 of each other.
         prop_assert!((mean2 / mean - 1.0).abs() < 0.005, "mean ratio {}", mean2 / mean);
-        prop_assert!(rms / mean < 0.01, "block rel RMSE {}", rms / mean);
+        prop_assert!(err < 0.01, "block rel RMSE {err}");
     }
 }
 
@@ -394,11 +393,7 @@ fn a_room_of_equal_walls_refines_the_same_triples_wherever_it_stands() {
         let Ok(out2) = render(&moved, &st) else { panic!("the room {name} did not render") };
         let (n, n2) = (out.stats.triples as f64, out2.stats.triples as f64);
         assert!((n2 / n - 1.0).abs() < 1e-3, "{name}: {n2} triples against {n} in place");
-        let (a, b) = (out.image.block_means(4), out2.image.block_means(4));
-        let mean = a.pixels.iter().map(|p| p.mean()).sum::<f32>() / a.pixels.len() as f32;
-        let rms = (a.pixels.iter().zip(&b.pixels).map(|(x, y)| (*x - *y).mean().powi(2)).sum::<f32>()
-            / a.pixels.len() as f32)
-            .sqrt();
-        assert!(rms / mean < 0.005, "{name}: block rel RMSE {}", rms / mean);
+        let err = relative_rmse(&out2.image.block_means(4), &out.image.block_means(4));
+        assert!(err < 0.005, "{name}: block rel RMSE {err}");
     }
 }

@@ -2,6 +2,7 @@
 //! type and caching, and the default camera it orbits from (each answer checked against
 //! `openapi.yaml`). The page in a real browser is `.ci/viewer`'s.
 
+mod common;
 #[allow(dead_code)]
 mod openapi;
 
@@ -160,6 +161,16 @@ fn png(c: &Client, body: &Value) -> image::RgbImage {
     image::load_from_memory(&bytes).unwrap().to_rgb8()
 }
 
+/// The renders of `a` and `b` within a quarter of an 8-bit step of each other on the mean. A
+/// look-at rebuilds the camera's frame in f32 (a normalisation and two cross products), so a ray
+/// may move by an ulp and flip a pixel on an edge, far below one step on the mean.
+fn assert_renders_alike(c: &Client, a: &Value, b: &Value) {
+    let (own, looked) = (png(c, a), png(c, b));
+    let diff: u64 = own.as_raw().iter().zip(looked.as_raw()).map(|(a, b)| u64::from(a.abs_diff(*b))).sum();
+    let mean = diff as f64 / own.as_raw().len() as f64;
+    assert!(mean < 0.25, "mean difference {mean} of 255");
+}
+
 #[test]
 fn the_default_camera_as_a_look_at_renders_the_scene_s_own_view() {
     let cam = get("/viewer/scenes/{id}/camera", "/viewer/scenes/cornell/camera").json.unwrap();
@@ -167,13 +178,7 @@ fn the_default_camera_as_a_look_at_renders_the_scene_s_own_view() {
     let mut with_camera = body.clone();
     with_camera["camera"] = cam;
     let c = client();
-    let (own, looked) = (png(&c, &body), png(&c, &with_camera));
-    // The look-at rebuilds the camera's frame in f32 (a normalisation and two cross products),
-    // so a ray may move by an ulp and flip a pixel on an edge: the mean difference stays far
-    // below one 8-bit step.
-    let diff: u64 = own.as_raw().iter().zip(looked.as_raw()).map(|(a, b)| u64::from(a.abs_diff(*b))).sum();
-    let mean = diff as f64 / own.as_raw().len() as f64;
-    assert!(mean < 0.25, "mean difference {mean} of 255");
+    assert_renders_alike(&c, &body, &with_camera);
 }
 
 /// A scene the importer moved to the origin (the Cornell box under a node 10^6 m off) still
@@ -181,19 +186,11 @@ fn the_default_camera_as_a_look_at_renders_the_scene_s_own_view() {
 /// eye, and renders the scene's own view.
 #[test]
 fn a_far_scene_s_look_at_is_in_the_file_s_coordinates_and_renders_its_own_view() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.gltf")).unwrap();
-    let mut doc: Value = serde_json::from_str(&text).unwrap();
-    let s = doc["scene"].as_u64().unwrap_or(0) as usize;
-    let roots = doc["scenes"][s]["nodes"].clone();
-    let nodes = doc["nodes"].as_array_mut().unwrap();
-    nodes.push(json!({"name": "offset", "translation": [1e6, 0.0, -1e6], "children": roots}));
-    let root = nodes.len() - 1;
-    doc["scenes"][s]["nodes"] = json!([root]);
     let c = client();
     let r = c
         .post(format!("{}/v1/scenes", base()))
         .header("content-type", "model/gltf+json")
-        .body(doc.to_string())
+        .body(common::cornell_gltf_moved([1e6, 0.0, -1e6]))
         .send()
         .unwrap();
     assert!(r.status().is_success(), "{}", r.text().unwrap());
@@ -207,8 +204,5 @@ fn a_far_scene_s_look_at_is_in_the_file_s_coordinates_and_renders_its_own_view()
     let body = json!({"scene": id, "width": 32, "height": 32, "quality": "draft"});
     let mut with_camera = body.clone();
     with_camera["camera"] = far;
-    let (own, looked) = (png(&c, &body), png(&c, &with_camera));
-    let diff: u64 = own.as_raw().iter().zip(looked.as_raw()).map(|(a, b)| u64::from(a.abs_diff(*b))).sum();
-    let mean = diff as f64 / own.as_raw().len() as f64;
-    assert!(mean < 0.25, "mean difference {mean} of 255");
+    assert_renders_alike(&c, &body, &with_camera);
 }

@@ -227,8 +227,9 @@ fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, Api
         }
         Ok(DVec3::from_array(v))
     };
-    let position = vec("position", c.position)?;
-    let target = vec("target", c.target)?;
+    // In the scene's own coordinates, where the renderer's f32 camera lives.
+    let position = vec("position", c.position)? - origin;
+    let target = vec("target", c.target)? - origin;
     let up = vec("up", c.up.unwrap_or([0.0, 1.0, 0.0]))?;
     let forward = target - position;
     // Both in f32 too: the renderer's direction must not vanish in rounding.
@@ -247,5 +248,5 @@ fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, Api
         Some(d) => bounded("camera.yfov_deg", d, 0.01, 179.9)?.to_radians(),
     };
     let to32 = |v: DVec3| -> Vec3 { v.as_vec3() };
-    Ok(Camera::look_at(to32(position - origin), to32(target - origin), to32(up.normalize()), yfov))
+    Ok(Camera::look_at(to32(position), to32(target), to32(up.normalize()), yfov))
 }

@@ -184,3 +184,18 @@ pub fn png(image: image::DynamicImage) -> Vec<u8> {
     image.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png).expect("PNG encodes");
     out
 }
+
+/// `scenes/cornell.gltf` as glTF JSON with its whole scene under one more root node translated
+/// by `offset`: the box as a file far from the origin would hold it.
+pub fn cornell_gltf_moved(offset: [f64; 3]) -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.gltf");
+    let text = std::fs::read_to_string(path).expect("scenes/cornell.gltf is in the checkout");
+    let mut doc: serde_json::Value = serde_json::from_str(&text).expect("scenes/cornell.gltf is JSON");
+    let scene = doc["scene"].as_u64().unwrap_or(0) as usize;
+    let roots = doc["scenes"][scene]["nodes"].clone();
+    let Some(nodes) = doc["nodes"].as_array_mut() else { panic!("scenes/cornell.gltf has no nodes") };
+    nodes.push(serde_json::json!({"name": "offset", "translation": offset, "children": roots}));
+    let root = nodes.len() - 1;
+    doc["scenes"][scene]["nodes"] = serde_json::json!([root]);
+    doc.to_string()
+}
