@@ -281,6 +281,10 @@ struct RenderArgs {
     /// image instead of being re-evaluated per pixel.
     #[arg(long)]
     detail_share: Option<f32>,
+    /// Final gather rays per side per eye sample where cluster links light a surface (0: take
+    /// the element's radiance there).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=64))]
+    final_gather: Option<u32>,
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
@@ -456,6 +460,9 @@ fn render(a: RenderArgs) -> Result<(), String> {
     }
     if let Some(v) = a.detail_share {
         params.detail_share = v;
+    }
+    if let Some(v) = a.final_gather {
+        params.final_gather = v;
     }
     if let Some(v) = a.seed {
         params.seed = v;

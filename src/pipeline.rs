@@ -10,7 +10,7 @@ use crate::geometry::Tracer;
 use crate::render::{render_mesh, render_transport, Image, View, ViewTransport};
 use crate::rgb::Rgb;
 use crate::scene::{Camera, Scene, Sky};
-use crate::solver::{solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
+use crate::solver::{common_scale, solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
 
 /// What to render.
 #[derive(Clone, Debug)]
@@ -208,19 +208,33 @@ pub struct KeptView {
     pub view: View,
     /// The statistics of the render that made it.
     pub stats: Stats,
+    /// Its image, and the lights it was made under (see [`Hierarchy::lights`]).
+    pub image: Image,
+    lights: Vec<Rgb>,
 }
 
 impl KeptView {
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.transport.bytes() + self.view.bytes()
+        self.transport.bytes()
+            + self.view.bytes()
+            + self.image.pixels.capacity() * std::mem::size_of::<Rgb>()
+            + self.lights.capacity() * std::mem::size_of::<Rgb>()
     }
 
     /// The image of this view under `solved` (the same scene, camera and refinement, any
     /// emission): a re-weighing of the kept terms, no rays. No mesh picture is drawn.
     pub fn relit(&self, solved: &Solved) -> RenderOutput {
         let t0 = Instant::now();
-        let image = self.transport.image(&solved.hierarchy);
+        let image = match common_scale(&self.lights, &solved.hierarchy.lights()) {
+            // Every light scaled alike: so is every pixel.
+            Some(c) => Image {
+                width: self.image.width,
+                height: self.image.height,
+                pixels: self.image.pixels.iter().map(|&p| p * c).collect(),
+            },
+            None => self.transport.image(&solved.hierarchy),
+        };
         let mut stats = self.stats.clone();
         stats.iterations = solved.report.iterations;
         stats.residual = solved.report.residual;
@@ -326,7 +340,7 @@ pub fn view_scene_keeping(
         peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
         warnings,
     };
-    let kept = KeptView { transport, view, stats: stats.clone() };
+    let kept = KeptView { transport, view, stats: stats.clone(), image: image.clone(), lights: h.lights() };
     Ok((RenderOutput { image, mesh, stats }, kept))
 }
 
@@ -431,14 +445,20 @@ pub fn relight(
 ) -> Result<Solved, RenderError> {
     let t0 = Instant::now();
     let mut hierarchy = solved.hierarchy.clone();
+    let before = hierarchy.lights();
     hierarchy.set_emission(scene);
-    hierarchy.reset_radiance();
-    let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
-    let report = SolveReport {
-        refine_s: 0.0,
-        gather_s: t0.elapsed().as_secs_f64(),
-        iterations: it.iterations,
-        residual: it.residual,
+    let (iterations, residual) = match common_scale(&before, &hierarchy.lights()) {
+        // Every light scaled alike: the solution scales with them, no gather needed.
+        Some(c) => {
+            hierarchy.scale_radiance(c);
+            (0, solved.report.residual)
+        }
+        // From the old solution: it converges in fewer gathers the less the light changed.
+        None => {
+            let it = hierarchy.iterate(params.max_iterations, params.tolerance, progress)?;
+            (it.iterations, it.residual)
+        }
     };
+    let report = SolveReport { refine_s: 0.0, gather_s: t0.elapsed().as_secs_f64(), iterations, residual };
     Ok(Solved { hierarchy, report })
 }

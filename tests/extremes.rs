@@ -572,6 +572,15 @@ fn facing_pair() -> Scene {
     scene(polygons, vec![glossy("floor", 0.5, 0.3, 50.0), lamp_material()], camera)
 }
 
+/// [`facing_pair`] with a Lambertian wall beside the floor, clear of it: the lamp's light reaches
+/// the floor by sampling, the light between floor and wall through links that refine both.
+fn facing_pair_with_wall() -> Scene {
+    let mut s = facing_pair();
+    s.materials.push(Material::lambertian("wall", Rgb::splat(0.7)));
+    s.polygons.push(square(v(-1.0, 0.6, 0.0), 0.5, 0, true, 2, Rgb::BLACK));
+    s
+}
+
 #[test]
 fn smallest_aeps_refines_boundedly_or_stops_at_the_limit_with_a_clear_error() {
     let s = facing_pair();
@@ -590,6 +599,7 @@ fn smallest_aeps_refines_boundedly_or_stops_at_the_limit_with_a_clear_error() {
     assert!(all_finite_nonneg(&out.image));
     assert!(out.stats.elements < 100_000, "bounded refinement: {} elements", out.stats.elements);
     // Tight bounds with low limits: the limit error, naming the limit, not a hang.
+    let walled = facing_pair_with_wall();
     for (what, max_elements, max_triples) in
         [("elements", 64usize, 20_000_000usize), ("triples", 2_000_000, 64)]
     {
@@ -600,7 +610,7 @@ fn smallest_aeps_refines_boundedly_or_stops_at_the_limit_with_a_clear_error() {
             ..RenderSettings::default()
         };
         let t0 = std::time::Instant::now();
-        match render_scene(&s, &st, &Silent) {
+        match render_scene(&walled, &st, &Silent) {
             Err(RenderError::Solve(err @ SolveError::Limit { what: w, limit })) => {
                 let msg = err.to_string();
                 eprintln!("limit {what}: {msg} after {:.2} s", t0.elapsed().as_secs_f64());

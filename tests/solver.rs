@@ -426,6 +426,67 @@ fn a_box_face_at_its_foot_sees_the_lit_floor_before_it() {
 }
 
 #[test]
+fn a_floor_under_a_square_lamp_reads_the_analytic_point_form_factor_at_every_pixel() {
+    // The lamp's direct light is sampled at each pixel's own point, not taken from the element
+    // mesh: with nothing else in the scene a pixel is rho F(x) L, F the point-to-square form
+    // factor, however coarse the floor's elements.
+    let v = Vec3::new;
+    let (le, rho) = (5.0f32, 0.5f32);
+    let floor = rect(Vec3::ZERO, v(1.0, 0.0, 0.0), v(0.0, 0.0, 1.0), Vec3::Y, 0, Rgb::BLACK);
+    let lamp_c = v(0.3, 0.6, -0.2);
+    let lamp = rect(lamp_c, v(0.25, 0.0, 0.0), v(0.0, 0.0, 0.25), Vec3::NEG_Y, 1, Rgb::splat(le));
+    let lamp_corners: Vec<Vec3> = lamp.corners().to_vec();
+    let camera = Camera::look_at(v(0.0, 3.0, 0.01), Vec3::ZERO, Vec3::Y, 30f32.to_radians());
+    let scene = room(
+        vec![floor, lamp],
+        vec![Material::lambertian("floor", Rgb::splat(rho)), Material::lambertian("lamp", Rgb::BLACK)],
+        camera.clone(),
+    );
+    let n = 64u32;
+    let settings = RenderSettings { width: n, height: n, ..RenderSettings::default() };
+    let out = render_scene(&scene, &settings, &Silent).expect("render");
+    let (mut worst, mut squares, mut checked) = (0.0f32, 0.0f32, 0);
+    for y in 0..n {
+        for x in 0..n {
+            // The analytic value averaged over the pixel's footprint on the floor (4 x 4 points);
+            // pixels that see the lamp or leave the floor are skipped.
+            let mut sum = 0.0f32;
+            let mut inside = true;
+            for s in 0..16u32 {
+                let sx = (x as f32 + ((s % 4) as f32 + 0.5) / 4.0) / n as f32;
+                let sy = (y as f32 + ((s / 4) as f32 + 0.5) / 4.0) / n as f32;
+                let d = camera.ray_direction(sx, sy, 1.0);
+                let p = camera.position + d * (-camera.position.y / d.y);
+                let q = camera.position + d * ((lamp_c.y - camera.position.y) / d.y);
+                let behind_lamp = (q.x - lamp_c.x).abs() < 0.27 && (q.z - lamp_c.z).abs() < 0.27;
+                inside &= p.x.abs() < 0.95 && p.z.abs() < 0.95 && !behind_lamp;
+                let f = trirad::geometry::form_factor::form_factor_point_polygon(
+                    p,
+                    Vec3::Y,
+                    &lamp_corners,
+                    Vec3::NEG_Y,
+                );
+                sum += rho * f * le / 16.0;
+            }
+            if !inside {
+                continue;
+            }
+            let got = out.image.get(x, y).mean();
+            worst = worst.max((got / sum - 1.0).abs());
+            squares += (got / sum - 1.0).powi(2);
+            checked += 1;
+        }
+    }
+    let rms = (squares / checked as f32).sqrt();
+    eprintln!("floor under a lamp: {checked} pixels, relative error rms {rms:.4}, worst {worst:.4}");
+    assert!(checked > 1000, "{checked} pixels checked");
+    // The pixel takes the form factor at the centroid of its four jittered samples, which strays
+    // from the footprint's mean where the form factor changes fastest.
+    assert!(rms < 0.006, "rms {rms}");
+    assert!(worst < 0.025, "worst pixel {worst}");
+}
+
+#[test]
 fn pixels_on_a_lamp_edge_read_the_lamp_covering_them() {
     // A lamp seen directly, its edges at odd fractions of a pixel. A pixel whose first samples
     // all miss a sliver of lamp used to read 0; each pixel must read the lamp's radiance times

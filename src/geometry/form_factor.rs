@@ -5,6 +5,8 @@ use std::f32::consts::PI;
 
 use glam::Vec3;
 
+use super::PatchGeom;
+
 /// `Fd`: form factor from a differential area at `p` (normal `n`) to a disk of area `area`
 /// centred at `c` with normal `nc` facing `p`: `A cos θp cos θc / (π r² + A)`.
 /// Bounded by 1 however close the disk is, so touching patches do not blow up.
@@ -65,6 +67,17 @@ pub fn form_factor_point_polygon(p: Vec3, n: Vec3, corners: &[Vec3], nc: Vec3) -
         sum += angle * n.dot(cross) / len;
     }
     (sum.abs() / (2.0 * PI)).min(1.0)
+}
+
+/// Form factor from a differential area at `x` to patch `src`: the exact polygon formula where
+/// the patch is near, the disk estimate where it is far enough for the two to agree to 0.1%.
+pub fn form_factor_point_patch(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
+    let d2 = (src.center - x).length_squared();
+    if src.radius * src.radius < 2e-3 * d2 {
+        form_factor_disk(x, n, src.center, src.normal, src.area)
+    } else {
+        form_factor_point_polygon(x, n, src.vertices(), src.normal)
+    }
 }
 
 /// `atan2(y, x)` for `y >= 0` (the angle between two vectors, from the length of their cross

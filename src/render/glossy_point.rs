@@ -8,22 +8,11 @@ use glam::{Vec2, Vec3};
 use super::eye::{EyeSource, View};
 use super::view::{element_terms, PixelShadows, SurfacePoint, Term, TermKind};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
-use crate::geometry::form_factor::{form_factor_disk, form_factor_point_polygon};
+use crate::geometry::form_factor::form_factor_point_patch;
 use crate::geometry::patch::locate_child;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
 use crate::scene::Scene;
 use crate::solver::Hierarchy;
-
-/// Form factor from a differential area at `x` to patch `src`: the exact polygon formula where
-/// the patch is near, the disk estimate where it is far enough for the two to agree to 0.1%.
-pub(super) fn point_form_factor(x: Vec3, n: Vec3, src: &PatchGeom) -> f32 {
-    let d2 = (src.center - x).length_squared();
-    if src.radius * src.radius < 2e-3 * d2 {
-        form_factor_disk(x, n, src.center, src.normal, src.area)
-    } else {
-        form_factor_point_polygon(x, n, src.vertices(), src.normal)
-    }
-}
 
 /// The glossy transport toward the eye through one point `x` of a reflector with normal `n`,
 /// seen from direction `wr`: `π F(x, piece) fg(piece -> x -> eye)` over the pieces of an eye
@@ -193,7 +182,7 @@ impl<'h> GlossyPoint<'h> {
             }
             return;
         }
-        let f = point_form_factor(self.x, self.n, src);
+        let f = form_factor_point_patch(self.x, self.n, src);
         if f <= 0.0 {
             return;
         }

@@ -2,6 +2,7 @@
 
 mod coverage;
 mod eye;
+mod final_gather;
 mod glossy_point;
 pub mod image;
 mod lights;

@@ -8,14 +8,18 @@ use glam::{DVec2, Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, CoverWeights, Footprints};
-use super::glossy_point::{glossy_terms, point_form_factor, GlossySamples};
+use super::final_gather::gather_terms;
+use super::glossy_point::{glossy_terms, GlossySamples};
 use super::lights::{light_terms, sky_terms};
+use crate::geometry::form_factor::form_factor_point_patch;
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, Tracer};
 use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Camera, Scene};
+use crate::solver::direct::DirectIrradiance;
+use crate::solver::emitters::{faces, Tally};
 use crate::solver::{DLink, Hierarchy, Phase, Progress, SolveError, SolverParams};
 
 // The view and the mesh picture live in their own modules; their paths here stay as they were.
@@ -44,6 +48,9 @@ pub enum TermKind {
     Cluster,
     /// The colour of light `src` of the scene (a punctual light or a part of the sky).
     Light,
+    /// The radiance of patch `src` toward a Lambertian receiver (its glossy interaction `node`,
+    /// or `u32::MAX`): as `Radiance` but without a sampled emitter's emission.
+    Linked,
 }
 
 /// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
@@ -66,6 +73,16 @@ impl Term {
         Term { src, node, kind: TermKind::Radiance, w }
     }
 
+    /// A weight on what patch `src` sends a Lambertian receiver through a link.
+    pub(super) fn linked(src: u32, node: u32, w: Rgb) -> Term {
+        Term { src, node, kind: TermKind::Linked, w }
+    }
+
+    /// A weight on the emission of input polygon `src`.
+    pub(super) fn emission(src: u32, w: Rgb) -> Term {
+        Term { src, node: u32::MAX, kind: TermKind::Emission, w }
+    }
+
     /// The term's radiance under the hierarchy's current solution; `clusters` holds the
     /// intensities of the view's cluster sources under it.
     pub fn value(&self, h: &Hierarchy, clusters: &[Rgb]) -> Rgb {
@@ -74,6 +91,7 @@ impl Term {
             TermKind::Radiance => h.source_radiance(self.src, self.node),
             TermKind::Cluster => clusters[self.src as usize],
             TermKind::Light => h.direct.colour[self.src as usize],
+            TermKind::Linked => h.linked_radiance(self.src, self.node),
         };
         radiance * self.w
     }
@@ -236,6 +254,7 @@ fn pixel_terms(
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
     let covers = footprints.in_pixel((x, y));
+    let base_side = params.spp_side.max(1);
     let pass = |side: u32,
                 shadow_side: u32,
                 exact: bool,
@@ -244,7 +263,16 @@ fn pixel_terms(
                 terms: &mut Vec<Term>| {
         terms.clear();
         let n = side * side;
+        // Final gather rays per side per sample: about the preset's count over the pixel.
+        let gather_side = (params.final_gather * base_side + side / 2) / side.max(1);
+        let gather_side = if params.final_gather > 0 { gather_side.max(1) } else { 0 };
         let penumbra_side = ((PENUMBRA_RAYS as f32 / n as f32).sqrt().round() as u32).max(1);
+        // Which stratum of a source each sample's shadow rays take, shuffled: in sample order the
+        // samples on one side of an edge through the pixel would all look at one side of the
+        // source (a floor at a box's foot saw only the lamp's hidden half).
+        let mut order: Vec<u32> = (0..n).collect();
+        rng.shuffle(&mut order);
+        let order = &order;
         let mut positions: Vec<DVec2> = Vec::with_capacity(if exact { n as usize } else { 0 });
         // What the texel at a sample is over its polygon's transport reflectance.
         // The surface each sample sees, the element under it and the texel there over the
@@ -315,14 +343,18 @@ fn pixel_terms(
                 Some(g) => {
                     g.count += 1;
                     g.sum += sp.point;
+                    g.shading += sp.shading;
                     g.texture += *texture;
                 }
                 None => groups.push(ElementSamples {
                     element: *p,
                     count: 1,
                     sum: sp.point,
+                    shading: sp.shading,
+                    gathered: gather_side > 0 && h.clustered.get(sp.input as usize).copied().unwrap_or(false),
                     texture: *texture,
                     links: Vec::new(),
+                    emitters: Vec::new(),
                     points: Vec::new(),
                 }),
             }
@@ -330,10 +362,19 @@ fn pixel_terms(
         for g in &mut groups {
             let normal = h.patches[g.element as usize].geom.normal;
             let centroid = g.sum / g.count as f32 + normal * eps;
-            for k in pixel_detail_links(h, g.element, params.detail_share) {
+            for k in pixel_detail_links(h, g.element, params.detail_share).filter(|_| !g.gathered) {
                 let l = &h.detail_links[k];
-                let f = point_form_factor(centroid, normal, &h.patches[l.src as usize].geom);
-                g.links.push(LinkSum { link: k as u32, ff: f, seen: 0.0, lit: false, shadowed: false });
+                let f = form_factor_point_patch(centroid, normal, &h.patches[l.src as usize].geom);
+                g.links.push(LinkSum::new(k as u32, f));
+            }
+            // The emitters' direct light follows the shading normal, as a path tracer's
+            // next-event estimate does (the cosine about it, directions below the geometric
+            // surface left out by the shadow rays).
+            let shading = g.shading.normalize_or(normal);
+            for (k, d) in pixel_emitters(h, g.element, params.detail_share) {
+                let ff = form_factor_point_patch(centroid, shading, &h.direct.emitter_geoms[k]);
+                let (mean, partly) = d.map_or((0.0, false), |d| (d.g, d.partly));
+                g.emitters.push(EmitterSum { emitter: k as u32, ff, mean, partly, tally: Tally::default() });
             }
         }
         let mut glossy: Vec<GlossySamples> = Vec::new();
@@ -348,12 +389,31 @@ fn pixel_terms(
             };
             let tex = *tex;
             let s = s as u32;
-            let mut shadows = PixelShadows { rng, spp_side: side, ray_side: shadow_side };
+            let mut shadows = PixelShadows { rng, order, spp_side: side, ray_side: shadow_side };
             let mut shadow = shadows.sampler(s);
             let xs = sp.point + sp.normal * eps;
-            let counted = groups.iter().any(|g| g.element == *p);
+            let group = groups.iter().position(|g| g.element == *p);
+            // A gathered sample takes every light at its own point, not the element's mean.
+            let counted = group.is_some_and(|g| !groups[g].gathered);
             light_terms(scene, tracer, h, sp, *p, counted, tex, cam.position, shadow.rng, terms);
-            match groups.iter_mut().find(|g| g.element == *p) {
+            match group.map(|g| &mut groups[g]) {
+                Some(g) if g.gathered => {
+                    let rho = h.rho_d[sp.input as usize] * tex;
+                    gather_terms(scene, tracer, h, (sp, xs, *p), rho, gather_side, shadow.rng, terms);
+                    if !scene.polygons[sp.input as usize].emission.is_black() {
+                        terms.push(Term::emission(sp.input, Rgb::splat(1.0)));
+                    }
+                    for sum in &mut g.emitters {
+                        sum.cast(
+                            tracer,
+                            h,
+                            (s, xs, sp),
+                            (order, side, shadow_side, penumbra_side),
+                            shadow.rng,
+                        );
+                    }
+                    g.points.push((s, xs, sp.normal));
+                }
                 Some(g) => {
                     // The element's radiance includes its emission (and a textured polygon
                     // does not emit, so the texel over the element's own mean scales all of it).
@@ -365,9 +425,16 @@ fn pixel_terms(
                         } else {
                             1.0
                         };
-                        sum.seen += sum.ff * v;
-                        sum.lit |= v > 0.0;
-                        sum.shadowed |= v < 1.0;
+                        sum.add(v);
+                    }
+                    for sum in &mut g.emitters {
+                        sum.cast(
+                            tracer,
+                            h,
+                            (s, xs, sp),
+                            (order, side, shadow_side, penumbra_side),
+                            shadow.rng,
+                        );
                     }
                     g.points.push((s, xs, sp.normal));
                 }
@@ -391,7 +458,7 @@ fn pixel_terms(
         }
         for g in &glossy {
             let start = terms.len();
-            let mut shadows = PixelShadows { rng, spp_side: side, ray_side: shadow_side };
+            let mut shadows = PixelShadows { rng, order, spp_side: side, ray_side: shadow_side };
             glossy_terms(scene, tracer, h, view, cam.position, g, &mut shadows, params.detail_share, terms);
             scale_from(terms, start, Some(g.input()));
         }
@@ -399,25 +466,28 @@ fn pixel_terms(
             let start = terms.len();
             let rho_d =
                 h.rho_d[h.patches[g.element as usize].geom.key.input as usize] * (g.texture / g.count as f32);
+            // The pixel is in a source's penumbra where its few rays disagree: the visible part
+            // is estimated again with more of them.
+            let mut penumbra = |sum: &LinkSum, src: &PatchGeom, emits: bool| {
+                if sum.lit && sum.shadowed && emits && penumbra_side > shadow_side {
+                    let mut shadows =
+                        PixelShadows { rng: &mut *rng, order, spp_side: side, ray_side: penumbra_side };
+                    g.points
+                        .iter()
+                        .map(|&(s, xs, normal)| {
+                            sum.ff * shadows.sampler(s).visible_fraction(tracer, xs, normal, src)
+                        })
+                        .sum()
+                } else {
+                    sum.seen
+                }
+            };
             let mut seen: Vec<f32> = g
                 .links
                 .iter()
                 .map(|sum| {
-                    let l = &h.detail_links[sum.link as usize];
-                    let src = &h.patches[l.src as usize].geom;
-                    let emits = !scene.polygons[src.key.input as usize].emission.is_black();
-                    if sum.lit && sum.shadowed && emits && penumbra_side > shadow_side {
-                        // The pixel is in this source's penumbra: its few rays disagree, so the
-                        // visible part is estimated again with more of them.
-                        let mut fv = 0.0;
-                        let mut shadows = PixelShadows { rng, spp_side: side, ray_side: penumbra_side };
-                        for &(s, xs, normal) in &g.points {
-                            fv += sum.ff * shadows.sampler(s).visible_fraction(tracer, xs, normal, src);
-                        }
-                        fv
-                    } else {
-                        sum.seen
-                    }
+                    let src = &h.patches[h.detail_links[sum.link as usize].src as usize].geom;
+                    penumbra(sum, src, !scene.polygons[src.key.input as usize].emission.is_black())
                 })
                 .collect();
             let count = g.count as f32;
@@ -425,7 +495,28 @@ fn pixel_terms(
             for (sum, fv) in g.links.iter().zip(seen) {
                 let l = &h.detail_links[sum.link as usize];
                 let w = rho_d * (fv - count * l.ff);
-                terms.push(Term::radiance(l.src, l.src_node, w));
+                terms.push(Term::linked(l.src, l.src_node, w));
+            }
+            let shading = g.shading.normalize_or(h.patches[g.element as usize].geom.normal);
+            for sum in &g.emitters {
+                let e = &h.direct.emitter_geoms[sum.emitter as usize];
+                let mut tally = sum.tally;
+                if !sum.partly && tally.lit() && tally.shadowed() && penumbra_side > shadow_side {
+                    // The element's points all saw the emitter alike, but this pixel's rays
+                    // disagree: it is on a shadow's edge after all.
+                    let mut shadows =
+                        PixelShadows { rng: &mut *rng, order, spp_side: side, ray_side: penumbra_side };
+                    for &(s, xs, normal) in &g.points {
+                        let t = shadows.sampler(s).tally(tracer, xs, (normal, shading), e);
+                        tally.weight += t.weight;
+                        tally.seen += t.seen;
+                    }
+                }
+                let fv = count * sum.ff * tally.fraction();
+                // A gathered element's radiance is not in the pixel: the emitter counts whole.
+                let mean = if g.gathered { 0.0 } else { sum.mean };
+                let w = rho_d * (fv - count * mean * std::f32::consts::FRAC_1_PI);
+                terms.push(Term::emission(h.direct.emitters[sum.emitter as usize], w));
             }
             scale_from(terms, start, Some(h.patches[g.element as usize].geom.key.input));
         }
@@ -635,7 +726,7 @@ fn trace_eye_ray(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> (Op
 }
 
 /// The surface point of a front-face hit.
-fn front_point(scene: &Scene, hit: &crate::geometry::Hit) -> SurfacePoint {
+pub(super) fn front_point(scene: &Scene, hit: &crate::geometry::Hit) -> SurfacePoint {
     let poly = &scene.polygons[hit.polygon as usize];
     let uv = polygon_uv(poly, hit.point);
     SurfacePoint {
@@ -658,10 +749,11 @@ pub(super) struct ShadowSampler<'r> {
     ray_side: u32,
 }
 
-/// How a pixel's shadow rays are laid out: its random numbers, its samples per side and the
-/// rays per side of each sample.
+/// How a pixel's shadow rays are laid out: its random numbers, which stratum each sample takes
+/// (a permutation of the samples), its samples per side and the rays per side of each sample.
 pub(super) struct PixelShadows<'r> {
     pub(super) rng: &'r mut Rng,
+    pub(super) order: &'r [u32],
     pub(super) spp_side: u32,
     pub(super) ray_side: u32,
 }
@@ -669,12 +761,28 @@ pub(super) struct PixelShadows<'r> {
 impl PixelShadows<'_> {
     /// The shadow sampler of the pixel's sample `s` (row-major over its `spp_side²`).
     pub(super) fn sampler(&mut self, s: u32) -> ShadowSampler<'_> {
+        let s = self.order.get(s as usize).copied().unwrap_or(s);
         let sample = (s % self.spp_side, s / self.spp_side);
         ShadowSampler { rng: self.rng, sample, spp_side: self.spp_side, ray_side: self.ray_side }
     }
 }
 
 impl ShadowSampler<'_> {
+    /// This sample's shadow rays toward sampled emitter `e` from `x` (normals `(ng, ns)`).
+    pub(super) fn tally(&mut self, tracer: &Tracer, x: Vec3, normals: (Vec3, Vec3), e: &PatchGeom) -> Tally {
+        let n = (self.ray_side * self.spp_side) as f32;
+        let mut tally = Tally::default();
+        for ry in 0..self.ray_side {
+            for rx in 0..self.ray_side {
+                let gx = (rx * self.spp_side + self.sample.0) as f32;
+                let gy = (ry * self.spp_side + self.sample.1) as f32;
+                let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
+                tally.cast(tracer, x, normals, e, uv);
+            }
+        }
+        tally
+    }
+
     pub(super) fn visible_fraction(
         &mut self,
         tracer: &Tracer,
@@ -733,7 +841,7 @@ pub(super) fn element_terms(
         .map(|&k| {
             let l = &h.detail_links[k];
             let src = &h.patches[l.src as usize].geom;
-            let f = point_form_factor(x, n, src);
+            let f = form_factor_point_patch(x, n, src);
             if l.vis < 1.0 && f > 0.0 {
                 f * shadow.visible_fraction(tracer, x, n, src)
             } else {
@@ -744,8 +852,79 @@ pub(super) fn element_terms(
     share_glossy_variation(h, |i| &h.detail_links[links[i]], &mut seen, 1.0);
     for (&k, f) in links.iter().zip(seen) {
         let l = &h.detail_links[k];
-        terms.push(Term::radiance(l.src, l.src_node, rho_d * (f - l.ff)));
+        terms.push(Term::linked(l.src, l.src_node, rho_d * (f - l.ff)));
     }
+    for (k, d) in pixel_emitters(h, p, detail_share) {
+        let e = &h.direct.emitter_geoms[k];
+        let f = form_factor_point_patch(x, n, e);
+        let fv = if f > 0.0 { f * shadow.tally(tracer, x, (n, n), e).fraction() } else { 0.0 };
+        let mean = d.map_or(0.0, |d| d.g);
+        terms.push(Term::emission(h.direct.emitters[k], rho_d * (fv - mean * std::f32::consts::FRAC_1_PI)));
+    }
+}
+
+/// The sampled emitters element `p`'s pixels evaluate at their own points, each with its index
+/// among the hierarchy's emitters and what the element keeps of it: every one whose light the
+/// element's mean holds at `detail_share` of its gathered light or more, and every one it faces
+/// but found hidden from its points (only rays from a pixel's own points can tell whether a
+/// sliver of it is seen there).
+fn pixel_emitters(
+    h: &Hierarchy,
+    p: u32,
+    detail_share: f32,
+) -> impl Iterator<Item = (usize, Option<&DirectIrradiance>)> + '_ {
+    let d = &h.direct;
+    let floor = detail_share * h.gather_weight[p as usize];
+    let eg = &h.patches[p as usize].geom;
+    (0..d.emitters.len()).filter_map(move |k| {
+        let kept = d.emitters_of(p).find(|&(j, _)| j == k).map(|(_, d)| d);
+        let e = &d.emitter_geoms[k];
+        let wanted = match kept {
+            Some(kept) => kept.g * std::f32::consts::FRAC_1_PI >= floor,
+            None => e.key.input != eg.key.input && faces(eg, e, 0.0),
+        };
+        wanted.then_some((k, kept))
+    })
+}
+
+impl EmitterSum {
+    /// Cast sample `s`'s shadow rays (at `xs`, on `sp`) toward the emitter: the preset's
+    /// `shadow_side` a side, or `penumbra_side` where the element is in its penumbra; `side` is
+    /// the pixel's samples a side.
+    fn cast(
+        &mut self,
+        tracer: &Tracer,
+        h: &Hierarchy,
+        (s, xs, sp): (u32, Vec3, &SurfacePoint),
+        (order, side, shadow_side, penumbra_side): (&[u32], u32, u32, u32),
+        rng: &mut Rng,
+    ) {
+        // Seen whole from every point of the element: its own rays stand (as a fully visible
+        // link's verdict does), where one ray a sample would put noise along contact edges.
+        if self.ff <= 0.0 || (self.mean > 0.0 && !self.partly) {
+            return;
+        }
+        let e = &h.direct.emitter_geoms[self.emitter as usize];
+        let ray_side = if self.partly { penumbra_side.max(shadow_side) } else { shadow_side };
+        let mut rays = PixelShadows { rng, order, spp_side: side, ray_side };
+        let t = rays.sampler(s).tally(tracer, xs, (sp.normal, sp.shading), e);
+        self.tally.weight += t.weight;
+        self.tally.seen += t.seen;
+    }
+}
+
+/// One sampled emitter over the samples of an element in a pixel.
+struct EmitterSum {
+    /// Index among the hierarchy's sampled emitters.
+    emitter: u32,
+    /// The point form factor at the samples' centroid, about their mean shading normal.
+    ff: f32,
+    /// The element's mean irradiance from it per unit radiance.
+    mean: f32,
+    /// The element is in its penumbra.
+    partly: bool,
+    /// The samples' shadow rays toward it.
+    tally: Tally,
 }
 
 /// The pieces of a glossy source each bring their radiance toward the element, constant over
@@ -812,9 +991,16 @@ struct ElementSamples {
     element: u32,
     count: u32,
     sum: Vec3,
+    /// Summed shading normals of the samples.
+    shading: Vec3,
+    /// The samples gather their diffuse light again (see `final_gather`) instead of taking the
+    /// element's radiance.
+    gathered: bool,
     /// Summed texel-over-element reflectance ratios of the samples (see `Scene::diffuse_at`).
     texture: Rgb,
     links: Vec<LinkSum>,
+    /// The sampled emitters over them.
+    emitters: Vec<EmitterSum>,
     /// Each sample's index in the pixel, offset point and normal.
     points: Vec<(u32, Vec3, Vec3)>,
 }
@@ -833,8 +1019,21 @@ struct LinkSum {
     shadowed: bool,
 }
 
+impl LinkSum {
+    fn new(link: u32, ff: f32) -> LinkSum {
+        LinkSum { link, ff, seen: 0.0, lit: false, shadowed: false }
+    }
+
+    /// One sample's visible fraction `v` of the source.
+    fn add(&mut self, v: f32) {
+        self.seen += self.ff * v;
+        self.lit |= v > 0.0;
+        self.shadowed |= v < 1.0;
+    }
+}
+
 /// The element of the hierarchy under surface point `sp`.
-fn element_at(scene: &Scene, h: &Hierarchy, sp: &SurfacePoint) -> u32 {
+pub(super) fn element_at(scene: &Scene, h: &Hierarchy, sp: &SurfacePoint) -> u32 {
     let mut p = h.roots[sp.input as usize];
     let mut uv = sp.uv;
     let tri = scene.polygons[sp.input as usize].is_triangle();

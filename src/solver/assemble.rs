@@ -196,6 +196,9 @@ pub struct Hierarchy {
     pub gather_weight: Vec<f32>,
     /// Direct light of the lights that are not surfaces, per element and glossy interaction.
     pub direct: super::direct::DirectLight,
+    /// Per input polygon, true when cluster or near links reach it (see
+    /// [`Hierarchy::clustered_receivers`]).
+    pub clustered: Vec<bool>,
 }
 
 impl Hierarchy {
@@ -237,6 +240,7 @@ impl Hierarchy {
             input_weights: refined.weights.clone(),
             gather_weight: Vec::new(),
             direct: Default::default(),
+            clustered: Vec::new(),
         };
         for (i, p) in scene.polygons.iter().enumerate() {
             h.roots.push(h.patches.len() as u32);
@@ -314,6 +318,7 @@ impl Hierarchy {
         }
         nl.sort_by_key(|l| receiver_order(&l.dst));
         h.nlinks = nl;
+        h.clustered = h.clustered_receivers();
         for &key in &refined.sky {
             h.ensure_patch(key);
         }
@@ -346,6 +351,12 @@ impl Hierarchy {
         h.expand_to_leaves(tracer, params);
         h.tints = patch_tints(scene, &h.patches);
         h.compute_direct(scene, tracer, params.seed);
+        // What a sampled emitter gives an element directly counts in its scale too, at the
+        // emitter's unit weight (its emission at unit radiance), as its links would have.
+        for p in 0..h.patches.len() as u32 {
+            let direct: f32 = h.direct.emitters_of(p).map(|(_, d)| d.g * std::f32::consts::FRAC_1_PI).sum();
+            h.gather_weight[p as usize] += direct;
+        }
         super::check_process_memory()?;
         Ok(h)
     }
@@ -449,6 +460,7 @@ impl Hierarchy {
             + (self.emission.capacity() + self.rho_d.capacity()) * size_of::<Rgb>()
             + self.tints.capacity() * size_of::<[Rgb; 2]>()
             + self.direct.bytes()
+            + self.clustered.capacity()
     }
 }
 

@@ -5,6 +5,10 @@
 //! view evaluates both again at every pixel sample. What they reflect then travels through the
 //! links and triples like any other radiance.
 //!
+//! Sampled emitters (see [`super::emitters`]) are lights here too, after the scene's own:
+//! light `scene.lights.len() + k` is emitting polygon `emitters[k]`, its colour that polygon's
+//! emission. Their glossy reflection is not kept here but travels through the triples.
+//!
 //! Every value is kept per unit of its light's colour, so a re-light only re-weighs.
 
 use std::f32::consts::PI;
@@ -13,6 +17,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::assemble::Hierarchy;
+use super::emitters::{faces, point_light, rays_side, sampled_emitters};
 use super::interactions::Target;
 use crate::brdf::glossy_lobe;
 use crate::geometry::{PatchGeom, Tracer};
@@ -27,6 +32,9 @@ pub struct DirectIrradiance {
     pub light: u32,
     /// Mean irradiance over the element per unit colour.
     pub g: f32,
+    /// For a sampled emitter: the element's points disagreed about seeing it (it is in the
+    /// emitter's penumbra), so the view gives its pixels more shadow rays from the start.
+    pub partly: bool,
 }
 
 /// One light's glossy radiance along one interaction per unit of its colour.
@@ -48,6 +56,8 @@ const SKY_POINT_SIDE: u32 = 2;
 const SKY_DIRECTION_SIDE: u32 = 4;
 /// Directions per side for an input polygon's estimate in the radiance weights.
 const WEIGHT_SKY_SIDE: u32 = 2;
+/// Shadow rays per side toward each sampled emitter for that estimate.
+const WEIGHT_EMITTER_SIDE: u32 = 2;
 
 /// Points per side for an element of area `area` when Aeps is `aeps_abs`.
 fn point_side(area: f32, aeps_abs: f32) -> u32 {
@@ -164,7 +174,7 @@ fn patch_irradiance(
             sum / points.len() as f32
         };
         if e > 0.0 {
-            out.push(DirectIrradiance { light: li as u32, g: e });
+            out.push(DirectIrradiance { light: li as u32, g: e, partly: false });
         }
     }
     (out, partly)
@@ -194,6 +204,76 @@ fn patch_glossy(
     m.specular * (sum / points.len() as f32)
 }
 
+/// The mean irradiance each sampled emitter (`emitters`, light `first + k`) gives element `g`
+/// per unit radiance, from `side`² stratified points with [`rays_side`] shadow rays each, pushed
+/// onto `out`.
+fn area_irradiance(
+    tracer: &Tracer,
+    g: &PatchGeom,
+    emitters: &[PatchGeom],
+    (side, seed): (u32, u64),
+    first: u32,
+    out: &mut Vec<DirectIrradiance>,
+) {
+    let eps = tracer.epsilon();
+    let mut facing =
+        emitters.iter().enumerate().filter(|(_, e)| e.key.input != g.key.input && faces(g, e, eps));
+    if facing.clone().next().is_none() {
+        return;
+    }
+    let [w0, w1] = g.key.words();
+    let mut rng = Rng::new(hash_words(&[seed, 0x6172_6561, w0, w1]));
+    let points: Vec<Vec3> = patch_points(g, side, &mut rng).into_iter().map(|x| x + g.normal * eps).collect();
+    let rays = rays_side(side);
+    // Per facing emitter, per point: the irradiance it gives, whether some ray arrived and
+    // whether some was blocked.
+    let mut seen: Vec<(usize, Vec<PointLight>)> = Vec::new();
+    for (k, e) in facing.by_ref() {
+        let values = points
+            .iter()
+            .map(|&x| {
+                let (f, tally) = point_light(tracer, x, (g.normal, g.normal), e, rays, &mut rng);
+                (f * tally.fraction(), f > 0.0 && tally.lit(), f > 0.0 && tally.shadowed())
+            })
+            .collect();
+        seen.push((k, values));
+    }
+    // A point no emitter reaches may lie where back faces enclose the element (floor under a
+    // box standing on it): nothing sees it and it lights nothing, so the element's mean, which
+    // is what it reflects onward, is over the rest. It is enclosed when a ray from it toward an
+    // emitter meets a back face first.
+    let enclosed: Vec<bool> = (0..points.len())
+        .map(|i| {
+            let Some((k, _)) = seen.iter().find(|(_, v)| v[i].2) else { return false };
+            if seen.iter().any(|(_, v)| v[i].1) {
+                return false;
+            }
+            let d = (emitters[*k].center - points[i]).normalize_or_zero();
+            tracer.intersect(points[i], d, 0.0).is_some_and(|hit| !hit.front)
+        })
+        .collect();
+    let open = enclosed.iter().filter(|&&c| !c).count();
+    for (k, values) in seen {
+        let (mut sum, mut lit, mut dark) = (0.0f32, false, false);
+        for (&(v, l, d), &shut) in values.iter().zip(&enclosed) {
+            if shut && open > 0 {
+                continue;
+            }
+            sum += v;
+            lit |= l;
+            dark |= d;
+        }
+        let mean = sum / (if open > 0 { open } else { points.len() }) as f32;
+        if mean > 0.0 {
+            out.push(DirectIrradiance { light: first + k as u32, g: mean, partly: lit && dark });
+        }
+    }
+}
+
+/// One emitter's irradiance at one point of an element, whether some shadow ray arrived and
+/// whether some was blocked.
+type PointLight = (f32, bool, bool);
+
 /// Direct light per element of a hierarchy, in compressed rows.
 #[derive(Clone, Debug, Default)]
 pub struct DirectLight {
@@ -211,6 +291,14 @@ pub struct DirectLight {
     /// Per patch, true for an element that sees part of the sky and not all of it: the view
     /// evaluates the sky again at each of its samples (empty without a sky).
     pub sky_partly: Vec<bool>,
+    /// The sampled emitters' polygons: light `punctual + k` is polygon `emitters[k]`.
+    pub emitters: Vec<u32>,
+    /// Their geometry, as whole polygons.
+    pub emitter_geoms: Vec<PatchGeom>,
+    /// How many of the lights are the scene's own (punctual lights and the sky).
+    pub punctual: u32,
+    /// Per input polygon, true for a sampled emitter (empty when there is none).
+    pub sampled: Vec<bool>,
 }
 
 impl DirectLight {
@@ -222,6 +310,26 @@ impl DirectLight {
             + (self.start.capacity() + self.glossy_start.capacity()) * 4
             + self.colour.capacity() * size_of::<Rgb>()
             + self.sky_partly.capacity()
+            + self.emitters.capacity() * 4
+            + self.emitter_geoms.capacity() * size_of::<PatchGeom>()
+            + self.sampled.capacity()
+    }
+
+    /// True when input polygon `input` is a sampled emitter: its emission reaches Lambertian
+    /// surfaces from here, not through the links.
+    #[inline]
+    pub fn is_sampled(&self, input: u32) -> bool {
+        self.sampled.get(input as usize).copied().unwrap_or(false)
+    }
+
+    /// The lights of element `p` that are sampled emitters, each with its index among
+    /// [`DirectLight::emitters`].
+    pub fn emitters_of(&self, p: u32) -> impl Iterator<Item = (usize, &DirectIrradiance)> + '_ {
+        let first = self.punctual;
+        self.of_element(p)
+            .iter()
+            .filter(move |d| d.light >= first)
+            .map(move |d| ((d.light - first) as usize, d))
     }
 
     /// True when element `p` sees part of the sky and not all of it.
@@ -258,21 +366,35 @@ impl DirectLight {
 }
 
 impl Hierarchy {
-    /// Compute the direct light of `scene`'s lights on every element and glossy interaction.
+    /// Compute the direct light of `scene`'s lights and sampled emitters on every element, and
+    /// of its lights on every glossy interaction.
     pub(super) fn compute_direct(&mut self, scene: &Scene, tracer: &Tracer, seed: u64) {
-        if scene.lights.is_empty() {
+        let emitters = sampled_emitters(scene);
+        if scene.lights.is_empty() && emitters.is_empty() {
             self.direct = DirectLight::default();
             return;
         }
+        let punctual = scene.lights.len() as u32;
+        let emitter_geoms: Vec<PatchGeom> =
+            emitters.iter().map(|&e| PatchGeom::root(e, &scene.polygons[e as usize])).collect();
         let per_patch: Vec<(Vec<DirectIrradiance>, bool)> = (0..self.patches.len())
             .into_par_iter()
             .map(|p| {
                 let patch = &self.patches[p];
-                let input = patch.geom.key.input as usize;
-                if !patch.is_leaf() || !scene.material_of(&scene.polygons[input]).reflects() {
+                let poly = &scene.polygons[patch.geom.key.input as usize];
+                if !patch.is_leaf() || !scene.material_of(poly).reflects() {
                     return (Vec::new(), false);
                 }
-                patch_irradiance(scene, tracer, &patch.geom, point_side(patch.geom.area, self.aeps_abs), seed)
+                let side = point_side(patch.geom.area, self.aeps_abs);
+                let (mut lights, partly) = if scene.lights.is_empty() {
+                    (Vec::new(), false)
+                } else {
+                    patch_irradiance(scene, tracer, &patch.geom, side, seed)
+                };
+                if !scene.diffuse_of(poly).is_black() {
+                    area_irradiance(tracer, &patch.geom, &emitter_geoms, (side, seed), punctual, &mut lights);
+                }
+                (lights, partly)
             })
             .collect();
         let per_node: Vec<Vec<DirectGlossy>> = (0..self.nodes.len())
@@ -300,8 +422,13 @@ impl Hierarchy {
                     .collect()
             })
             .collect();
-        let mut d =
-            DirectLight { colour: scene.lights.iter().map(|l| l.intensity).collect(), ..Default::default() };
+        let mut colour: Vec<Rgb> = scene.lights.iter().map(|l| l.intensity).collect();
+        colour.extend(emitters.iter().map(|&e| scene.polygons[e as usize].emission));
+        let mut sampled = vec![false; if emitters.is_empty() { 0 } else { scene.polygons.len() }];
+        for &e in &emitters {
+            sampled[e as usize] = true;
+        }
+        let mut d = DirectLight { colour, emitters, emitter_geoms, punctual, sampled, ..Default::default() };
         d.start = Vec::with_capacity(per_patch.len() + 1);
         d.start.push(0);
         let has_sky = scene.lights.iter().any(|l| l.shape.is_sky());
@@ -334,17 +461,22 @@ impl Hierarchy {
     /// gather again afterwards.
     pub fn set_emission(&mut self, scene: &Scene) {
         self.emission = scene.polygons.iter().map(|p| p.emission).collect();
-        self.direct.colour = scene.lights.iter().map(|l| l.intensity).collect();
+        let mut colour: Vec<Rgb> = scene.lights.iter().map(|l| l.intensity).collect();
+        colour.extend(self.direct.emitters.iter().map(|&e| self.emission[e as usize]));
+        self.direct.colour = colour;
     }
 }
 
 /// The direct light each input polygon reflects, per channel, with every light at the
 /// strength refinement weighs it by (see `solver::unit_emission`): what the radiance weights
-/// count as the polygon's own light. One point per input (its centroid), a shadow ray per
-/// punctual light and a few sky rays: an estimate.
-pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<Rgb> {
-    if scene.lights.is_empty() {
-        return vec![Rgb::BLACK; scene.polygons.len()];
+/// count as the polygon's own light, from the scene's lights and (second) from its sampled
+/// emitters. One point per input (its centroid), a shadow ray per punctual light, a few sky
+/// rays and a few shadow rays per sampled emitter: an estimate.
+pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<(Rgb, Rgb)> {
+    let emitters: Vec<PatchGeom> =
+        sampled_emitters(scene).iter().map(|&e| PatchGeom::root(e, &scene.polygons[e as usize])).collect();
+    if scene.lights.is_empty() && emitters.is_empty() {
+        return vec![(Rgb::BLACK, Rgb::BLACK); scene.polygons.len()];
     }
     scene
         .polygons
@@ -365,7 +497,17 @@ pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<Rgb> {
                 };
                 e += l.intensity * g;
             }
-            e * (scene.diffuse_of(p) + m.specular) * (1.0 / PI)
+            let g = PatchGeom::root(i as u32, p);
+            let x = x + p.normal * tracer.epsilon();
+            let mut from_emitters = Rgb::BLACK;
+            for em in emitters.iter().filter(|em| em.key.input != i as u32 && faces(&g, em, tracer.epsilon()))
+            {
+                let (f, tally) =
+                    point_light(tracer, x, (p.normal, p.normal), em, WEIGHT_EMITTER_SIDE, &mut rng);
+                from_emitters += scene.polygons[em.key.input as usize].emission * (f * tally.fraction());
+            }
+            let rho = (scene.diffuse_of(p) + m.specular) * (1.0 / PI);
+            (e * rho, from_emitters * rho)
         })
         .collect()
 }

@@ -4,6 +4,7 @@
 use rayon::prelude::*;
 
 use super::assemble::{DLink, Hierarchy, Member, NONE, NO_SHARES};
+use super::gather_cluster::Carrier;
 use super::{Phase, Progress, SolveError};
 use crate::rgb::Rgb;
 
@@ -24,6 +25,26 @@ impl Hierarchy {
         self.patches[src as usize].b + self.glossy_radiance(src_node)
     }
 
+    /// The radiance of patch `src` toward a Lambertian receiver: [`Hierarchy::source_radiance`]
+    /// without the emission of a sampled emitter, whose direct light reaches Lambertian
+    /// surfaces through [`super::direct::DirectLight`] instead.
+    #[inline]
+    pub fn linked_radiance(&self, src: u32, src_node: u32) -> Rgb {
+        self.source_radiance(src, src_node) - self.sampled_emission(src)
+    }
+
+    /// The emission of patch `p` when its polygon is a sampled emitter (uniform, so every
+    /// patch of it has all of it), else black.
+    #[inline]
+    pub(super) fn sampled_emission(&self, p: u32) -> Rgb {
+        let input = self.patches[p as usize].geom.key.input;
+        if self.direct.is_sampled(input) {
+            self.emission[input as usize]
+        } else {
+            Rgb::BLACK
+        }
+    }
+
     /// The glossy radiance of interaction `node` toward its receiver; black for [`NONE`].
     #[inline]
     fn glossy_radiance(&self, node: u32) -> Rgb {
@@ -34,12 +55,13 @@ impl Hierarchy {
         }
     }
 
-    /// What expanded link `l` brings its element, `F` times the source's radiance toward it:
-    /// with `shares`, the source's children's radiance weighed by their shares of `F`.
+    /// What expanded link `l` brings its element, `F` times the source's radiance toward it
+    /// (as a Lambertian receiver takes it, see [`Hierarchy::linked_radiance`]): with `shares`,
+    /// the source's children's radiance weighed by their shares of `F`.
     #[inline]
     fn link_radiance(&self, l: &DLink, shares: [u16; 4]) -> Rgb {
         if shares == NO_SHARES {
-            return self.source_radiance(l.src, l.src_node) * l.ff;
+            return self.linked_radiance(l.src, l.src_node) * l.ff;
         }
         let kids = self.patches[l.src as usize].children;
         // Weights normalised first: a radiance near f32::MAX times 65535 would overflow.
@@ -48,7 +70,7 @@ impl Hierarchy {
         for (c, s) in kids.into_iter().zip(shares) {
             b += self.patches[c as usize].b * (f32::from(s) * w);
         }
-        (b + self.glossy_radiance(l.src_node)) * l.ff
+        (b - self.sampled_emission(l.src) + self.glossy_radiance(l.src_node)) * l.ff
     }
 
     /// The radiance of element `p` that has gathered `gathered` (reflected radiance at its
@@ -64,6 +86,25 @@ impl Hierarchy {
     #[inline]
     pub fn tint(&self, p: u32) -> [Rgb; 2] {
         self.tints.get(p as usize).copied().unwrap_or([Rgb::splat(1.0); 2])
+    }
+
+    /// Multiply every radiance of the solution by `c`, per channel: the solution under every
+    /// emitter and light scaled alike by `c` (transport is linear and keeps channels apart).
+    pub fn scale_radiance(&mut self, c: Rgb) {
+        for p in &mut self.patches {
+            p.b = p.b * c;
+            p.bg = p.bg * c;
+        }
+        for n in &mut self.nodes {
+            n.l = n.l * c;
+            n.lg = n.lg * c;
+        }
+    }
+
+    /// The lights' state of the solution: each input polygon's emission, then each light's colour.
+    pub fn lights(&self) -> Vec<Rgb> {
+        let colours = &self.direct.colour[..self.direct.punctual as usize];
+        self.emission.iter().chain(colours).copied().collect()
     }
 
     /// Reset radiances to the emission alone (for a new solve over the same links).
@@ -94,10 +135,18 @@ impl Hierarchy {
                 sum * self.rho_d[self.patches[p].geom.key.input as usize]
             })
             .collect();
-        let flux = if self.clinks.is_empty() && self.nlinks.is_empty() && self.ctlinks.is_empty() {
+        let flux = if self.clinks.is_empty() && self.nlinks.is_empty() {
             Vec::new()
         } else {
-            self.cluster_flux()
+            self.cluster_flux(Carrier::Lambertian)
+        };
+        // Triples from cluster sources carry sampled emitters' emission too.
+        let glossy_flux = if self.ctlinks.is_empty() {
+            Vec::new()
+        } else if self.direct.emitters.is_empty() && !flux.is_empty() {
+            flux.clone()
+        } else {
+            self.cluster_flux(Carrier::Glossy)
         };
         let lg: Vec<Rgb> = (0..self.nodes.len())
             .into_par_iter()
@@ -109,7 +158,10 @@ impl Hierarchy {
                 let (s, e) = (self.ctlink_start[n] as usize, self.ctlink_start[n + 1] as usize);
                 let from_clusters: Rgb = self.ctlinks[s..e]
                     .iter()
-                    .map(|l| self.intensity(&flux, Member::Cluster(l.src), NONE, l.dir) * l.r)
+                    .map(|l| {
+                        self.intensity(&glossy_flux, Member::Cluster(l.src), NONE, l.dir, Carrier::Glossy)
+                            * l.r
+                    })
                     .sum();
                 from_patches + from_clusters
             })
@@ -233,5 +285,46 @@ impl Hierarchy {
         }
         progress.report(Phase::Gather, 1.0);
         Ok(IterationReport { iterations, residual })
+    }
+}
+
+/// The factor `c` (per channel) with `new[i] = c ⊙ old[i]` for every `i`, when there is one: a
+/// re-light that scales every emitter and light alike, whose solution is the old one times `c`.
+/// Equal to within a float's rounding (1e-6 relative); a channel no light has is taken as 1.
+pub fn common_scale(old: &[Rgb], new: &[Rgb]) -> Option<Rgb> {
+    if old.len() != new.len() {
+        return None;
+    }
+    let channel = |get: fn(&Rgb) -> f32| -> Option<f32> {
+        let (o, n) = old.iter().zip(new).map(|(o, n)| (get(o), get(n))).max_by(|a, b| a.0.total_cmp(&b.0))?;
+        if o <= 0.0 {
+            return old.iter().zip(new).all(|(_, n)| get(n) == 0.0).then_some(1.0);
+        }
+        let c = n / o;
+        let same = old
+            .iter()
+            .zip(new)
+            .all(|(o, n)| (get(n) - c * get(o)).abs() <= 1e-6 * get(n).abs().max(c * get(o)));
+        (same && c.is_finite()).then_some(c)
+    };
+    Some(Rgb::new(channel(|c| c.r)?, channel(|c| c.g)?, channel(|c| c.b)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::common_scale;
+    use crate::rgb::Rgb;
+
+    #[test]
+    fn a_common_scale_is_found_only_when_every_light_scales_alike() {
+        let old = [Rgb::new(1.0, 2.0, 0.0), Rgb::BLACK, Rgb::new(4.0, 8.0, 0.0)];
+        let new = [Rgb::new(3.0, 1.0, 0.0), Rgb::BLACK, Rgb::new(12.0, 4.0, 0.0)];
+        assert_eq!(common_scale(&old, &new), Some(Rgb::new(3.0, 0.5, 1.0)));
+        // One light changed alone, or a dark one lit: no common factor.
+        let one = [Rgb::new(3.0, 1.0, 0.0), Rgb::BLACK, Rgb::new(4.0, 8.0, 0.0)];
+        assert_eq!(common_scale(&old, &one), None);
+        let lit = [Rgb::new(3.0, 1.0, 0.0), Rgb::splat(1.0), Rgb::new(12.0, 4.0, 0.0)];
+        assert_eq!(common_scale(&old, &lit), None);
+        assert_eq!(common_scale(&old, &old[..2]), None);
     }
 }

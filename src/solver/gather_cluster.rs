@@ -46,6 +46,17 @@ impl ColourVector {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct BinnedFlux([ColourVector; NORMAL_BINS]);
 
+/// What receives the light a source sends: a Lambertian surface (which takes a sampled
+/// emitter's direct light elsewhere, see [`Hierarchy::linked_radiance`]) or a glossy reflector
+/// (which takes all of it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Carrier {
+    /// Links into Lambertian receivers.
+    Lambertian,
+    /// Triples through glossy reflectors, and the view's glossy sources.
+    Glossy,
+}
+
 /// Clusters of at most this many members whose normal cone straddles a link's direction sum
 /// their members' intensities one by one; larger ones by normal bin.
 const EXACT_MEMBERS: u32 = 8;
@@ -60,7 +71,7 @@ const PARALLEL_MEMBERS: u32 = 2048;
 impl Hierarchy {
     /// `V_b = Σ_m L_m A_m n_m` of every cluster over its members of each normal bin, under the
     /// current radiances (children after parents in the arena, so one pass from the end).
-    pub(super) fn cluster_flux(&self) -> Vec<BinnedFlux> {
+    pub(super) fn cluster_flux(&self, carrier: Carrier) -> Vec<BinnedFlux> {
         let tree = &self.clusters;
         let mut v = vec![BinnedFlux::default(); tree.nodes.len()];
         for c in (0..tree.nodes.len()).rev() {
@@ -78,8 +89,12 @@ impl Hierarchy {
                         // A glossy member sends its mean glossy radiance over its receivers too:
                         // which way it goes is resolved only by links of its own.
                         let glossy = self.glossy_root(p).map_or(Rgb::BLACK, |r| self.nodes[r as usize].l);
-                        sum.0[normal_bin(n)]
-                            .add(&ColourVector::along((patch.b + glossy) * patch.geom.area, n));
+                        let root = self.roots[p as usize];
+                        let own = match carrier {
+                            Carrier::Lambertian => patch.b - self.sampled_emission(root),
+                            Carrier::Glossy => patch.b,
+                        };
+                        sum.0[normal_bin(n)].add(&ColourVector::along((own + glossy) * patch.geom.area, n));
                     }
                 }
             }
@@ -91,45 +106,89 @@ impl Hierarchy {
     /// Radiant intensity of `src` toward `d` (unit): a patch's radiance toward the receiver
     /// (with its interaction `node`'s glossy part, when it has one) times its projected area; a
     /// cluster's from its members' direction-independent radiance.
-    pub(super) fn intensity(&self, flux: &[BinnedFlux], src: Member, node: u32, d: Vec3) -> Rgb {
+    pub(super) fn intensity(
+        &self,
+        flux: &[BinnedFlux],
+        src: Member,
+        node: u32,
+        d: Vec3,
+        carrier: Carrier,
+    ) -> Rgb {
         match src {
             Member::Patch(p) => {
                 let g = &self.patches[p as usize].geom;
-                self.source_radiance(p, node) * (g.area * g.normal.dot(d).max(0.0))
+                let radiance = match carrier {
+                    Carrier::Lambertian => self.linked_radiance(p, node),
+                    Carrier::Glossy => self.source_radiance(p, node),
+                };
+                radiance * (g.area * g.normal.dot(d).max(0.0))
             }
-            Member::Cluster(c) => self.cluster_intensity(flux, Child::Cluster(c), d),
+            Member::Cluster(c) => self.cluster_intensity(flux, Child::Cluster(c), d, carrier),
         }
     }
 
     /// The intensities of clusters toward directions, `(cluster, unit direction)` each, under
-    /// the current radiances.
+    /// the current radiances, as glossy reflectors receive them (the view's cluster sources).
     pub fn cluster_intensities(&self, sources: &[(u32, Vec3)]) -> Vec<Rgb> {
         if sources.is_empty() {
             return Vec::new();
         }
-        let flux = self.cluster_flux();
-        sources.iter().map(|&(c, d)| self.intensity(&flux, Member::Cluster(c), NONE, d)).collect()
+        let flux = self.cluster_flux(Carrier::Glossy);
+        sources
+            .iter()
+            .map(|&(c, d)| self.intensity(&flux, Member::Cluster(c), NONE, d, Carrier::Glossy))
+            .collect()
     }
 
     /// Exact in the members' cosines where the normal cones place them (wholly in front of `d`
     /// or wholly behind), and member by member in clusters of at most [`EXACT_MEMBERS`]; a
     /// larger cluster whose cone straddles `d`'s terminator sums its normal bins, each as one
     /// vector (exact for every bin whose members all face `d` or all face away).
-    fn cluster_intensity(&self, flux: &[BinnedFlux], node: Child, d: Vec3) -> Rgb {
+    fn cluster_intensity(&self, flux: &[BinnedFlux], node: Child, d: Vec3, carrier: Carrier) -> Rgb {
         match node {
-            Child::Input(p) => self.intensity(flux, Member::Patch(self.roots[p as usize]), NONE, d),
+            Child::Input(p) => self.intensity(flux, Member::Patch(self.roots[p as usize]), NONE, d, carrier),
             Child::Cluster(c) => {
                 let n = &self.clusters.nodes[c as usize];
                 match n.normals.facing(d) {
                     Facing::All => flux[c as usize].0.iter().map(|v| v.dot(d)).sum(),
                     Facing::None => Rgb::BLACK,
                     Facing::Some if n.count <= EXACT_MEMBERS => {
-                        n.children.iter().map(|&ch| self.cluster_intensity(flux, ch, d)).sum()
+                        n.children.iter().map(|&ch| self.cluster_intensity(flux, ch, d, carrier)).sum()
                     }
                     Facing::Some => flux[c as usize].0.iter().map(|v| non_negative(v.dot(d))).sum(),
                 }
             }
         }
+    }
+
+    /// Per input polygon, true when a cluster or near link reaches it (at one of its patches,
+    /// or at a cluster that holds it): its light is then shared among members by their normals
+    /// alone, and the view gathers it again at each pixel (see `render::final_gather`).
+    pub fn clustered_receivers(&self) -> Vec<bool> {
+        let tree = &self.clusters;
+        let n = self.roots.len();
+        let mut out = vec![false; n];
+        // Runs of the tree's order that some link reaches, as a difference array.
+        let mut runs = vec![0i64; tree.order.len() + 1];
+        let dsts = self.clinks.iter().map(|l| l.dst).chain(self.nlinks.iter().map(|l| l.dst));
+        for dst in dsts {
+            match dst {
+                Member::Patch(p) => out[self.patches[p as usize].geom.key.input as usize] = true,
+                Member::Cluster(c) => {
+                    let node = &tree.nodes[c as usize];
+                    runs[node.first as usize] += 1;
+                    runs[(node.first + node.count) as usize] -= 1;
+                }
+            }
+        }
+        let mut depth = 0i64;
+        for (at, &input) in tree.order.iter().enumerate() {
+            depth += runs[at];
+            if depth > 0 {
+                out[input as usize] = true;
+            }
+        }
+        out
     }
 
     /// One gather over the cluster and near links: the radiance each patch receives through
@@ -144,13 +203,13 @@ impl Hierarchy {
             .clinks
             .par_iter()
             .with_min_len(64)
-            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir) * l.g)
+            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir, Carrier::Lambertian) * l.g)
             .collect();
         let near: Vec<Rgb> = self
             .nlinks
             .par_iter()
             .with_min_len(64)
-            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir) * l.g)
+            .map(|l| self.intensity(flux, l.src, l.src_node, l.dir, Carrier::Lambertian) * l.g)
             .collect();
         let reflect = |out: &mut [Rgb], p: usize, e: Rgb| {
             let input = self.patches[p].geom.key.input as usize;

@@ -11,6 +11,7 @@
 
 mod assemble;
 pub mod direct;
+pub mod emitters;
 pub mod estimate;
 mod expand;
 mod gather;
@@ -21,7 +22,7 @@ mod params;
 pub mod refine;
 mod weights;
 
-pub use assemble::{DLink, Hierarchy, Patch};
+pub use assemble::{DLink, Hierarchy, Member, Patch};
 pub use estimate::{canonical_split, Side, Weights};
 pub use expand::DETAIL_SPREAD;
 pub use interactions::{Node, Target};
@@ -100,7 +101,7 @@ pub fn check_process_memory() -> Result<(), SolveError> {
     }
 }
 
-pub use gather::IterationReport;
+pub use gather::{common_scale, IterationReport};
 
 use std::sync::Arc;
 use std::time::Instant;

@@ -46,6 +46,13 @@ pub struct SolverParams {
     /// small links skipped together leave pixels of a closed box 1.1-1.5% off E/(1-ρ).
     #[serde(default = "default_detail_share")]
     pub detail_share: f32,
+    /// Final gather rays per side per eye sample on surfaces that cluster links light (their
+    /// light is shared among members by normal alone): `final_gather²` cosine-distributed rays
+    /// read the radiance of what they meet, so the first bounce of indirect light follows the
+    /// real geometry; 0 takes the element's radiance instead. Pixels that take more eye samples
+    /// (edges) take fewer rays per sample, so a pixel casts about `(spp_side final_gather)²`.
+    #[serde(default = "default_final_gather")]
+    pub final_gather: u32,
     /// Seed of every jittered sample.
     pub seed: u64,
     /// Most elements (leaf patches) a solve may create.
@@ -96,6 +103,7 @@ impl Quality {
             refine_passes: default_refine_passes(),
             first_pass_tolerance: default_first_pass_tolerance(),
             detail_share: default_detail_share(),
+            final_gather: default_final_gather(),
             max_iterations: 100,
             tolerance: 1e-4,
             visibility_rays: 32,
@@ -145,6 +153,10 @@ impl Quality {
             },
         }
     }
+}
+
+fn default_final_gather() -> u32 {
+    8
 }
 
 fn default_detail_share() -> f32 {
@@ -232,6 +244,12 @@ impl SolverParams {
         }
         if self.max_memory_mb == 0 {
             return Err(SolveError::Invalid("max_memory_mb must be at least 1".into()));
+        }
+        if self.final_gather > 64 {
+            return Err(SolveError::Invalid(format!(
+                "final_gather must be in 0..=64, got {}",
+                self.final_gather
+            )));
         }
         if self.spp_side == 0 || self.spp_side > 16 {
             return Err(SolveError::Invalid(format!("spp_side must be in 1..=16, got {}", self.spp_side)));

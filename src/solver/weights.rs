@@ -17,11 +17,14 @@ pub fn radiance_weights(scene: &Scene, tracer: &Tracer) -> Weights {
         .iter()
         .map(|p| (scene.diffuse_of(p) + scene.material_of(p).specular).max_channel().min(1.0))
         .collect();
-    // Direct light from lights that are not surfaces counts as the lit polygon's own.
-    let own: Vec<f32> = super::direct::input_direct(scene, tracer)
+    // Direct light from lights that are not surfaces counts as the lit polygon's own; so does
+    // that of sampled emitters, which no link carries, but not in the scene's mean emission,
+    // which holds their emission already.
+    let direct = super::direct::input_direct(scene, tracer);
+    let own: Vec<f32> = direct
         .iter()
         .zip(&scene.polygons)
-        .map(|(d, p)| p.emission.max_channel() + d.max_channel())
+        .map(|((d, _), p)| p.emission.max_channel() + d.max_channel())
         .collect();
     for ((p, r), e) in scene.polygons.iter().zip(&rho).zip(&own) {
         area += p.area as f64;
@@ -32,7 +35,12 @@ pub fn radiance_weights(scene: &Scene, tracer: &Tracer) -> Weights {
     let e_avg = emitted / area;
     let rho_avg = (reflect / area).min(0.95);
     let ambient = e_avg / (1.0 - rho_avg);
-    let radiance = own.iter().zip(&rho).map(|(e, r)| e + r * ambient as f32).collect();
+    let radiance = own
+        .iter()
+        .zip(&rho)
+        .zip(&direct)
+        .map(|((e, r), (_, s))| e + s.max_channel() + r * ambient as f32)
+        .collect();
     let mut reference = (rho_avg * ambient) as f32;
     if !(reference > 0.0 && reference.is_finite()) {
         reference = (e_avg as f32).max(f32::MIN_POSITIVE);

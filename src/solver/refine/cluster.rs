@@ -60,6 +60,7 @@ use crate::geometry::cone::{sphere_cone, Cone};
 use crate::geometry::PatchKey;
 use crate::sampling::{hash_words, Rng};
 use crate::solver::estimate::{at_least, in_front_of, splittable, visibility};
+use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::{normal_bin, ClusterLink, DiffuseLink, End, NearLink, NORMAL_BINS};
 use crate::solver::{Phase, Progress, SolveError};
 
@@ -254,7 +255,7 @@ impl Walk<'_, '_> {
     /// Two patches: the patch refinement of section 3.2, from a visibility estimate of the pair.
     fn patch_pair(&self, i: PatchKey, j: PatchKey, out: &mut Vec<DiffuseLink>) {
         let ctx = self.ctx;
-        if i.input == j.input || !ctx.can_send(i.input as usize) {
+        if i.input == j.input || !ctx.can_send(i.input as usize, Carrier::Lambertian) {
             return;
         }
         let rho_d = ctx.inputs[j.input as usize].rho_d.max_channel();
@@ -275,7 +276,11 @@ impl Walk<'_, '_> {
     /// A pair with a cluster at one end or both: cull, link, or split (module docs).
     fn cluster_pair(&self, s: End, r: End, out: &mut DiffuseOut) -> Vec<Task> {
         let ctx = self.ctx;
-        let (a, b) = (self.ctx.end_view(self.clusters, s), self.ctx.end_view(self.clusters, r));
+        let lambertian = Carrier::Lambertian;
+        let (a, b) = (
+            self.ctx.end_view(self.clusters, s, lambertian),
+            self.ctx.end_view(self.clusters, r, lambertian),
+        );
         if !a.sends || b.rho_d <= 0.0 {
             return Vec::new();
         }
@@ -360,7 +365,8 @@ impl Walk<'_, '_> {
         match e {
             End::Cluster(c) => {
                 self.tree.nodes[c as usize].area > self.ctx.aeps_abs
-                    || matches!(other, End::Patch(k) if self.ctx.inputs[k.input as usize].emits)
+                    || matches!(other, End::Patch(k) if self.ctx.inputs[k.input as usize].emits
+                        && self.ctx.inputs[k.input as usize].sampled_emission <= 0.0)
             }
             End::Patch(key) => splittable(&self.ctx.patch_geom(key), self.ctx.aeps_abs),
         }

@@ -11,6 +11,7 @@ use crate::geometry::cone::Cone;
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
+use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::End;
 
 /// What the cluster bounds read of each cluster, over its members.
@@ -94,8 +95,9 @@ pub(super) fn can_face(normals: &Cone, dirs: &Cone) -> bool {
 }
 
 impl RefineContext<'_> {
-    /// Per cluster, children before parents, what the bounds read of its members.
-    pub(super) fn cluster_infos(&self) -> Vec<ClusterInfo> {
+    /// Per cluster, children before parents, what the bounds read of its members as sources
+    /// toward what `carrier` names.
+    pub(super) fn cluster_infos(&self, carrier: Carrier) -> Vec<ClusterInfo> {
         let tree = self.tree;
         let mut out = vec![ClusterInfo::default(); tree.nodes.len()];
         for c in (0..tree.nodes.len()).rev() {
@@ -105,10 +107,10 @@ impl RefineContext<'_> {
                 let part = match ch {
                     Child::Cluster(d) => out[d as usize],
                     Child::Input(p) => {
-                        let w = self.source_estimate(PatchKey::root(p)).0;
+                        let w = self.estimate_for(PatchKey::root(p), carrier).0;
                         let i = &self.inputs[p as usize];
                         ClusterInfo {
-                            sends: self.can_send(p as usize),
+                            sends: self.can_send(p as usize, carrier),
                             rho_d: i.rho_d.max_channel(),
                             weight: w,
                             weight_lo: w,
@@ -136,7 +138,9 @@ impl RefineContext<'_> {
         }
     }
 
-    pub(super) fn end_view(&self, clusters: &[ClusterInfo], end: End) -> EndView {
+    /// End `end` as a source toward what `carrier` names (whose bounds `clusters` hold) or
+    /// as a receiver.
+    pub(super) fn end_view(&self, clusters: &[ClusterInfo], end: End, carrier: Carrier) -> EndView {
         match end {
             End::Cluster(c) => {
                 let n = &self.tree.nodes[c as usize];
@@ -166,7 +170,7 @@ impl RefineContext<'_> {
                         (lo.min(*v), hi.max(*v))
                     });
                 let input = key.input as usize;
-                let (weight, spread) = self.source_estimate(key);
+                let (weight, spread) = self.estimate_for(key, carrier);
                 EndView {
                     center: g.center,
                     radius: g.radius,
@@ -175,7 +179,7 @@ impl RefineContext<'_> {
                     normals: Cone { axis: g.normal, half_angle: 0.0 },
                     lo,
                     hi,
-                    sends: self.can_send(input),
+                    sends: self.can_send(input, carrier),
                     rho_d: self.inputs[input].rho_d.max_channel(),
                     rho: (self.inputs[input].rho_d + self.inputs[input].rho_s).max_channel().min(1.0),
                     weight,

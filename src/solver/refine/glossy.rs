@@ -34,6 +34,7 @@ use crate::solver::estimate::{
     form_factor_error, in_front_of, lobe_bounds, patch_form_factor, splittable, visibility,
     visibility_to_point, Lobe,
 };
+use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::{End, TripleLink};
 
 /// The far end of a triple in the cluster walk.
@@ -135,13 +136,13 @@ impl GlossyWalk<'_, '_> {
     fn step(&mut self, i: End, k: Toward, out: &mut Vec<TripleLink>) -> Vec<(End, Toward)> {
         let ctx = self.ctx;
         let ji = self.j.key.input;
-        let a = ctx.end_view(self.clusters, i);
+        let a = ctx.end_view(self.clusters, i, Carrier::Glossy);
         if !a.sends || !self.sees_j(i, &a) {
             return Vec::new();
         }
         let b = match k {
             Toward::End(e) => {
-                let b = ctx.end_view(self.clusters, e);
+                let b = ctx.end_view(self.clusters, e, Carrier::Glossy);
                 if b.rho <= 0.0 || !self.sees_j(e, &b) {
                     return Vec::new();
                 }

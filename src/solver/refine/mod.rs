@@ -16,6 +16,7 @@ use super::estimate::{
     canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, visibility,
     Side, Weights,
 };
+use super::gather_cluster::Carrier;
 use super::links::{ClusterLink, DiffuseLink, NearLink, PriorRadiance, Refined, TripleLink};
 use super::weights::radiance_weights;
 use super::{Phase, Progress, SolveError, SolverParams};
@@ -40,6 +41,9 @@ struct InputInfo {
     alpha: f32,
     theta_bound: f32,
     emits: bool,
+    /// Its emission (max channel) when it is a sampled emitter, else 0: what its links into
+    /// Lambertian receivers do not carry (see `solver::emitters`).
+    sampled_emission: f32,
 }
 
 /// Everything refinement reads: scene, tracer, parameters, weights.
@@ -90,12 +94,14 @@ impl<'a> RefineContext<'a> {
         tracer: &'a Tracer,
         params: &SolverParams,
     ) -> RefineContext<'a> {
+        let sampled = super::emitters::sampled_emitters(scene);
         let inputs: Vec<InputInfo> = scene
             .polygons
             .iter()
             .enumerate()
             .map(|(i, p)| {
                 let m = scene.material_of(p);
+                let is_sampled = sampled.binary_search(&(i as u32)).is_ok();
                 InputInfo {
                     root: PatchGeom::root(i as u32, p),
                     rho_d: scene.diffuse_of(p),
@@ -103,6 +109,7 @@ impl<'a> RefineContext<'a> {
                     alpha: m.exponent,
                     theta_bound: m.theta_bound,
                     emits: !p.emission.is_black(),
+                    sampled_emission: if is_sampled { p.emission.max_channel() } else { 0.0 },
                 }
             })
             .collect();
@@ -176,14 +183,42 @@ impl<'a> RefineContext<'a> {
         }
     }
 
+    /// [`RefineContext::source_estimate`] of light leaving `key` toward a Lambertian receiver:
+    /// without a sampled emitter's emission, whose direct light is not linked.
+    fn linked_estimate(&self, key: PatchKey) -> (f32, f32) {
+        let (w, spread) = self.source_estimate(key);
+        ((w - self.inputs[key.input as usize].sampled_emission).max(0.0), spread)
+    }
+
+    /// The estimate of light leaving `key` toward what `carrier` names.
+    fn estimate_for(&self, key: PatchKey, carrier: Carrier) -> (f32, f32) {
+        match carrier {
+            Carrier::Lambertian => self.linked_estimate(key),
+            Carrier::Glossy => self.source_estimate(key),
+        }
+    }
+
+    /// The radiance weights of the inputs toward Lambertian receivers, as the view chooses its
+    /// per-pixel links by them.
+    fn linked_weights(&self) -> Vec<f32> {
+        self.weights
+            .radiance
+            .iter()
+            .zip(&self.inputs)
+            .map(|(w, i)| (w - i.sampled_emission).max(0.0))
+            .collect()
+    }
+
     fn is_glossy(&self, input: u32) -> bool {
         self.inputs[input as usize].rho_s.max_channel() > 0.0
     }
 
-    /// True when input `i` can ever send light: it emits or it reflects.
-    fn can_send(&self, i: usize) -> bool {
+    /// True when input `i` can ever send light toward what `carrier` names: it emits (a
+    /// sampled emitter only toward glossy reflectors) or it reflects.
+    fn can_send(&self, i: usize, carrier: Carrier) -> bool {
         let info = &self.inputs[i];
-        info.emits || info.rho_d.max_channel() > 0.0 || info.rho_s.max_channel() > 0.0
+        let emits = info.emits && (carrier == Carrier::Glossy || info.sampled_emission <= 0.0);
+        emits || info.rho_d.max_channel() > 0.0 || info.rho_s.max_channel() > 0.0
     }
 
     fn eps(&self) -> f32 {
@@ -237,10 +272,10 @@ impl<'a> RefineContext<'a> {
     /// with the view). A scene without an emitter has no light to carry: no links at all.
     pub fn refine_all(&self, progress: &dyn Progress) -> Result<Refined, SolveError> {
         if !self.scene.has_emitter() {
-            return Ok(Refined { weights: self.weights.radiance.clone(), ..Refined::default() });
+            return Ok(Refined { weights: self.linked_weights(), ..Refined::default() });
         }
-        let clusters = self.cluster_infos();
-        let diffuse = self.refine_links(&clusters, progress)?;
+        let diffuse = self.refine_links(&self.cluster_infos(Carrier::Lambertian), progress)?;
+        let clusters = self.cluster_infos(Carrier::Glossy);
         let k = self.inputs.len();
         let glossy: Vec<usize> = (0..k).filter(|&j| self.is_glossy(j as u32)).collect();
         let done = AtomicUsize::new(0);
@@ -294,7 +329,7 @@ impl<'a> RefineContext<'a> {
             near: diffuse.near,
             triples,
             sky: self.refine_sky(),
-            weights: self.weights.radiance.clone(),
+            weights: self.linked_weights(),
         })
     }
 
@@ -310,7 +345,7 @@ impl<'a> RefineContext<'a> {
             })
             .collect();
         let clustered = self.inputs.len() > cluster::ALL_PAIRS_INPUTS;
-        let clusters = if clustered { self.cluster_infos() } else { Vec::new() };
+        let clusters = if clustered { self.cluster_infos(Carrier::Glossy) } else { Vec::new() };
         let out: Vec<Vec<TripleLink>> = reflectors
             .par_iter()
             .map(|&j| {
@@ -352,7 +387,7 @@ impl<'a> RefineContext<'a> {
         if self.stopped() {
             return;
         }
-        let (radiance, spread) = self.source_estimate(i.key);
+        let (radiance, spread) = self.linked_estimate(i.key);
         let w = scale * radiance;
         let straddles = self.straddles(i, j) || self.straddles(j, i);
         // The disk estimate looks from centre to centre, and sees too little of a pair whose

@@ -18,6 +18,7 @@ use crate::solver::estimate::{
     at_least, canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate,
     visibility, visibility_from_points, visibility_to_point, Far, Side, EXPOSURE_POINTS,
 };
+use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::{End, TripleLink};
 
 impl RefineContext<'_> {
@@ -75,7 +76,7 @@ impl RefineContext<'_> {
         };
         for i in 0..self.inputs.len() {
             // `i` may be `k` itself: a wall standing on a glossy floor sees its own mirror image.
-            if i == j || !self.can_send(i) || !self.faces(i, j) {
+            if i == j || !self.can_send(i, Carrier::Glossy) || !self.faces(i, j) {
                 continue;
             }
             let pi = self.inputs[i].root;
@@ -720,6 +721,7 @@ mod tests {
             alpha: 500.0,
             theta_bound: 85f32.to_radians(),
             emits: false,
+            sampled_emission: 0.0,
         };
         let spread = |sampling: (u32, u32)| {
             let v: Vec<f64> = (0..200)
@@ -795,6 +797,7 @@ mod tests {
                     alpha,
                     theta_bound: 85f32.to_radians(),
                     emits: false,
+                    sampled_emission: 0.0,
                 };
                 let exact = quadrature(c, j.normal, &i, &k, alpha, info.theta_bound);
                 let mean = |share: f32, seeds: u64| {
