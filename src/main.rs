@@ -285,6 +285,10 @@ struct RenderArgs {
     /// the element's radiance there).
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=64))]
     final_gather: Option<u32>,
+    /// Rays per side per element by which surfaces that cluster links light gather their
+    /// indirect light (0: through their links).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=16))]
+    ray_links: Option<u32>,
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,
@@ -463,6 +467,9 @@ fn render(a: RenderArgs) -> Result<(), String> {
     }
     if let Some(v) = a.final_gather {
         params.final_gather = v;
+    }
+    if let Some(v) = a.ray_links {
+        params.ray_links = v;
     }
     if let Some(v) = a.seed {
         params.seed = v;

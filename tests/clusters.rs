@@ -53,8 +53,8 @@ fn a_clustered_furnace_renders_emission_over_one_minus_reflectance() {
         / out.image.pixels.len() as f32;
     eprintln!("clustered furnace: mean {m:.4}, {:.1}% of pixels within 3%", 100.0 * within);
     // Cluster links conserve the energy they carry (the mean); their distribution among members
-    // is an approximation, which the final gather takes one bounce away from the image: 97% of
-    // pixels within 3% (99.6% measured; 91.4% without the final gather).
+    // is an approximation, which ray links and the final gather replace: 97% of pixels within 3%
+    // (98.8% measured; 91.4% through the cluster links alone).
     assert!((m - 2.0).abs() < 0.02, "mean radiance {m}, expected 2");
     assert!(within > 0.97, "only {:.1}% of pixels within 3% of 2", 100.0 * within);
 }
@@ -136,8 +136,8 @@ fn a_clustered_room_agrees_with_the_path_tracer() {
     let d = relative_rmse(&ours.image, &reference);
     let ratio = mean(&ours.image) / mean(&reference);
     eprintln!("clustered room at normal vs 256 spp: rel RMSE {d:.3}, mean ratio {ratio:.3}");
-    // 0.051 and 0.987 measured, the 256-spp reference's own noise included (0.072 and 0.975
-    // without the final gather).
+    // 0.048 and 0.988 measured, the 256-spp reference's own noise included (0.072 and 0.975
+    // through the cluster links alone).
     assert!(d < 0.065, "relative RMSE {d}");
     assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
 }

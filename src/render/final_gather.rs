@@ -60,6 +60,10 @@ pub(super) fn gather_terms(
                     u32::MAX
                 };
                 terms.push(Term::linked(e, node, w));
+                let y = q.point + q.normal * tracer.epsilon();
+                for (k, delta) in h.direct_correction(tracer, (q.input, e), (y, q.normal), rng) {
+                    terms.push(Term::emission(h.direct.emitters[k], w * delta));
+                }
             }
             Some(_) => {}
         }

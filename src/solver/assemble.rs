@@ -199,6 +199,8 @@ pub struct Hierarchy {
     /// Per input polygon, true when cluster or near links reach it (see
     /// [`Hierarchy::clustered_receivers`]).
     pub clustered: Vec<bool>,
+    /// The rays the elements of those polygons gather their indirect light by.
+    pub ray_links: super::ray_links::RayLinks,
 }
 
 impl Hierarchy {
@@ -241,6 +243,7 @@ impl Hierarchy {
             gather_weight: Vec::new(),
             direct: Default::default(),
             clustered: Vec::new(),
+            ray_links: Default::default(),
         };
         for (i, p) in scene.polygons.iter().enumerate() {
             h.roots.push(h.patches.len() as u32);
@@ -351,6 +354,7 @@ impl Hierarchy {
         h.expand_to_leaves(tracer, params);
         h.tints = patch_tints(scene, &h.patches);
         h.compute_direct(scene, tracer, params.seed);
+        h.compute_ray_links(scene, tracer, params.ray_links, params.seed);
         // What a sampled emitter gives an element directly counts in its scale too, at the
         // emitter's unit weight (its emission at unit radiance), as its links would have.
         for p in 0..h.patches.len() as u32 {
@@ -461,6 +465,7 @@ impl Hierarchy {
             + self.tints.capacity() * size_of::<[Rgb; 2]>()
             + self.direct.bytes()
             + self.clustered.capacity()
+            + self.ray_links.bytes()
     }
 }
 

@@ -457,6 +457,32 @@ impl Hierarchy {
         e * self.rho_d[self.patches[p as usize].geom.key.input as usize] * (1.0 / PI)
     }
 
+    /// What the sampled emitters' direct light at the point `y` (lifted off its surface,
+    /// normal `n`) of element `e` of input `input` adds to the element's radiance there, against
+    /// its mean over the element, per unit of each emitter's emission (index among
+    /// [`DirectLight::emitters`]); one shadow ray each. The light a surface sends varies across
+    /// its element with its own shadows (a fin lit at its tip and dark at its root), which the
+    /// element's radiance averages away: a ray that meets it reads this too.
+    pub fn direct_correction<'a>(
+        &'a self,
+        tracer: &'a Tracer,
+        (input, e): (u32, u32),
+        (y, n): (Vec3, Vec3),
+        rng: &'a mut Rng,
+    ) -> impl Iterator<Item = (usize, Rgb)> + 'a {
+        let d = &self.direct;
+        let rho = self.rho_d[input as usize] * self.tint(e)[0] * (1.0 / PI);
+        let lit = !rho.is_black();
+        d.emitter_geoms.iter().enumerate().filter(move |(_, eg)| lit && eg.key.input != input).filter_map(
+            move |(k, eg)| {
+                let mean = d.emitters_of(e).find(|&(j, _)| j == k).map_or(0.0, |(_, s)| s.g);
+                let (f, tally) = point_light(tracer, y, (n, n), eg, 1, rng);
+                let delta = f * tally.fraction() - mean;
+                (delta != 0.0).then_some((k, rho * delta))
+            },
+        )
+    }
+
     /// Take `scene`'s emission and light colours (a re-light of the scene that was solved);
     /// gather again afterwards.
     pub fn set_emission(&mut self, scene: &Scene) {

@@ -126,6 +126,9 @@ impl Hierarchy {
             .into_par_iter()
             .with_min_len(256)
             .map(|p| {
+                if let Some(rays) = self.ray_links.of(p as u32) {
+                    return self.ray_gathered(rays, p as u32);
+                }
                 let (s, e) = (self.leaf_start[p] as usize, self.leaf_start[p + 1] as usize);
                 if s == e {
                     return Rgb::BLACK;
@@ -167,8 +170,9 @@ impl Hierarchy {
             })
             .collect();
         let from_clusters = self.gather_clusters(&flux);
-        for ((p, g), c) in self.patches.iter_mut().zip(bg).zip(from_clusters) {
-            p.bg = g + c;
+        for (i, ((p, g), c)) in self.patches.iter_mut().zip(bg).zip(from_clusters).enumerate() {
+            // A ray-linked element's rays see all it receives: no link adds to them.
+            p.bg = if self.ray_links.of(i as u32).is_some() { g } else { g + c };
         }
         for (n, g) in self.nodes.iter_mut().zip(lg) {
             n.lg = g;
@@ -208,7 +212,8 @@ impl Hierarchy {
         let patch = &self.patches[p as usize];
         let area = patch.geom.area;
         if patch.is_leaf() {
-            let new = self.leaf_radiance(p, here);
+            let gathered = if self.ray_links.of(p).is_some() { patch.bg } else { here };
+            let new = self.leaf_radiance(p, gathered);
             let change = ((new - patch.b).abs_sum() * area) as f64;
             let total = (new.abs_sum() * area) as f64;
             self.patches[p as usize].b = new;

@@ -19,6 +19,7 @@ mod gather_cluster;
 mod interactions;
 pub mod links;
 mod params;
+pub mod ray_links;
 pub mod refine;
 mod weights;
 
@@ -151,7 +152,9 @@ pub fn refine(
     let refined = ctx.refine_all(progress)?;
     // Second pass: solve the first hierarchy and refine again weighing each source by its
     // solved radiance and the spread of it (see `RefineContext::with_prior`).
-    let mut first = Hierarchy::assemble(&unit, tree.clone(), tracer, params, ctx.aeps_abs, &refined)?;
+    // Its rays would only weigh too: its clustered elements gather through their links.
+    let weighing = SolverParams { ray_links: 0, ..params.clone() };
+    let mut first = Hierarchy::assemble(&unit, tree.clone(), tracer, &weighing, ctx.aeps_abs, &refined)?;
     drop(refined);
     first.iterate(params.max_iterations, params.tolerance, progress)?;
     let prior = first.prior_radiance();
