@@ -100,6 +100,9 @@ pub struct Stats {
     pub clusters: usize,
     /// Links with a cluster at one end or both (part of `links_by_kind.lambertian`).
     pub cluster_links: usize,
+    /// Rays kept as links by the elements that gather their indirect light by rays (not part
+    /// of `triples`).
+    pub ray_links: usize,
     /// Gather iterations.
     pub iterations: u32,
     /// Relative change of the last iteration.
@@ -326,6 +329,7 @@ pub fn view_scene_keeping(
         eye_triples: view.triples,
         clusters: h.clusters.nodes.len(),
         cluster_links: h.clinks.len() + h.nlinks.len(),
+        ray_links: h.ray_links.hits.len(),
         iterations: solved.report.iterations,
         residual: solved.report.residual,
         degenerate_dropped: scene.degenerate_dropped,

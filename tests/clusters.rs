@@ -42,19 +42,33 @@ fn mean(img: &Image) -> f32 {
 
 #[test]
 fn a_clustered_furnace_renders_emission_over_one_minus_reflectance() {
-    // A closed room of 800-odd triangles, past the all-pairs size: every link through clusters.
-    // Every surface emits 1 and reflects 0.5, so the radiance is 2 everywhere.
+    // A closed room of 800-odd triangles, past the all-pairs size. Every surface emits 1 and
+    // reflects 0.5, so the radiance is 2 everywhere.
     let scene = lambertian_room(1_000, Some(0.5), Some(1.0));
     assert!(scene.polygons.len() > 128, "{} inputs: clustered", scene.polygons.len());
-    let out = render_scene(&scene, &settings(48, Quality::Normal), &Silent).expect("furnace");
-    assert!(out.stats.cluster_links > 1_000, "{} cluster links", out.stats.cluster_links);
-    let m = mean(&out.image);
-    let within = out.image.pixels.iter().filter(|p| (p.mean() - 2.0).abs() < 0.06).count() as f32
-        / out.image.pixels.len() as f32;
-    eprintln!("clustered furnace: mean {m:.4}, {:.1}% of pixels within 3%", 100.0 * within);
-    // Cluster links conserve the energy they carry (the mean); their distribution among members
-    // is an approximation, which ray links and the final gather replace: 97% of pixels within 3%
-    // (98.8% measured; 91.4% through the cluster links alone).
+    let furnace = |ray_links: u32| {
+        let mut st = settings(48, Quality::Normal);
+        st.params.ray_links = ray_links;
+        let out = render_scene(&scene, &st, &Silent).expect("furnace");
+        let m = mean(&out.image);
+        let within = out.image.pixels.iter().filter(|p| (p.mean() - 2.0).abs() < 0.06).count() as f32
+            / out.image.pixels.len() as f32;
+        eprintln!(
+            "clustered furnace, ray links {ray_links}: mean {m:.4}, {:.1}% of pixels within 3%",
+            100.0 * within
+        );
+        (out.stats, m, within)
+    };
+    // Through cluster links, which conserve the energy they carry (the mean) and share it among
+    // members by an approximation the refinement bounds: 90% of pixels within 3% (91.4% with the
+    // elements' radiance in the image, 99.5% with the final gather at every pixel).
+    let (stats, m, within) = furnace(0);
+    assert!(stats.cluster_links > 1_000, "{} cluster links", stats.cluster_links);
+    assert!((m - 2.0).abs() < 0.02, "mean radiance {m}, expected 2");
+    assert!(within > 0.9, "only {:.1}% of pixels within 3% of 2", 100.0 * within);
+    // By the default ray links, which see what lies between members: 97% (98.7%).
+    let (stats, m, within) = furnace(Quality::Normal.params().ray_links);
+    assert!(stats.ray_links > 10_000 && stats.cluster_links == 0, "{stats:?}");
     assert!((m - 2.0).abs() < 0.02, "mean radiance {m}, expected 2");
     assert!(within > 0.97, "only {:.1}% of pixels within 3% of 2", 100.0 * within);
 }
@@ -78,7 +92,7 @@ fn a_clustered_hierarchy_relit_equals_a_fresh_solve_with_the_new_light() {
     let tracer = Tracer::new(&scene);
     let st = settings(48, Quality::Draft);
     let solved = solve_scene(&scene, &tracer, &st.params, &Silent).expect("solve");
-    assert!(!solved.hierarchy.clinks.is_empty() && !solved.hierarchy.ctlinks.is_empty());
+    assert!(!solved.hierarchy.ray_links.hits.is_empty() && !solved.hierarchy.ctlinks.is_empty());
     let (first, kept) = view_scene_keeping(&scene, &tracer, &solved, &st, &Silent).expect("view");
     let lights = [("lamp".to_string(), Rgb::new(3.0, 6.0, 9.0))].into_iter().collect();
     let mut relit_scene = scene.clone();

@@ -777,7 +777,7 @@ impl ShadowSampler<'_> {
                 let gx = (rx * self.spp_side + self.sample.0) as f32;
                 let gy = (ry * self.spp_side + self.sample.1) as f32;
                 let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
-                tally.cast(tracer, x, normals, e, uv);
+                tally.cast(tracer, x, normals, e, uv, self.rng);
             }
         }
         tally

@@ -321,7 +321,7 @@ impl Hierarchy {
         }
         nl.sort_by_key(|l| receiver_order(&l.dst));
         h.nlinks = nl;
-        h.clustered = h.clustered_receivers();
+        h.clustered = h.clustered_receivers(super::RefineContext::ray_linked(scene, params));
         for &key in &refined.sky {
             h.ensure_patch(key);
         }
@@ -355,6 +355,7 @@ impl Hierarchy {
         h.tints = patch_tints(scene, &h.patches);
         h.compute_direct(scene, tracer, params.seed);
         h.compute_ray_links(scene, tracer, params.ray_links, params.seed);
+        h.reset_radiance();
         // What a sampled emitter gives an element directly counts in its scale too, at the
         // emitter's unit weight (its emission at unit radiance), as its links would have.
         for p in 0..h.patches.len() as u32 {

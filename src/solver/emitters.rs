@@ -49,6 +49,9 @@ pub fn faces(r: &PatchGeom, e: &PatchGeom, eps: f32) -> bool {
     ahead(r, e) && ahead(e, r)
 }
 
+/// Points of an emitter a shadow ray tries before it gives up on finding one that faces it.
+pub const FACING_TRIES: u32 = 8;
+
 /// Shadow rays toward an emitter, each weighed by the light it stands for: `cos θx cos θy /
 /// r²`, the form factor's integrand at its two ends. Their weighted mean is the visible share
 /// of the form factor, `∫ V dF / ∫ dF`, whatever the emitter's size and distance: an unweighted
@@ -63,22 +66,35 @@ pub struct Tally {
 }
 
 impl Tally {
-    /// Cast the ray from `x` (geometric normal `ng`, shading normal `ns`, `x` lifted off its
-    /// surface) to emitter `e`'s point at parameter `uv`.
-    pub fn cast(&mut self, tracer: &Tracer, x: Vec3, (ng, ns): (Vec3, Vec3), e: &PatchGeom, uv: Vec2) {
-        let y = e.point(uv) + e.normal * tracer.epsilon();
-        let d = y - x;
-        let r2 = d.length_squared();
-        if ng.dot(d) <= 0.0 || r2.is_nan() || r2 <= 0.0 {
-            return;
-        }
-        let w = ns.dot(d).max(0.0) * (-e.normal.dot(d)).max(0.0) / (r2 * r2);
-        if !(w > 0.0 && w.is_finite()) {
-            return;
-        }
-        self.weight += w;
-        if tracer.visible(x, y) {
-            self.seen += w;
+    /// Cast a ray from `x` (geometric normal `ng`, shading normal `ns`, `x` lifted off its
+    /// surface) to emitter `e`'s point at parameter `uv`. Where that point does not face `x` (it
+    /// lies behind `x`'s tangent plane, or sees `x` from behind), points drawn uniformly over
+    /// `e` take its place, up to [`FACING_TRIES`] in all: a ray that counted for nothing would
+    /// leave the visible share to the others, or to none (a wall beside a lamp above it saw
+    /// half its rays miss the lamp's front and took the other half's verdict for all).
+    pub fn cast(
+        &mut self,
+        tracer: &Tracer,
+        x: Vec3,
+        (ng, ns): (Vec3, Vec3),
+        e: &PatchGeom,
+        uv: Vec2,
+        rng: &mut Rng,
+    ) {
+        let mut uv = uv;
+        for _ in 0..FACING_TRIES {
+            let y = e.point(uv) + e.normal * tracer.epsilon();
+            let d = y - x;
+            let r2 = d.length_squared();
+            let w = ns.dot(d).max(0.0) * (-e.normal.dot(d)).max(0.0) / (r2 * r2);
+            if ng.dot(d) > 0.0 && w > 0.0 && w.is_finite() {
+                self.weight += w;
+                if tracer.visible(x, y) {
+                    self.seen += w;
+                }
+                return;
+            }
+            uv = Vec2::new(rng.next_f32(), rng.next_f32());
         }
     }
 
@@ -124,7 +140,7 @@ pub fn point_light(
             ((s % side) as f32 + rng.next_f32()) / side as f32,
             ((s / side) as f32 + rng.next_f32()) / side as f32,
         );
-        tally.cast(tracer, x, (ng, ns), e, uv);
+        tally.cast(tracer, x, (ng, ns), e, uv, rng);
     }
     (PI * f, tally)
 }

@@ -109,14 +109,15 @@ impl Hierarchy {
 
     /// Reset radiances to the emission alone (for a new solve over the same links).
     pub fn reset_radiance(&mut self) {
-        for p in 0..self.patches.len() {
-            self.patches[p].b = self.leaf_radiance(p as u32, Rgb::BLACK);
-            self.patches[p].bg = Rgb::BLACK;
+        for p in &mut self.patches {
+            p.bg = Rgb::BLACK;
         }
         for n in &mut self.nodes {
-            n.l = Rgb::BLACK;
             n.lg = Rgb::BLACK;
         }
+        // Emission and direct light at the elements, their area averages above: the first
+        // gather then carries the first bounce of everything that lights the scene.
+        self.push_pull_all();
     }
 
     /// One Jacobi gather over every link (diffuse links at the elements, triple links at their
@@ -177,6 +178,12 @@ impl Hierarchy {
         for (n, g) in self.nodes.iter_mut().zip(lg) {
             n.lg = g;
         }
+        self.push_pull_all()
+    }
+
+    /// Push the gathered radiance down the patch and interaction trees and pull area averages
+    /// back up; returns the relative change of the elements' radiance.
+    fn push_pull_all(&mut self) -> f32 {
         let mut change = 0.0f64;
         let mut total = 0.0f64;
         for r in 0..self.roots.len() {

@@ -163,11 +163,12 @@ impl Hierarchy {
 
     /// Per input polygon, true when a cluster or near link reaches it (at one of its patches,
     /// or at a cluster that holds it): its light is then shared among members by their normals
-    /// alone, and the view gathers it again at each pixel (see `render::final_gather`).
-    pub fn clustered_receivers(&self) -> Vec<bool> {
+    /// alone, and the view gathers it again at each pixel (see `render::final_gather`). Every
+    /// polygon of a scene whose receivers gather by rays (`all`) is.
+    pub fn clustered_receivers(&self, all: bool) -> Vec<bool> {
         let tree = &self.clusters;
         let n = self.roots.len();
-        let mut out = vec![false; n];
+        let mut out = vec![all; n];
         // Runs of the tree's order that some link reaches, as a difference array.
         let mut runs = vec![0i64; tree.order.len() + 1];
         let dsts = self.clinks.iter().map(|l| l.dst).chain(self.nlinks.iter().map(|l| l.dst));

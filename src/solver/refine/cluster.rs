@@ -322,7 +322,9 @@ impl Walk<'_, '_> {
             if can_split {
                 return self.split(s, r, &a, &b);
             }
-            self.near_link(s, r, &a, &mut out.near);
+            if !ctx.ray_linked {
+                self.near_link(s, r, &a, &mut out.near);
+            }
             return Vec::new();
         }
         let f_max = sphere_form_factor_bound(a.area, a.radius, gap);
@@ -332,6 +334,10 @@ impl Walk<'_, '_> {
         let err = t * geometric + scale * f_max * 2.0 * a.spread;
         if err >= ctx.params.feps && can_split {
             return self.split(s, r, &a, &b);
+        }
+        if ctx.ray_linked {
+            // The receiver's rays carry what this link would.
+            return Vec::new();
         }
         if reach >= NEAR_REACH {
             // Unsplittable and near: the centroids say too little, so sample.

@@ -77,6 +77,9 @@ pub struct RefineContext<'a> {
     /// What the triples' tolerances (Feps, Seps, Ceps) are multiplied by: above 1 for a first
     /// pass, whose solution only weighs the second's sources.
     triple_tolerance: f32,
+    /// Lambertian receivers gather by ray links (see [`RefineContext::ray_linked`]): cluster and
+    /// near links into them would carry nothing.
+    ray_linked: bool,
 }
 
 /// Links between checks of the process's heap against its budget.
@@ -133,7 +136,17 @@ impl<'a> RefineContext<'a> {
                 params.max_memory_mb.saturating_mul(1_000_000) / 8 / memo::ENTRY_BYTES,
             )),
             triple_tolerance: 1.0,
+            ray_linked: Self::ray_linked(scene, params),
         }
+    }
+
+    /// True when every Lambertian receiver of `scene` gathers its indirect light by ray links
+    /// (`solver::ray_links`) rather than through links: a scene past the all-pairs size, whose
+    /// links would go through clusters, with `ray_links` on. Refinement then only links pairs
+    /// of patches, which mesh the large polygons (and weigh a first pass); no cluster or near
+    /// link is made.
+    pub fn ray_linked(scene: &Scene, params: &SolverParams) -> bool {
+        params.ray_links > 0 && scene.polygons.len() > cluster::ALL_PAIRS_INPUTS
     }
 
     /// Refine the triples through glossy reflectors to `factor` times the parameters'
