@@ -167,7 +167,14 @@ paths:
       summary: Upload a glTF 2.0 scene (JSON with embedded data URIs, or GLB).
       description: |
         The file never reaches the filesystem: external `uri`s are refused. An absent content
-        type is accepted and sniffed.
+        type is accepted and sniffed. The same bytes uploaded again by the same caller are the
+        same scene (`200` with it). `name` registers the scene under that id.
+      parameters:
+        - name: name
+          in: query
+          required: false
+          description: The scene's id; 1 to 64 letters, digits, `.`, `_` or `-`, not starting with `.`.
+          schema: {type: string, minLength: 1, maxLength: 64, pattern: '^[A-Za-z0-9_-][A-Za-z0-9._-]*$'}
       requestBody:
         required: true
         content:
@@ -181,6 +188,20 @@ paths:
             schema: {type: string, format: binary}
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '200':
+          description: The same file was uploaded before by this caller; its scene.
+          headers:
+            Location:
+              description: /v1/scenes/{id}
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Scene'}
+        '409':
+          description: "`name` is taken by a scene with other content."
+          content:
+            application/problem+json:
+              schema: {$ref: '#/components/schemas/Problem'}
         '201':
           description: Imported.
           headers:
@@ -213,14 +234,14 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: deleteScene
-      summary: Forget a scene (sample scenes too); finished renders keep their copy.
+      summary: Forget an uploaded scene; finished renders keep their copy. Samples are read-only.
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '204':
           description: Deleted.
         '404': {$ref: '#/components/responses/NotFound'}
         '403':
-          description: API keys are configured and the scene is shared by every key (a sample scene).
+          description: A sample scene (read-only), or, with API keys, a scene shared by every key.
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -232,20 +253,36 @@ paths:
   /v1/renders:
     get:
       operationId: listRenders
-      summary: List known render jobs.
+      summary: List render jobs, newest first.
+      parameters:
+        - {name: limit, in: query, required: false, description: Most renders to list (default 100)., schema: {type: integer, minimum: 1, maximum: 1000}}
+        - name: cursor
+          in: query
+          required: false
+          description: The `next` of the page before.
+          schema: {type: string, pattern: '^r[0-9]{1,18}(-[0-9a-f]{0,16})?$'}
+        - name: status
+          in: query
+          required: false
+          schema: {type: string, enum: [queued, running, done, failed, cancelled]}
+        - {name: scene, in: query, required: false, description: Only renders of this scene., schema: {type: string}}
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '400': {$ref: '#/components/responses/BadRequest'}
         '200':
-          description: Every job not yet expired.
+          description: At most `limit` jobs not yet expired, newest first.
           content:
             application/json:
               schema:
                 type: object
-                required: [renders]
+                required: [renders, next]
                 properties:
                   renders:
                     type: array
                     items: {$ref: '#/components/schemas/RenderStatus'}
+                  next:
+                    description: The cursor of the next page; null on the last.
+                    type: [string, 'null']
     post:
       operationId: createRender
       summary: Submit a render job.
@@ -279,7 +316,10 @@ paths:
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '503': {$ref: '#/components/responses/Unavailable'}
         '422':
-          description: The request names an unknown scene.
+          description: >-
+            The request names an unknown scene or a light the scene does not have (the detail
+            lists its names), or its camera is degenerate (target on the position, up along the
+            view).
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -308,31 +348,28 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
     delete:
       operationId: cancelRender
-      summary: Cancel a job, as `POST /v1/renders/{id}/cancel` does; the record stays readable.
+      summary: Delete a job, its record and its images, cancelling it if it still runs.
       description: |
-        A queued job is cancelled at once, a running one stops within a second; a finished job
-        is left as it is. The cancelled job is not deleted: `GET` answers its status
-        (`cancelled`, with the reason in `error`) until it expires like any finished job.
+        A queued job is cancelled at once, a running one stops within a second. From then on
+        every route of the render answers `404`.
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
-        '200':
-          description: The status after the request.
-          content:
-            application/json:
-              schema: {$ref: '#/components/schemas/RenderStatus'}
+        '204':
+          description: Deleted.
         '404': {$ref: '#/components/responses/NotFound'}
   /v1/renders/{id}/cancel:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     post:
       operationId: postCancelRender
-      summary: Cancel a job, keeping its record (what `DELETE /v1/renders/{id}` does too).
+      summary: Cancel a job, keeping its record.
       description: |
-        A queued job is cancelled at once, a running one stops within a second; a finished job
-        is left as it is. No body is read. The job stays readable until it expires.
+        A queued job is cancelled at once, a running one stops within a second (its status says
+        `running` until then); a finished job is left as it is. No body is read. The job stays
+        readable (`cancelled`, the reason in `error`) until it expires.
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
-        '200':
+        '202':
           description: The status after the request.
           content:
             application/json:
@@ -503,13 +540,13 @@ components:
     Rgb:
       description: Linear RGB radiance (single precision, so at most 1e38).
       type: array
-      items: {type: number, minimum: 0, maximum: 1.0e38}
+      items: {type: number, minimum: 0, maximum: 1.0e+38}
       minItems: 3
       maxItems: 3
     Vec3:
       description: A point or direction, each coordinate within ±1e12.
       type: array
-      items: {type: number, minimum: -1.0e12, maximum: 1.0e12}
+      items: {type: number, minimum: -1.0e+12, maximum: 1.0e+12}
       minItems: 3
       maxItems: 3
     Scene:
@@ -566,8 +603,8 @@ components:
           type: object
           additionalProperties: false
           properties:
-            feps: {type: number, minimum: 1.0e-30, maximum: 1.0e30}
-            seps: {type: number, minimum: 1.0e-30, maximum: 1.0e30}
+            feps: {type: number, minimum: 1.0e-30, maximum: 1.0e+30}
+            seps: {type: number, minimum: 1.0e-30, maximum: 1.0e+30}
             aeps: {type: number, minimum: 1.0e-12, maximum: 1}
             max_iterations: {type: integer, minimum: 1, maximum: 100000}
             visibility_rays: {type: integer, minimum: 1, maximum: 1024}
@@ -610,7 +647,7 @@ components:
             yfov_deg: {type: number, minimum: 0.01, maximum: 179.9}
     RenderStatus:
       type: object
-      required: [id, scene, status, progress, stats, error]
+      required: [id, scene, status, progress, stats, error, request, created, started, finished]
       properties:
         id: {type: string}
         scene: {type: string}
@@ -619,13 +656,24 @@ components:
           type: object
           required: [phase, fraction]
           properties:
-            phase: {type: string, enum: [load, refine, gather, image]}
-            fraction: {type: number, minimum: 0, maximum: 1}
+            phase: {type: string, enum: [queued, load, refine, gather, image]}
+            fraction:
+              description: Of the whole job; never decreases.
+              type: number
+              minimum: 0
+              maximum: 1
+            pass: {description: The refinement pass while refining or gathering., type: integer, minimum: 1}
         stats:
           oneOf:
             - type: 'null'
             - {$ref: '#/components/schemas/Stats'}
         error: {type: [string, 'null']}
+        request:
+          description: The render request as submitted (null for a record kept before requests were).
+          type: [object, 'null']
+        created: {description: When it was submitted (RFC 3339)., type: [string, 'null'], format: date-time}
+        started: {description: When a worker took it (RFC 3339)., type: [string, 'null'], format: date-time}
+        finished: {description: When it reached a terminal state (RFC 3339)., type: [string, 'null'], format: date-time}
     Stats:
       description: The statistics contract of DESIGN.md.
       type: object
@@ -650,6 +698,9 @@ components:
         cluster_links:
           type: integer
           description: Links with a cluster at one end or both (part of links_by_kind.lambertian).
+        ray_links:
+          type: integer
+          description: Rays kept as links by the elements of clustered surfaces (README How it works).
         iterations: {type: integer}
         residual: {type: number}
         degenerate_dropped: {type: integer}

@@ -40,6 +40,13 @@ struct ServeArgs {
     #[arg(long, env = "TRIRAD_MAX_BODY_MB", default_value_t = 64,
           value_parser = clap::value_parser!(u64).range(1..=4096))]
     max_body_mb: u64,
+    /// Largest JSON request body (a render request), in KB.
+    #[arg(long, env = "TRIRAD_MAX_JSON_KB", default_value_t = 1024,
+          value_parser = clap::value_parser!(u64).range(1..=1_048_576))]
+    max_json_kb: u64,
+    /// Log lines as text or as one JSON object each (on stderr; colours only on a terminal).
+    #[arg(long, env = "TRIRAD_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
     /// Most input patches (polygons after import) of an uploaded scene.
     #[arg(long, env = "TRIRAD_MAX_SCENE_PATCHES", default_value_t = 200_000,
           value_parser = clap::value_parser!(u64).range(1..=2_000_000))]
@@ -391,6 +398,15 @@ pub fn load_scene(name: &str) -> Result<Scene, String> {
     }
 }
 
+/// How the service writes its log.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object a line.
+    Json,
+}
+
 /// A count like `16k` or `2000`, at most 4 million.
 fn parse_size(s: &str) -> Option<usize> {
     let (digits, scale) = match s.strip_suffix('k') {
@@ -736,6 +752,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
     let size = |v: u64| usize::try_from(v).unwrap_or(usize::MAX);
     let limits = trirad::service::Limits {
         body_bytes: size(a.max_body_mb.saturating_mul(1 << 20)),
+        json_body_bytes: size(a.max_json_kb.saturating_mul(1 << 10)),
         scene_patches: size(a.max_scene_patches),
         max_elements: size(a.max_elements),
         max_triples: size(a.max_triples),
@@ -756,6 +773,7 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         limits,
         data_dir: a.data_dir,
         api_keys: a.api_keys_file.as_deref().map(trirad::service::ApiKeys::load).transpose()?,
+        log_json: a.log_format == LogFormat::Json,
     };
     trirad::service::serve(config)
 }

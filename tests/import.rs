@@ -751,3 +751,15 @@ fn a_scene_a_million_metres_from_the_origin_renders_as_at_the_origin() {
     let err = relative_rmse(&b.image, &a.image);
     assert!(err < 1e-3, "10^6 m off the box differs by {err}");
 }
+
+#[test]
+fn a_file_that_is_not_gltf_says_what_it_looks_like() {
+    let message = |bytes: &[u8]| load_slice(bytes).err().map(|e| e.to_string()).unwrap_or_default();
+    let png = message(b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR");
+    assert_mentions(&png, &["not a glTF", "GLB", "PNG"]);
+    assert_mentions(&message(b"   \n"), &["not a glTF", "empty"]);
+    assert_mentions(&message(b"[1, 2, 3]"), &["not a glTF", "{"]);
+    // A byte-order mark before the JSON object is still JSON, and reaches the glTF parser.
+    let bom = message(b"\xEF\xBB\xBF{\"asset\": {\"version\": \"2.0\"}}");
+    assert!(!bom.contains("not a glTF"), "{bom}");
+}

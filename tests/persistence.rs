@@ -141,11 +141,22 @@ fn scenes_and_renders_survive_kill_9_with_the_same_bytes_and_stats() {
     // The undrawn mesh is drawn after the restart from the kept request and scene.
     assert_eq!(&bytes(&c, &base, &format!("/v1/renders/{undrawn}/mesh.png"))[..4], b"\x89PNG");
     // New ids continue past the kept ones; the kept scene renders again.
-    let other = upload(&c, &base, "fig9-alpha25", None);
+    let other = upload(&c, &base, "fig9-alpha100", None);
     assert_ne!(other["id"], scene_info["id"]);
+    // The kept scene's bytes uploaded again are the kept scene.
+    let r = c.post(format!("{base}/v1/scenes")).header("content-type", "model/gltf+json");
+    let same: Value = r.body(samples::get("fig9-alpha25").unwrap()).send().unwrap().json().unwrap();
+    assert_eq!(same["id"], scene_info["id"]);
     let again = submit(&c, &base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
     assert!(![&done, &undrawn, &running, &cancelled, &queued].contains(&&again), "{again}");
     wait_done(&c, &base, &again);
+    // A deleted render takes its record with it.
+    let gone = submit(&c, &base, &json!({"scene": scene, "width": 8, "height": 8, "quality": "draft"}));
+    wait_done(&c, &base, &gone);
+    assert!(record_files(&dir.0, "renders").contains(&format!("{gone}.rec")));
+    let r = c.delete(format!("{base}/v1/renders/{gone}")).send().unwrap();
+    assert_eq!(r.status(), StatusCode::NO_CONTENT);
+    assert!(!record_files(&dir.0, "renders").contains(&format!("{gone}.rec")));
     let r = c.delete(format!("{base}/v1/scenes/{scene}")).send().unwrap();
     assert_eq!(r.status(), StatusCode::NO_CONTENT);
     second.kill9();
@@ -174,7 +185,7 @@ fn a_damaged_record_is_skipped_with_a_warning_and_the_service_still_starts() {
     let mut first = serve(&dir, &[]);
     let base = first.base.clone();
     let kept = upload(&c, &base, "fig9-alpha25", None)["id"].as_str().unwrap().to_string();
-    let garbled = upload(&c, &base, "fig9-alpha25", None)["id"].as_str().unwrap().to_string();
+    let garbled = upload(&c, &base, "fig9-alpha100", None)["id"].as_str().unwrap().to_string();
     let render = submit(&c, &base, &json!({"scene": kept, "width": 8, "height": 8, "quality": "draft"}));
     wait_done(&c, &base, &render);
     first.kill9();
@@ -203,7 +214,7 @@ fn a_damaged_record_is_skipped_with_a_warning_and_the_service_still_starts() {
     assert!(!temp.exists(), "a cut-short write is deleted at start");
     // The damaged records stay for their operator; no new id overwrites one.
     assert!(record.exists() && scenes.join("scene-7.rec").exists());
-    assert_eq!(upload(&c, &base, "fig9-alpha25", None)["id"], "scene-8");
+    assert_eq!(upload(&c, &base, "fig9-alpha500", None)["id"], "scene-8");
     let again = submit(&c, &base, &json!({"scene": kept, "width": 8, "height": 8, "quality": "draft"}));
     wait_done(&c, &base, &again);
 }

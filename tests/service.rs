@@ -229,19 +229,41 @@ fn relight_and_new_camera_reuse_the_cached_hierarchy() {
 }
 
 #[test]
-fn a_cancelled_job_stops_within_seconds() {
-    let (c, base) = (client(), shared());
-    let id =
-        submit_ok(&c, base, &json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"}));
-    std::thread::sleep(Duration::from_millis(300));
-    let r = c.get(format!("{base}/v1/renders/{id}/image.png")).send().unwrap();
+fn a_deleted_job_stops_within_seconds_and_is_gone() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
+    let running = submit_ok(&c, base, &slow);
+    let queued = submit_ok(&c, base, &slow);
+    let t0 = Instant::now();
+    while status(&c, base, &running)["status"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let r = c.get(format!("{base}/v1/renders/{running}/image.png")).send().unwrap();
     assert_problem(r, StatusCode::CONFLICT, "no image yet");
     let t0 = Instant::now();
-    let r = c.delete(format!("{base}/v1/renders/{id}")).send().unwrap();
-    assert_eq!(r.status(), StatusCode::OK);
-    let v = wait(&c, base, &id, Duration::from_secs(5));
-    assert_eq!(v["status"], "cancelled", "{v}");
-    assert!(t0.elapsed() < Duration::from_secs(3), "cancel took {:?}", t0.elapsed());
+    for id in [&queued, &running] {
+        let (s, v) = checked(
+            "/v1/renders/{id}",
+            "DELETE",
+            c.delete(format!("{base}/v1/renders/{id}")).send().unwrap(),
+        );
+        assert_eq!((s, v), (StatusCode::NO_CONTENT, None));
+        for path in ["", "/image.png", "/image.exr", "/events"] {
+            let r = c.get(format!("{base}/v1/renders/{id}{path}")).send().unwrap();
+            assert_eq!(r.status(), StatusCode::NOT_FOUND, "{id}{path}");
+        }
+        let r = c.delete(format!("{base}/v1/renders/{id}")).send().unwrap();
+        assert_eq!(r.status(), StatusCode::NOT_FOUND, "a second DELETE of {id}");
+    }
+    let list: Value = c.get(format!("{base}/v1/renders")).send().unwrap().json().unwrap();
+    assert_eq!(list["renders"], json!([]), "{list}");
+    // The only worker is free again within seconds: the deleted job stopped.
+    let quick =
+        submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
+    assert_eq!(wait(&c, base, &quick, Duration::from_secs(5))["status"], "done");
+    assert!(t0.elapsed() < Duration::from_secs(5), "the deleted job held the worker {:?}", t0.elapsed());
     healthy(&c, base);
 }
 
@@ -266,10 +288,10 @@ fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
     };
     // A queued job is cancelled at once: the answer already says so.
     let (s, v) = cancel(&queued);
-    assert_eq!(s, StatusCode::OK);
+    assert_eq!(s, StatusCode::ACCEPTED);
     assert_eq!(v.unwrap()["status"], "cancelled");
     let t0 = Instant::now();
-    assert_eq!(cancel(&running).0, StatusCode::OK);
+    assert_eq!(cancel(&running).0, StatusCode::ACCEPTED);
     let v = wait(&c, base, &running, Duration::from_secs(5));
     assert!(t0.elapsed() < Duration::from_secs(3), "cancel took {:?}", t0.elapsed());
     for id in [&running, &queued] {
@@ -282,7 +304,7 @@ fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
         let list: Value = c.get(format!("{base}/v1/renders")).send().unwrap().json().unwrap();
         assert!(list["renders"].as_array().unwrap().iter().any(|r| r["id"] == id.as_str()), "{list}");
         let r = c.get(format!("{base}/v1/renders/{id}/image.png")).send().unwrap();
-        assert_problem(r, StatusCode::CONFLICT, "cancelled");
+        assert_problem(r, StatusCode::CONFLICT, "was cancelled");
     }
     assert_eq!(v["status"], "cancelled");
     // Cancelling a finished job leaves it as it is.
@@ -290,7 +312,7 @@ fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
         submit_ok(&c, base, &json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft"}));
     assert_eq!(wait(&c, base, &quick, Duration::from_secs(30))["status"], "done");
     let (s, v) = cancel(&quick);
-    assert_eq!((s, v.unwrap()["status"].clone()), (StatusCode::OK, json!("done")));
+    assert_eq!((s, v.unwrap()["status"].clone()), (StatusCode::ACCEPTED, json!("done")));
     assert_eq!(
         c.get(format!("{base}/v1/renders/{quick}/image.png")).send().unwrap().status(),
         StatusCode::OK
@@ -352,13 +374,29 @@ fn bad_input_is_a_problem_naming_it() {
         StatusCode::BAD_REQUEST,
         "light",
     );
+    // A light the scene does not have: 422, naming it and listing the scene's names.
+    let r = submit(&c, base, &json!({"scene": "cornell", "lights": {"lamp": [1, 1, 1]}}));
+    let (s, v) = checked("/v1/renders", "POST", r);
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    let detail = v.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains("\"lamp\"") && detail.contains("\"light\""), "{detail}");
+    // `sky` is a name once the request brings a sky.
+    let sky = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft",
+                     "sky": [0.1, 0.1, 0.1], "lights": {"sky": [0.2, 0.2, 0.2]}});
+    assert_eq!(submit(&c, base, &sky).status(), StatusCode::ACCEPTED);
+    assert_problem(submit(&c, base, &json!([1, 2, 3])), StatusCode::BAD_REQUEST, "JSON object");
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "exposure": 1e9})),
+        StatusCode::BAD_REQUEST,
+        "from -",
+    );
     assert_problem(
         submit(
             &c,
             base,
             &json!({"scene": "cornell", "camera": {"position": [0, 0, 0], "target": [0, 0, 0]}}),
         ),
-        StatusCode::BAD_REQUEST,
+        StatusCode::UNPROCESSABLE_ENTITY,
         "camera",
     );
     let r = c
@@ -401,7 +439,7 @@ fn a_full_queue_answers_429_and_oversized_bodies_413() {
     let metrics = c.get(format!("{base}/metrics")).send().unwrap().text().unwrap();
     assert!(metrics.contains("trirad_rejected_total"));
     for id in &accepted {
-        c.delete(format!("{base}/v1/renders/{id}")).send().unwrap();
+        c.post(format!("{base}/v1/renders/{id}/cancel")).send().unwrap();
     }
     for id in &accepted {
         assert_eq!(wait(&c, base, id, Duration::from_secs(5))["status"], "cancelled");
@@ -417,6 +455,141 @@ fn a_full_queue_answers_429_and_oversized_bodies_413() {
     assert_eq!(r.headers()["connection"], "close");
     assert_problem(r, StatusCode::PAYLOAD_TOO_LARGE, "4096 bytes");
     healthy(&c, base);
+}
+
+#[test]
+fn render_requests_have_their_own_small_body_limit() {
+    let limits = Limits { json_body_bytes: 512, ..Limits::default() };
+    let base = &start(Config { limits, ..Config::default() });
+    let c = client();
+    let padded =
+        format!(r#"{{"scene": "cornell", "width": 8, "height": 8, "quality": "draft"{}}}"#, " ".repeat(600));
+    let r = c
+        .post(format!("{base}/v1/renders"))
+        .header("content-type", "application/json")
+        .body(padded)
+        .send()
+        .unwrap();
+    assert_problem(r, StatusCode::PAYLOAD_TOO_LARGE, "--max-json-kb");
+    // A scene upload is under the large limit, not the JSON one.
+    let r = upload_sample(&c, base, "fig9-alpha25", None);
+    assert_eq!(r.status(), StatusCode::CREATED);
+    healthy(&c, base);
+}
+
+#[test]
+fn a_status_holds_its_request_and_times_and_the_list_pages_newest_first() {
+    let base = &start(Config::default());
+    let c = client();
+    let t0 = std::time::SystemTime::now();
+    let bodies: Vec<Value> = (0..3)
+        .map(|i| json!({"scene": if i == 1 { "fig9-alpha25" } else { "cornell" }, "width": 8 + i, "height": 8, "quality": "draft"}))
+        .collect();
+    let ids: Vec<String> = bodies.iter().map(|b| submit_ok(&c, base, b)).collect();
+    for (id, body) in ids.iter().zip(&bodies) {
+        let v = wait(&c, base, id, Duration::from_secs(30));
+        assert_eq!(v["request"], *body, "{v}");
+        let time = |k: &str| {
+            let s = v[k].as_str().unwrap_or_else(|| panic!("{k} missing in {v}"));
+            humantime::parse_rfc3339(s).unwrap_or_else(|e| panic!("{k} = {s}: {e}"))
+        };
+        let (created, started, finished) = (time("created"), time("started"), time("finished"));
+        assert!(t0 <= created + Duration::from_millis(1) && created <= started && started <= finished, "{v}");
+    }
+    let page = |q: &str| -> Value {
+        let (s, v) = get_checked(&c, base, "/v1/renders", &format!("/v1/renders{q}"));
+        assert_eq!(s, StatusCode::OK, "{q}");
+        v.unwrap()
+    };
+    let listed = |v: &Value| -> Vec<String> {
+        v["renders"].as_array().unwrap().iter().map(|r| r["id"].as_str().unwrap().to_string()).collect()
+    };
+    let first = page("?limit=2");
+    assert_eq!(listed(&first), vec![ids[2].clone(), ids[1].clone()], "{first}");
+    let cursor = first["next"].as_str().unwrap().to_string();
+    let second = page(&format!("?limit=2&cursor={cursor}"));
+    assert_eq!(listed(&second), vec![ids[0].clone()], "{second}");
+    assert_eq!(second["next"], Value::Null);
+    assert_eq!(listed(&page("?scene=fig9-alpha25")), vec![ids[1].clone()]);
+    assert_eq!(listed(&page("?status=done")).len(), 3);
+    assert!(listed(&page("?status=running")).is_empty());
+    for q in ["?limit=0", "?limit=x", "?cursor=zzz", "?status=ok", "?colour=red"] {
+        let (s, _) = get_checked(&c, base, "/v1/renders", &format!("/v1/renders{q}"));
+        assert_eq!(s, StatusCode::BAD_REQUEST, "{q}");
+    }
+}
+
+#[test]
+fn progress_over_events_covers_the_whole_job_and_never_goes_back() {
+    let base = &start(Config { workers: 1, ..Config::default() });
+    let c = client();
+    let slow = json!({"scene": "cube-slabs", "width": 64, "height": 64, "quality": "draft"});
+    let first = submit_ok(&c, base, &slow);
+    let second =
+        submit_ok(&c, base, &json!({"scene": "cornell", "width": 64, "height": 64, "quality": "normal"}));
+    // Queued behind the first: its phase says so.
+    let v = status(&c, base, &second);
+    if v["status"] == "queued" {
+        assert_eq!(v["progress"]["phase"], "queued", "{v}");
+    }
+    wait(&c, base, &first, Duration::from_secs(60));
+    let text = c.get(format!("{base}/v1/renders/{second}/events")).send().unwrap().text().unwrap();
+    let views: Vec<Value> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("data:"))
+        .map(|d| serde_json::from_str(d.trim()).unwrap())
+        .collect();
+    assert!(views.len() >= 3, "{text}");
+    let fractions: Vec<f64> = views.iter().map(|v| v["progress"]["fraction"].as_f64().unwrap()).collect();
+    assert!(fractions.windows(2).all(|w| w[1] >= w[0]), "{fractions:?}");
+    let last = views.last().unwrap();
+    assert_eq!((last["status"].as_str(), last["progress"]["fraction"].as_f64()), (Some("done"), Some(1.0)));
+    let passes: Vec<u64> = views.iter().filter_map(|v| v["progress"]["pass"].as_u64()).collect();
+    assert!(passes.windows(2).all(|w| w[1] >= w[0]), "{passes:?}");
+}
+
+#[test]
+fn uploads_are_named_deduplicated_and_samples_are_read_only() {
+    let base = &start(Config::default());
+    let c = client();
+    let up = |q: &str| {
+        let r = c
+            .post(format!("{base}/v1/scenes{q}"))
+            .header("content-type", "model/gltf+json")
+            .body(samples::get("fig9-alpha25").unwrap())
+            .send()
+            .unwrap();
+        checked("/v1/scenes", "POST", r)
+    };
+    let (s, v) = up("");
+    assert_eq!(s, StatusCode::CREATED);
+    let id = v.unwrap()["id"].as_str().unwrap().to_string();
+    let (s, v) = up("");
+    assert_eq!((s, v.unwrap()["id"].as_str().map(str::to_string)), (StatusCode::OK, Some(id.clone())));
+    let (s, v) = up("?name=my-room");
+    assert_eq!((s, v.unwrap()["id"].clone()), (StatusCode::CREATED, json!("my-room")));
+    assert_eq!(up("?name=my-room").0, StatusCode::OK);
+    let r = c.post(format!("{base}/v1/scenes?name=my-room")).header("content-type", "model/gltf+json");
+    let (s, _) = checked("/v1/scenes", "POST", r.body(samples::get("cornell").unwrap()).send().unwrap());
+    assert_eq!(s, StatusCode::CONFLICT, "the name is taken by other content");
+    assert_eq!(up("?name=..%2Fetc").0, StatusCode::BAD_REQUEST);
+    assert_eq!(up("?name=cornell").0, StatusCode::CONFLICT, "a sample's name");
+    let list: Value = c.get(format!("{base}/v1/scenes")).send().unwrap().json().unwrap();
+    let uploads = list["scenes"].as_array().unwrap().iter().filter(|s| s["sample"] == false).count();
+    assert_eq!(uploads, 2, "{list}");
+    for sample in ["cornell", "fig6-oriented"] {
+        let (s, _) = checked(
+            "/v1/scenes/{id}",
+            "DELETE",
+            c.delete(format!("{base}/v1/scenes/{sample}")).send().unwrap(),
+        );
+        assert_eq!(s, StatusCode::FORBIDDEN, "{sample}");
+        assert_eq!(c.get(format!("{base}/v1/scenes/{sample}")).send().unwrap().status(), StatusCode::OK);
+    }
+    assert_eq!(
+        c.delete(format!("{base}/v1/scenes/my-room")).send().unwrap().status(),
+        StatusCode::NO_CONTENT
+    );
 }
 
 #[test]
@@ -501,7 +674,7 @@ fn a_scene_a_queued_or_running_render_uses_cannot_be_deleted() {
     assert_eq!(s, StatusCode::CONFLICT);
     let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
     assert!(detail.contains(&running) && !detail.contains(&queued), "{detail}");
-    c.delete(format!("{base}/v1/renders/{running}")).send().unwrap();
+    c.post(format!("{base}/v1/renders/{running}/cancel")).send().unwrap();
     assert_eq!(wait(&c, base, &running, Duration::from_secs(5))["status"], "cancelled");
     assert_eq!(delete().0, StatusCode::NO_CONTENT);
     assert_eq!(delete().0, StatusCode::NOT_FOUND);
@@ -668,11 +841,13 @@ fn every_answer_validates_against_its_schema_in_openapi_yaml() {
     assert_eq!(s, ok);
     assert!(list.unwrap()["renders"].as_array().unwrap().len() >= 2);
     for job in std::iter::once(&running).chain(&waiting) {
-        assert_eq!(delete(&format!("/v1/renders/{job}"), "/v1/renders/{id}").0, ok);
+        let r = c.post(format!("{base}/v1/renders/{job}/cancel")).send().unwrap();
+        assert_eq!(checked("/v1/renders/{id}/cancel", "POST", r).0, StatusCode::ACCEPTED);
         let v = wait(&c, base, job, Duration::from_secs(5));
         assert_eq!(v["status"], "cancelled");
         spec().validate_component("RenderStatus", &v).unwrap();
     }
+    assert_eq!(delete(&format!("/v1/renders/{running}"), "/v1/renders/{id}").0, StatusCode::NO_CONTENT);
     assert_eq!(delete("/v1/renders/nope", "/v1/renders/{id}").0, StatusCode::NOT_FOUND);
     assert_eq!(get_checked(&c, base, "/v1/renders/{id}", "/v1/renders/nope").0, StatusCode::NOT_FOUND);
 
@@ -783,7 +958,9 @@ fn the_mesh_picture_is_drawn_on_first_request_only() {
 fn the_schema_check_rejects_answers_the_description_does_not_allow() {
     let spec = spec();
     let done = json!({"id": "r1", "scene": "cornell", "status": "done",
-                      "progress": {"phase": "image", "fraction": 1.0}, "stats": null, "error": null});
+                      "progress": {"phase": "image", "fraction": 1.0}, "stats": null, "error": null,
+                      "request": {"scene": "cornell"}, "created": "2026-12-23T10:00:00.000Z",
+                      "started": "2026-12-23T10:00:00.100Z", "finished": "2026-12-23T10:00:01.000Z"});
     spec.validate_component("RenderStatus", &done).unwrap();
     let mut bad = done.clone();
     bad["status"] = json!("finished");
@@ -871,7 +1048,7 @@ fn requests_are_read_as_json_schema_reads_them() {
                                  "camera": {"position": [-3.76e29, 0, 3.9e29], "target": [0, 0, -6.2e29]}}),
         ),
         StatusCode::BAD_REQUEST,
-        "camera.position coordinates must be in",
+        "camera.position coordinates must be from",
     );
     let far = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft",
                      "camera": {"position": [-9e11, 5e11, 9e11], "target": [0.5, 0.5, 0.5]}});

@@ -122,6 +122,13 @@ fn parse_hex(hex: &str) -> Option<[u8; 32]> {
 }
 
 /// The fingerprint of a key's digest: what records keep, of no use as a credential.
+impl Owner {
+    /// A short id of the key for logs: the fingerprint's first 8 digits.
+    pub fn id(&self) -> &str {
+        self.0.get(..8).unwrap_or(&self.0)
+    }
+}
+
 fn owner_of(digest: &[u8; 32]) -> Owner {
     let mut h = Sha256::new();
     h.update(b"trirad owner\0");
@@ -203,8 +210,11 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
             }
         }
     };
-    req.extensions_mut().insert(caller);
-    next.run(req).await
+    req.extensions_mut().insert(caller.clone());
+    let mut response = next.run(req).await;
+    // For the request log, which runs outside this middleware.
+    response.extensions_mut().insert(caller);
+    response
 }
 
 #[cfg(test)]

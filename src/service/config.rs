@@ -10,8 +10,10 @@ use super::auth::ApiKeys;
 /// Bounds on what one client can ask for, and on what the service keeps.
 #[derive(Clone, Debug)]
 pub struct Limits {
-    /// Largest request body (a scene upload or a render request), in bytes.
+    /// Largest request body (a scene upload), in bytes.
     pub body_bytes: usize,
+    /// Largest JSON request body (a render request), in bytes.
+    pub json_body_bytes: usize,
     /// Most input patches (polygons after import) of an uploaded scene.
     pub scene_patches: usize,
     /// Most elements (leaf patches) one job's refinement may create.
@@ -44,6 +46,7 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             body_bytes: 64 << 20,
+            json_body_bytes: 1 << 20,
             scene_patches: 200_000,
             max_elements: 2_000_000,
             max_triples: 20_000_000,
@@ -64,6 +67,7 @@ impl Limits {
     pub fn validate(&self) -> Result<(), String> {
         let at_least_one = [
             ("the request body limit", self.body_bytes as u64),
+            ("the JSON body limit", self.json_body_bytes as u64),
             ("the scene patch limit", self.scene_patches as u64),
             ("the element limit", self.max_elements as u64),
             ("the triple limit", self.max_triples as u64),
@@ -108,6 +112,8 @@ pub struct Config {
     pub data_dir: Option<PathBuf>,
     /// The API keys every route but `/healthz` wants; `None` leaves the service open.
     pub api_keys: Option<ApiKeys>,
+    /// Log one JSON object a line instead of text.
+    pub log_json: bool,
 }
 
 /// Three quarters of the machine's memory, in MB (16384 when it cannot be read).
@@ -155,6 +161,7 @@ impl Default for Config {
             limits: Limits::default(),
             data_dir: None,
             api_keys: None,
+            log_json: false,
         }
     }
 }

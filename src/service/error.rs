@@ -15,7 +15,7 @@ pub enum ApiError {
     #[error("{0}")]
     BadRequest(String),
     /// API keys are configured and the request has no valid one.
-    #[error("{}", if *presented { "the API key is not valid" } else { "an API key is required: send Authorization: Bearer KEY (or X-Api-Key: KEY)" })]
+    #[error("{}", if *presented { "the API key is not valid" } else { "an API key is required: send Authorization: Bearer KEY, X-Api-Key: KEY, or HTTP Basic with the key as the password" })]
     Unauthorized {
         /// Whether the request sent a key at all.
         presented: bool,
@@ -39,7 +39,7 @@ pub enum ApiError {
     #[error("{0}")]
     Unprocessable(String),
     /// The render queue is full.
-    #[error("the render queue is full ({0} jobs waiting, the limit set by --max-queue): retry later")]
+    #[error("the render queue is full ({n} {jobs} waiting, the limit set by --max-queue): retry later", n = .0, jobs = if *.0 == 1 { "job" } else { "jobs" })]
     QueueFull(usize),
     /// The service cannot do it now (shutting down, or out of time): retry later.
     #[error("{0}")]

@@ -17,6 +17,7 @@ use tokio::sync::watch;
 use super::auth::Owner;
 use super::cache::{CacheKey, HierarchyCache, ViewKey};
 use super::metrics::Metrics;
+use super::progress::{JobProgressModel, ProgressView};
 use super::queue::Queue;
 use super::records::{self, Images};
 use super::scenes::{lights_hash, SceneEntry};
@@ -65,15 +66,6 @@ impl Status {
     }
 }
 
-/// Progress of the current phase.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ProgressView {
-    /// Current phase.
-    pub phase: Phase,
-    /// Fraction of it done, 0..=1.
-    pub fraction: f32,
-}
-
 /// The status body of `GET /v1/renders/{id}` (and of each server-sent event, and of a render
 /// record on disk).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -84,12 +76,29 @@ pub struct JobView {
     pub scene: String,
     /// Life state.
     pub status: Status,
-    /// Progress of the current phase.
+    /// Progress of the whole job.
     pub progress: ProgressView,
     /// The statistics contract, once done.
     pub stats: Option<Stats>,
     /// Why the job failed or was cancelled.
     pub error: Option<String>,
+    /// The request as submitted (validated, so bounded by the service's limits).
+    #[serde(default)]
+    pub request: Option<serde_json::Value>,
+    /// When it was submitted, started on a worker and reached a terminal state (RFC 3339).
+    #[serde(default)]
+    pub created: Option<String>,
+    /// See `created`.
+    #[serde(default)]
+    pub started: Option<String>,
+    /// See `created`.
+    #[serde(default)]
+    pub finished: Option<String>,
+}
+
+/// `t` as an RFC 3339 time in UTC, to the millisecond.
+pub fn rfc3339(t: SystemTime) -> String {
+    humantime::format_rfc3339_millis(t).to_string()
 }
 
 /// Encoded results of a finished job.
@@ -156,6 +165,10 @@ pub struct Job {
     /// When it reached a terminal state, by the monotonic clock (for expiry) and the wall
     /// clock (for the record).
     finished_at: Mutex<Option<(Instant, SystemTime)>>,
+    /// Set by a `DELETE`: its record is gone and is not written again.
+    deleted: AtomicBool,
+    /// Orders writes of the record against its deletion.
+    record: Mutex<()>,
 }
 
 impl Job {
@@ -171,9 +184,13 @@ impl Job {
             id: id.clone(),
             scene: scene.id.clone(),
             status: Status::Queued,
-            progress: ProgressView { phase: Phase::Refine, fraction: 0.0 },
+            progress: ProgressView::queued(),
             stats: None,
             error: None,
+            request: request.clone(),
+            created: Some(rfc3339(SystemTime::now())),
+            started: None,
+            finished: None,
         };
         Job {
             id,
@@ -185,6 +202,8 @@ impl Job {
             state: watch::channel(view).0,
             output: OnceLock::new(),
             finished_at: Mutex::new(None),
+            deleted: AtomicBool::new(false),
+            record: Mutex::new(()),
         }
     }
 
@@ -211,6 +230,8 @@ impl Job {
             state: watch::channel(view).0,
             output: cell,
             finished_at: Mutex::new(Some(finished)),
+            deleted: AtomicBool::new(false),
+            record: Mutex::new(()),
         }
     }
 
@@ -240,19 +261,33 @@ impl Job {
         self.cancel.load(Ordering::Relaxed)
     }
 
-    /// Move to a terminal state unless already in one; returns whether it did.
-    fn finish(&self, status: Status, stats: Option<Stats>, error: Option<String>) -> bool {
+    /// Move to a terminal state at `when` unless already in one; returns whether it did.
+    fn finish(&self, status: Status, stats: Option<Stats>, error: Option<String>, when: SystemTime) -> bool {
         let changed = self.state.send_if_modified(|v| {
             if v.status.is_terminal() {
                 return false;
             }
-            terminate(v, status, stats, error);
+            terminate(v, status, stats, error, when);
             true
         });
         if changed {
-            *self.finished_at.lock() = Some((Instant::now(), SystemTime::now()));
+            *self.finished_at.lock() = Some((Instant::now(), when));
         }
         changed
+    }
+
+    /// Leave to write the job's record, held while writing; `None` once it is deleted.
+    pub fn record_guard(&self) -> Option<parking_lot::MutexGuard<'_, ()>> {
+        let guard = self.record.lock();
+        (!self.deleted.load(Ordering::SeqCst)).then_some(guard)
+    }
+
+    /// Delete the job's record (and images) from `store`, after any write under way; no
+    /// write follows.
+    pub fn delete_record(&self, store: &Store) {
+        let _guard = self.record.lock();
+        self.deleted.store(true, Ordering::SeqCst);
+        store.delete(super::store::Kind::Render, &self.id);
     }
 
     /// When the job reached a terminal state.
@@ -267,8 +302,9 @@ impl Job {
 }
 
 /// `v` in the terminal state `status`.
-fn terminate(v: &mut JobView, status: Status, stats: Option<Stats>, error: Option<String>) {
+fn terminate(v: &mut JobView, status: Status, stats: Option<Stats>, error: Option<String>, when: SystemTime) {
     v.status = status;
+    v.finished = Some(rfc3339(when));
     v.stats = stats;
     v.error = error;
     if status == Status::Done {
@@ -292,7 +328,8 @@ pub fn settle(
     if view.status.is_terminal() {
         return false;
     }
-    terminate(&mut view, status, stats.clone(), error.clone());
+    let when = SystemTime::now();
+    terminate(&mut view, status, stats.clone(), error.clone(), when);
     let images = output.as_ref().map(Images::of);
     if let Err(e) = records::save_render(store, job, &view, images.as_ref()) {
         tracing::error!(render = %job.id, "the render's record is not kept: {e}");
@@ -300,7 +337,17 @@ pub fn settle(
     if let Some(out) = output {
         let _ = job.output.set(out);
     }
-    job.finish(status, stats, error)
+    let seconds = stats.as_ref().map(|s| s.timings_s.total);
+    let changed = job.finish(status, stats, error.clone(), when);
+    if changed {
+        let why = error.as_deref().unwrap_or("");
+        match status {
+            Status::Failed => tracing::warn!(render = %job.id, seconds, error = why, "render failed"),
+            Status::Cancelled => tracing::info!(render = %job.id, reason = why, "render cancelled"),
+            _ => tracing::info!(render = %job.id, status = status.name(), seconds, "render finished"),
+        }
+    }
+    changed
 }
 
 /// The solver's view of a job: progress into the watch channel, cancellation from the flag or
@@ -308,23 +355,18 @@ pub fn settle(
 struct JobProgress<'a> {
     job: &'a Job,
     deadline: Instant,
+    model: Mutex<JobProgressModel>,
 }
 
 impl Progress for JobProgress<'_> {
     fn report(&self, phase: Phase, fraction: f32) {
-        let fraction = if fraction.is_finite() { fraction.clamp(0.0, 1.0) } else { 0.0 };
+        let Some(view) = self.model.lock().report(phase, fraction) else { return };
         self.job.state.send_if_modified(|v| {
-            if v.status != Status::Running {
+            if v.status != Status::Running || view.fraction < v.progress.fraction {
                 return false;
             }
-            // Notify subscribers on a phase change or a step of at least 1%.
-            let notify = v.progress.phase != phase
-                || (v.progress.fraction - fraction).abs() >= 0.01
-                || fraction == 1.0;
-            if notify {
-                v.progress = ProgressView { phase, fraction };
-            }
-            notify
+            v.progress = view;
+            true
         });
     }
 
@@ -368,9 +410,9 @@ impl Jobs {
         self.map.lock().insert(job.id.clone(), job);
     }
 
-    /// Forget a job (a refused submission).
-    pub fn remove(&self, id: &str) {
-        self.map.lock().remove(id);
+    /// Forget a job (a refused submission, a deleted render); returns it.
+    pub fn remove(&self, id: &str) -> Option<Arc<Job>> {
+        self.map.lock().remove(id)
     }
 
     /// Look a job up.
@@ -516,8 +558,16 @@ fn run(job: &Job, ctx: &WorkerContext) {
         settle(job, store, Status::Cancelled, None, Some(job.cancel_reason()), None);
         return;
     }
-    job.state.send_modify(|v| v.status = Status::Running);
-    let progress = JobProgress { job, deadline: Instant::now() + ctx.job_timeout };
+    job.state.send_modify(|v| {
+        v.status = Status::Running;
+        v.started = Some(rfc3339(SystemTime::now()));
+    });
+    let passes = job.source.as_ref().map_or(1, |s| s.settings.params.refine_passes);
+    let progress = JobProgress {
+        job,
+        deadline: Instant::now() + ctx.job_timeout,
+        model: Mutex::new(JobProgressModel::new(passes)),
+    };
     let result = catch_unwind(AssertUnwindSafe(|| render(job, ctx, &progress)));
     match result {
         Ok(Ok((stats, output))) => {

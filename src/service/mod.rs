@@ -11,6 +11,7 @@ mod error;
 mod jobs;
 mod mesh;
 mod metrics;
+mod progress;
 mod queue;
 mod records;
 mod renders;
@@ -20,6 +21,7 @@ mod store;
 mod viewer;
 
 use std::future::Future;
+use std::io::IsTerminal;
 use std::ops::Deref;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -32,7 +34,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::Router;
 use tower_http::limit::RequestBodyLimitLayer;
-use tower_http::trace::TraceLayer;
 
 pub use auth::ApiKeys;
 pub use config::{default_memory_mb, default_workers, Config, Limits, MAX_IMAGE_SIDE};
@@ -149,7 +150,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/scenes", get(scenes::list).post(scenes::upload))
         .route("/v1/scenes/{id}", get(scenes::get).delete(scenes::delete))
         .route("/v1/renders", get(renders::list).post(renders::create))
-        .route("/v1/renders/{id}", get(renders::get).delete(renders::cancel))
+        .route("/v1/renders/{id}", get(renders::get).delete(renders::delete))
         .route("/v1/renders/{id}/cancel", post(renders::cancel))
         .route("/v1/renders/{id}/image.png", get(renders::png))
         .route("/v1/renders/{id}/image.exr", get(renders::exr))
@@ -161,8 +162,25 @@ pub fn app(state: AppState) -> Router {
         .layer(RequestBodyLimitLayer::new(limit))
         .layer(axum::middleware::map_response_with_state(state.clone(), problemize))
         .layer(axum::middleware::from_fn_with_state(state.clone(), auth::authenticate))
-        .layer(TraceLayer::new_for_http())
+        .layer(axum::middleware::from_fn(log_request))
         .with_state(state)
+}
+
+/// One log line per request: method, path, status, milliseconds and the key's id (never the
+/// key). Health checks and scrapes log at debug level: they come every few seconds.
+async fn log_request(req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let (method, path) = (req.method().clone(), req.uri().path().to_owned());
+    let t0 = std::time::Instant::now();
+    let response = next.run(req).await;
+    let ms = format!("{:.1}", t0.elapsed().as_secs_f64() * 1e3);
+    let key = response.extensions().get::<auth::Caller>().and_then(|c| c.0.as_ref()).map(auth::Owner::id);
+    let (status, key) = (response.status().as_u16(), key.unwrap_or("-"));
+    if matches!(path.as_str(), "/healthz" | "/metrics") {
+        tracing::debug!(target: "trirad::http", %method, path, status, ms, key, "request");
+    } else {
+        tracing::info!(target: "trirad::http", %method, path, status, ms, key, "request");
+    }
+    response
 }
 
 /// Serve on `listener` until `shutdown` completes, then shut down gracefully ([`drain`]);
@@ -270,12 +288,11 @@ async fn prune(state: &AppState) {
 
 /// Start the service on `config.addr` and serve until Ctrl-C or SIGTERM.
 pub fn serve(config: Config) -> Result<(), String> {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,tower_http=info".into()),
-        )
-        .try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| "info,tower_http=warn".into());
+    let log = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
+    let _ = if config.log_json { log.json().try_init() } else { log.with_ansi(colour).try_init() };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

@@ -56,10 +56,13 @@ struct RenderHeader {
 }
 
 /// Keep `job` as `view` says it is (with its images once done, and the mesh picture if drawn).
+/// A deleted render's record is not written again.
 pub fn save_render(store: &Store, job: &Job, view: &JobView, images: Option<&Images>) -> Result<(), String> {
     if !store.is_persistent() {
         return Ok(());
     }
+    // Held while writing: a DELETE waits for the write, then removes what it wrote.
+    let Some(_kept) = job.record_guard() else { return Ok(()) };
     let finished_unix_ms =
         view.status.is_terminal().then(|| unix_ms(job.finished_wall().unwrap_or_else(SystemTime::now)));
     let header = RenderHeader {
@@ -93,7 +96,7 @@ impl Images {
 }
 
 /// The number in an id of the form `{prefix}{n}` or `{prefix}{n}-...`.
-fn id_number(id: &str, prefix: &str) -> Option<u64> {
+pub fn id_number(id: &str, prefix: &str) -> Option<u64> {
     let rest = id.strip_prefix(prefix)?;
     rest.split('-').next()?.parse().ok()
 }
@@ -128,7 +131,7 @@ fn scene_of(id: &str, parts: &[Vec<u8>]) -> Result<SceneEntry, String> {
     let imported =
         std::panic::catch_unwind(|| load_slice(file)).map_err(|_| "the import panicked".to_string())?;
     let scene = imported.map_err(|e| format!("glTF import failed: {e}"))?;
-    Ok(SceneEntry::new(id.to_string(), scene, false, header.owner))
+    Ok(SceneEntry::uploaded(id.to_string(), scene, header.owner, file))
 }
 
 /// Bring back every kept render into `jobs`, with its scene from `scenes` when it is still
@@ -171,6 +174,9 @@ fn job_of(
     let mut view = header.view;
     if view.id != id {
         return Err(format!("it names render {:?}, its file {id:?}", view.id));
+    }
+    if view.request.is_none() {
+        view.request.clone_from(&header.request);
     }
     let cut_off = !view.status.is_terminal();
     if cut_off {

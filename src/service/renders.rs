@@ -5,17 +5,18 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, State};
+use axum::extract::rejection::{BytesRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
+use serde::Deserialize;
 
 use super::auth::Caller;
 use super::jobs::{settle, Job, JobView, Status};
 use super::queue::Refused;
-use super::records::save_render;
+use super::records::{id_number, save_render};
 use super::request::RenderRequest;
 use super::store::Kind as RecordKind;
 use super::{ApiError, AppState};
@@ -38,17 +39,34 @@ pub async fn create(
     if state.draining.load(std::sync::atomic::Ordering::SeqCst) {
         return Err(shutting_down());
     }
+    let json_limit = state.config.limits.json_body_bytes;
+    let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > json_limit as u64) {
+        return Err(json_too_large(json_limit));
+    }
     let body = body.map_err(|e| super::body_error(&state, e))?;
-    let req: RenderRequest = serde_json::from_slice(&body)
+    if body.len() > json_limit {
+        return Err(json_too_large(json_limit));
+    }
+    let value: serde_json::Value = serde_json::from_slice(&body)
+        .map_err(|e| ApiError::BadRequest(format!("invalid render request: not JSON: {e}")))?;
+    if !value.is_object() {
+        return Err(ApiError::BadRequest(
+            "invalid render request: expected a JSON object such as {\"scene\": \"cornell\"}".into(),
+        ));
+    }
+    let req = RenderRequest::deserialize(&value)
         .map_err(|e| ApiError::BadRequest(format!("invalid render request: {e}")))?;
     let entry = state.scenes.get_for(&req.scene, &caller).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: see GET /v1/scenes", req.scene))
     })?;
+    req.check_lights(&entry.id, entry.light_names())?;
     let settings = req.settings(&state.config.limits, &entry.scene)?;
     super::prune(&state).await;
     let store = state.workers.store.clone();
-    // The request is kept with the render's record (its mesh can be drawn after a restart).
-    let request = if store.is_persistent() { serde_json::from_slice(&body).ok() } else { None };
+    // Kept in the status and the record (a mesh can be drawn after a restart): validated, so
+    // bounded by the JSON limit and the scene's names.
+    let request = Some(value);
     let job = Arc::new(Job::new(state.jobs.fresh_id(), caller.owner(), entry.clone(), settings, request));
     state.scenes.with_scene(&entry, || state.jobs.insert(job.clone())).ok_or_else(|| {
         ApiError::Unprocessable(format!("no scene with id {:?}: it was just deleted", req.scene))
@@ -81,6 +99,12 @@ pub async fn create(
     Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], Json(job.view())).into_response())
 }
 
+fn json_too_large(limit: usize) -> ApiError {
+    ApiError::PayloadTooLarge(format!(
+        "render request larger than the limit of {limit} bytes for JSON bodies (--max-json-kb, TRIRAD_MAX_JSON_KB)"
+    ))
+}
+
 fn shutting_down() -> ApiError {
     ApiError::Unavailable("the service is shutting down: no new renders are accepted".into())
 }
@@ -94,12 +118,57 @@ fn find(state: &AppState, caller: &Caller, id: &str) -> Result<Arc<Job>, ApiErro
         .ok_or_else(|| ApiError::NotFound(format!("no render with id {id:?} (finished renders expire)")))
 }
 
-/// `GET /v1/renders`: the status of every known job the caller may see.
-pub async fn list(State(state): State<AppState>, caller: Caller) -> Json<serde_json::Value> {
-    let mut views: Vec<JobView> =
-        state.jobs.all().iter().filter(|j| caller.sees(j.owner.as_ref())).map(|j| j.view()).collect();
-    views.sort_by(|a, b| a.id.cmp(&b.id));
-    Json(serde_json::json!({ "renders": views }))
+/// The query of `GET /v1/renders`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ListQuery {
+    /// Most renders to list.
+    limit: Option<usize>,
+    /// The `next` of the page before: list renders older than it.
+    cursor: Option<String>,
+    /// Only renders in this state.
+    status: Option<Status>,
+    /// Only renders of this scene.
+    scene: Option<String>,
+}
+
+/// Most renders one page lists.
+const MAX_PAGE: usize = 1000;
+
+/// `GET /v1/renders[?limit=N&cursor=C&status=S&scene=ID]`: the renders the caller may see,
+/// newest first, with `next` (a cursor) when there are more.
+pub async fn list(
+    State(state): State<AppState>,
+    caller: Caller,
+    query: Result<Query<ListQuery>, QueryRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::BadRequest(format!("invalid query: {}", e.body_text())))?;
+    let limit = q.limit.unwrap_or(100);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError::BadRequest(format!("limit must be from 1 to {MAX_PAGE}, got {limit}")));
+    }
+    let before = match &q.cursor {
+        None => u64::MAX,
+        Some(c) => id_number(c, "r")
+            .ok_or_else(|| ApiError::BadRequest(format!("cursor {:?} is not one this service gave", c)))?,
+    };
+    let mut views: Vec<(u64, JobView)> = state
+        .jobs
+        .all()
+        .iter()
+        .filter(|j| caller.sees(j.owner.as_ref()))
+        .filter_map(|j| Some((id_number(&j.id, "r")?, j.view())))
+        .filter(|(n, v)| {
+            *n < before
+                && q.status.is_none_or(|s| s == v.status)
+                && q.scene.as_ref().is_none_or(|s| *s == v.scene)
+        })
+        .collect();
+    views.sort_by_key(|v| std::cmp::Reverse(v.0));
+    let next = (views.len() > limit).then(|| views[limit - 1].1.id.clone());
+    views.truncate(limit);
+    let renders: Vec<JobView> = views.into_iter().map(|(_, v)| v).collect();
+    Ok(Json(serde_json::json!({ "renders": renders, "next": next })))
 }
 
 /// `GET /v1/renders/{id}`.
@@ -111,17 +180,41 @@ pub async fn get(
     Ok(Json(find(&state, &caller, &id)?.view()))
 }
 
-/// `POST /v1/renders/{id}/cancel`, and `DELETE /v1/renders/{id}` (DESIGN.md: it cancels too):
-/// cancel a queued or running job, keeping its record readable until it expires (a finished
-/// job is left as it is); answers the status.
+/// `POST /v1/renders/{id}/cancel`: cancel a queued or running job, keeping its record (a
+/// finished job is left as it is); answers `202` with the status.
 pub async fn cancel(
     State(state): State<AppState>,
     caller: Caller,
     Path(id): Path<String>,
-) -> Result<Json<JobView>, ApiError> {
+) -> Result<Response, ApiError> {
     let job = find(&state, &caller, &id)?;
-    job.request_cancel("cancelled by the client");
-    if state.queue.remove(&id) {
+    stop(&state, &job, "cancelled by the client").await?;
+    Ok((StatusCode::ACCEPTED, Json(job.view())).into_response())
+}
+
+/// `DELETE /v1/renders/{id}`: cancel the job if it still runs and remove it, its record and its
+/// images: `204`, and `404` from then on.
+pub async fn delete(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    let job = find(&state, &caller, &id)?;
+    state.jobs.remove(&id);
+    let store = state.workers.store.clone();
+    let deleted = job.clone();
+    tokio::task::spawn_blocking(move || deleted.delete_record(&store))
+        .await
+        .map_err(|e| ApiError::Internal(format!("delete task: {e}")))?;
+    stop(&state, &job, "the render was deleted").await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Ask `job` to stop; a queued one is taken off the queue and settled here, a running one
+/// stops within a second on its worker.
+async fn stop(state: &AppState, job: &Arc<Job>, reason: &str) -> Result<(), ApiError> {
+    job.request_cancel(reason);
+    if state.queue.remove(&job.id) {
         // Taken off the queue, the job is ours to settle; its record is written first.
         let (queued, store) = (job.clone(), state.workers.store.clone());
         tokio::task::spawn_blocking(move || {
@@ -130,7 +223,7 @@ pub async fn cancel(
         .await
         .map_err(|e| ApiError::Internal(format!("cancel task: {e}")))?;
     }
-    Ok(Json(job.view()))
+    Ok(())
 }
 
 /// Which encoded image.
@@ -151,7 +244,14 @@ async fn image(
     let job = find(&state, &caller, &id)?;
     let Some(out) = job.output.get() else {
         let v = job.view();
-        return Err(ApiError::Conflict(format!("render {id:?} is {}: no image yet", v.status.name())));
+        let why = match v.status {
+            Status::Cancelled => "was cancelled: it has no image".to_string(),
+            Status::Failed => {
+                format!("failed: it has no image ({})", v.error.as_deref().unwrap_or("no reason given"))
+            }
+            s => format!("is {}: no image yet", s.name()),
+        };
+        return Err(ApiError::Conflict(format!("render {id:?} {why}")));
     };
     let (ctype, tag) = match kind {
         Kind::Png => ("image/png", "png"),

@@ -4,7 +4,7 @@
 //! Numbers are read as `f64` and checked against the bounds the description states before they
 //! become the solver's `f32`: a value just past a bound is refused, not rounded into range.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use glam::{DVec3, Vec3};
 use serde::Deserialize;
@@ -125,16 +125,65 @@ where
     integer(d).map(Some)
 }
 
+/// `v` as a person writes it: `0`, `179.9`, `1e38`, `1e-12`.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// `name` cut to a length a message can quote.
+fn short(name: &str) -> String {
+    const MAX: usize = 64;
+    if name.chars().count() <= MAX {
+        name.to_string()
+    } else {
+        name.chars().take(MAX).collect::<String>() + "..."
+    }
+}
+
 /// `v` as `f32` when it is finite and in `lo..=hi`, else a problem naming `what`.
 fn bounded(what: &str, v: f64, lo: f64, hi: f64) -> Result<f32, ApiError> {
     if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(v as f32)
     } else {
-        Err(ApiError::BadRequest(format!("{what} must be in [{lo:e}, {hi:e}], got {v}")))
+        Err(ApiError::BadRequest(format!("{what} must be from {} to {}, got {}", num(lo), num(hi), num(v))))
     }
 }
 
+/// Most names a `422` of unknown light names lists.
+const NAMES_SHOWN: usize = 20;
+
 impl RenderRequest {
+    /// A `422` unless every name in `lights` is one of the scene's `known` names (or `sky`
+    /// when the request brings a sky).
+    pub fn check_lights(&self, scene: &str, known: &BTreeSet<String>) -> Result<(), ApiError> {
+        let sky = self.sky.is_some();
+        let unknown: Vec<&String> =
+            self.lights.keys().filter(|n| !(known.contains(*n) || (sky && *n == "sky"))).collect();
+        let Some(first) = unknown.first() else { return Ok(()) };
+        let quoted = |names: &mut dyn Iterator<Item = &String>| {
+            names.take(NAMES_SHOWN).map(|n| format!("{:?}", short(n))).collect::<Vec<_>>().join(", ")
+        };
+        let more = match unknown.len() {
+            1 => String::new(),
+            n => format!(" (and {} more unknown)", n - 1),
+        };
+        let names = if known.is_empty() {
+            "it has none (a request's \"sky\" adds one named \"sky\")".to_string()
+        } else {
+            let extra = known.len().saturating_sub(NAMES_SHOWN);
+            let tail = if extra > 0 { format!(" and {extra} more") } else { String::new() };
+            format!("its names are {}{tail}", quoted(&mut known.iter()))
+        };
+        Err(ApiError::Unprocessable(format!(
+            "lights: scene {scene:?} has no emitter or light named {:?}{more}; {names} (GET /v1/scenes/{scene})",
+            short(first)
+        )))
+    }
+
     /// The pipeline settings, checked against the service limits and the pipeline's rules.
     /// A camera is in the file's coordinates (`scene.origin` says where the scene's lie in them).
     pub fn settings(&self, limits: &Limits, scene: &Scene) -> Result<RenderSettings, ApiError> {
@@ -218,7 +267,8 @@ impl RenderRequest {
     }
 }
 
-/// The camera, with its degenerate cases found in `f64` (where coordinates up to the bound
+/// The camera, with its degenerate cases (`422`: each number is valid, their combination is
+/// not) found in `f64` (where coordinates up to the bound
 /// cannot overflow) before it becomes the renderer's `f32` camera.
 fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, ApiError> {
     let vec = |what: &str, v: [f64; 3]| -> Result<DVec3, ApiError> {
@@ -236,10 +286,10 @@ fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, Api
     if forward.length() <= 1e-6 * position.length().max(1.0)
         || (target.as_vec3() - position.as_vec3()).length() == 0.0
     {
-        return Err(ApiError::BadRequest("camera: target must differ from position".into()));
+        return Err(ApiError::Unprocessable("camera: target must differ from position".into()));
     }
     if forward.cross(up).length() <= 1e-6 * forward.length() * up.length() || up.length() == 0.0 {
-        return Err(ApiError::BadRequest(
+        return Err(ApiError::Unprocessable(
             "camera: up must be non-zero and not parallel to the view direction".into(),
         ));
     }

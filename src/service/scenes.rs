@@ -8,12 +8,14 @@ use std::sync::{Arc, OnceLock};
 
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, State};
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use parking_lot::RwLock;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 
 use super::auth::{Caller, Owner};
 use super::jobs::Jobs;
@@ -36,14 +38,57 @@ pub struct SceneEntry {
     pub sample: bool,
     /// The key that uploaded it; `None` for the samples and for uploads to an open service.
     pub owner: Option<Owner>,
+    /// SHA-256 of the uploaded file: the same bytes uploaded again are the same scene.
+    pub file_hash: Option<[u8; 32]>,
     tracer: OnceLock<Tracer>,
+    light_names: OnceLock<BTreeSet<String>>,
 }
 
 impl SceneEntry {
     /// Wrap an imported scene.
     pub fn new(id: String, scene: Scene, sample: bool, owner: Option<Owner>) -> SceneEntry {
         let content_hash = content_hash(&scene);
-        SceneEntry { id, scene, content_hash, sample, owner, tracer: OnceLock::new() }
+        SceneEntry {
+            id,
+            scene,
+            content_hash,
+            sample,
+            owner,
+            file_hash: None,
+            tracer: OnceLock::new(),
+            light_names: OnceLock::new(),
+        }
+    }
+
+    /// The entry of an uploaded `file`.
+    pub fn uploaded(id: String, scene: Scene, owner: Option<Owner>, file: &[u8]) -> SceneEntry {
+        SceneEntry {
+            file_hash: Some(Sha256::digest(file).into()),
+            ..SceneEntry::new(id, scene, false, owner)
+        }
+    }
+
+    /// The names a render's `lights` may override: emitting materials and their nodes,
+    /// punctual lights and their nodes, and `sky` when the scene has one.
+    pub fn light_names(&self) -> &BTreeSet<String> {
+        self.light_names.get_or_init(|| {
+            let s = &self.scene;
+            let mut names = BTreeSet::new();
+            for p in s.polygons.iter().filter(|p| !p.emission.is_black()) {
+                names.insert(s.material_of(p).name.clone());
+                names.insert(p.node_name.clone());
+            }
+            for l in &s.lights {
+                if l.shape.is_sky() {
+                    names.insert("sky".to_string());
+                } else {
+                    names.insert(l.name.clone());
+                    names.insert(l.node_name.clone());
+                }
+            }
+            names.remove("");
+            names
+        })
     }
 
     /// The ray tracer over the scene's polygons (emission overrides do not change geometry, so
@@ -232,18 +277,33 @@ impl Scenes {
         self.map.write().insert(entry.id.clone(), entry);
     }
 
+    /// Register a scene unless its id is taken; returns whether it was.
+    pub fn insert_new(&self, entry: Arc<SceneEntry>) -> bool {
+        let mut map = self.map.write();
+        if map.contains_key(&entry.id) {
+            return false;
+        }
+        map.insert(entry.id.clone(), entry);
+        true
+    }
+
     /// Number of scenes.
     pub fn count(&self) -> usize {
         self.map.read().len()
     }
 
-    /// Forget scene `id` unless a queued or running job uses it (`409` naming them). With
-    /// API keys, a scene no key owns (a sample) is shared and stays (`403`).
+    /// Forget scene `id` unless a queued or running job uses it (`409` naming them). A sample
+    /// scene is read-only (`403`): the README's examples and every client rely on it.
     fn remove_unused(&self, id: &str, jobs: &Jobs, caller: &Caller) -> Result<(), ApiError> {
         // The write lock orders this against [`Scenes::with_scene`]: a render either was
         // registered before the check (and is named here) or finds the scene gone.
         let mut map = self.map.write();
         let entry = map.get(id).filter(|e| caller.sees(e.owner.as_ref())).ok_or_else(|| not_found(id))?;
+        if entry.sample {
+            return Err(ApiError::Forbidden(format!(
+                "scene {id:?} is a sample scene: samples are read-only"
+            )));
+        }
         if caller.keyed() && entry.owner.is_none() {
             return Err(ApiError::Forbidden(format!(
                 "scene {id:?} is shared by every API key: it cannot be deleted while keys are configured"
@@ -268,13 +328,58 @@ impl Scenes {
     }
 }
 
-/// `POST /v1/scenes`: import a glTF (JSON or binary) body.
+/// The query of `POST /v1/scenes`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UploadQuery {
+    /// The id to register the scene under.
+    name: Option<String>,
+}
+
+/// Longest scene name.
+const MAX_NAME: usize = 64;
+
+/// `name` if it can be a scene id: letters, digits, `.`, `_` and `-`, not starting with `.`.
+fn check_name(name: &str) -> Result<&str, ApiError> {
+    let ok = (1..=MAX_NAME).contains(&name.len())
+        && !name.starts_with('.')
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
+    if ok {
+        Ok(name)
+    } else {
+        Err(ApiError::BadRequest(format!(
+            "scene name {:?} is not valid: 1 to {MAX_NAME} letters, digits, '.', '_' or '-', not starting with '.'",
+            name.chars().take(MAX_NAME + 1).collect::<String>()
+        )))
+    }
+}
+
+impl Scenes {
+    /// The scene `caller` uploaded before from the same bytes (under `name` if given).
+    fn same_upload(&self, hash: &[u8; 32], name: Option<&str>, caller: &Caller) -> Option<Arc<SceneEntry>> {
+        let owner = caller.owner();
+        self.map
+            .read()
+            .values()
+            .filter(|e| e.file_hash.as_ref() == Some(hash) && e.owner == owner)
+            .filter(|e| name.is_none_or(|n| e.id == n))
+            .min_by(|a, b| a.id.cmp(&b.id))
+            .cloned()
+    }
+}
+
+/// `POST /v1/scenes[?name=NAME]`: import a glTF (JSON or binary) body. The same bytes uploaded
+/// again by the same caller are the same scene (`200` with it).
 pub async fn upload(
     State(state): State<AppState>,
     caller: Caller,
     headers: HeaderMap,
+    query: Result<Query<UploadQuery>, QueryRejection>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
+    let Query(query) =
+        query.map_err(|e| ApiError::BadRequest(format!("invalid query: {}", e.body_text())))?;
+    let name = query.name.as_deref().map(check_name).transpose()?;
     let ctype = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
     let mime = ctype.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
     if !matches!(
@@ -282,12 +387,25 @@ pub async fn upload(
         "" | "model/gltf+json" | "application/json" | "model/gltf-binary" | "application/octet-stream"
     ) {
         return Err(ApiError::UnsupportedMediaType(format!(
-            "content type {ctype:?} is not a glTF scene: use model/gltf+json, application/json or model/gltf-binary"
+            "content type {ctype:?} is not a glTF scene: use model/gltf+json, application/json, \
+             model/gltf-binary or application/octet-stream"
         )));
     }
     let body = body.map_err(|e| super::body_error(&state, e))?;
     if body.is_empty() {
         return Err(ApiError::BadRequest("empty body: expected a glTF 2.0 file".into()));
+    }
+    let hash: [u8; 32] = Sha256::digest(&body).into();
+    if let Some(entry) = state.scenes.same_upload(&hash, name, &caller) {
+        let location = format!("/v1/scenes/{}", entry.id);
+        return Ok((StatusCode::OK, [(header::LOCATION, location)], Json(entry.info())).into_response());
+    }
+    if let Some(n) = name {
+        if state.scenes.get(n).is_some() {
+            return Err(ApiError::Conflict(format!(
+                "a scene named {n:?} exists with other content: choose another name or delete it first"
+            )));
+        }
     }
     let file = body.clone();
     let imported = tokio::task::spawn_blocking(move || catch_unwind(AssertUnwindSafe(|| load_slice(&file))))
@@ -305,7 +423,8 @@ pub async fn upload(
             scene.polygons.len()
         )));
     }
-    let entry = Arc::new(SceneEntry::new(state.scenes.fresh_id(), scene, false, caller.owner()));
+    let id = name.map_or_else(|| state.scenes.fresh_id(), str::to_string);
+    let entry = Arc::new(SceneEntry::uploaded(id, scene, caller.owner(), &body));
     let store = state.workers.store.clone();
     if store.is_persistent() {
         let (id, owner) = (entry.id.clone(), entry.owner.clone());
@@ -320,7 +439,12 @@ pub async fn upload(
             ));
         }
     }
-    state.scenes.insert(entry.clone());
+    if !state.scenes.insert_new(entry.clone()) {
+        return Err(ApiError::Conflict(format!(
+            "a scene named {:?} was uploaded meanwhile: choose another name",
+            entry.id
+        )));
+    }
     let location = format!("/v1/scenes/{}", entry.id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(entry.info())).into_response())
 }
@@ -353,7 +477,7 @@ pub async fn get(
     Ok(Json(entry.info()))
 }
 
-/// `DELETE /v1/scenes/{id}`: sample scenes may be deleted too; finished renders keep their
+/// `DELETE /v1/scenes/{id}`: sample scenes are read-only (`403`); finished renders keep their
 /// copy. A scene a queued or running render uses is refused with `409` naming the renders.
 pub async fn delete(
     State(state): State<AppState>,

@@ -51,7 +51,7 @@ impl Server {
             if let Some(at) = line.find("listening on http://") {
                 let url: String = line[at + "listening on ".len()..]
                     .chars()
-                    .take_while(|c| !c.is_whitespace() && *c != '\u{1b}')
+                    .take_while(|c| !c.is_whitespace() && !matches!(c, '\u{1b}' | '"'))
                     .collect();
                 break url;
             }

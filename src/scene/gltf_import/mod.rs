@@ -129,6 +129,7 @@ enum Origin<'a> {
 }
 
 fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
+    check_kind(bytes)?;
     check_glb_header(bytes)?;
     let gltf = match catch_unwind(|| gltf::Gltf::from_slice_without_validation(bytes)) {
         Ok(Ok(gltf)) => gltf,
@@ -148,6 +149,32 @@ fn import(bytes: &[u8], origin: Origin) -> Result<Scene, SceneError> {
     // still never escape to the caller.
     catch_unwind(AssertUnwindSafe(|| Importer::new(&document, blob, origin).and_then(Importer::run)))
         .unwrap_or_else(|_| Err(SceneError::Invalid("malformed file (the importer gave up on it)".into())))
+}
+
+/// A file that is neither glTF JSON (an object, so `{` after any white space and byte-order
+/// mark) nor GLB (the magic `glTF`) is said to be so, naming what it looks like: the JSON
+/// parser's "expected value at line 1" says nothing to someone who sent a PNG.
+fn check_kind(bytes: &[u8]) -> Result<(), SceneError> {
+    let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    let first = text.iter().find(|b| !b.is_ascii_whitespace());
+    if bytes.starts_with(b"glTF") || first == Some(&b'{') {
+        return Ok(());
+    }
+    let looks = [
+        (&b"\x89PNG"[..], "a PNG image"),
+        (b"\xFF\xD8\xFF", "a JPEG image"),
+        (b"v/1\x01", "an OpenEXR image"),
+        (b"PK\x03\x04", "a ZIP archive"),
+        (b"\x1F\x8B", "a gzip file"),
+        (b"Kaydara FBX", "an FBX file"),
+        (b"solid", "an STL file"),
+    ];
+    let what = match looks.iter().find(|(magic, _)| text.starts_with(magic)) {
+        Some((_, what)) => format!("it looks like {what}"),
+        None if first.is_none() => "it is empty or white space".to_string(),
+        None => "it does not start with '{' or the bytes \"glTF\"".to_string(),
+    };
+    Err(SceneError::Format(format!("not a glTF 2.0 file (JSON) or GLB: {what}")))
 }
 
 /// A GLB's header and first chunk header, checked before the gltf crate reads them: it subtracts
