@@ -1,5 +1,6 @@
 //! The `trirad` command line: thin over the library.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -194,6 +195,9 @@ struct BenchArgs {
     /// scale: the preset (default draft).
     #[arg(long)]
     quality: Option<Quality>,
+    /// Print no warnings about the scenes (errors still print).
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(clap::Args)]
@@ -220,6 +224,9 @@ struct ReferenceArgs {
     /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Print no warnings about the scene or the lights (errors still print).
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// The light of a render or a reference, the same for both.
@@ -310,9 +317,12 @@ struct RenderArgs {
     /// Worker threads (default: RAYON_NUM_THREADS, else all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Print progress on stderr.
+    /// Print progress on stderr: a bar on a terminal, else a line per phase and per tenth of it.
     #[arg(long)]
     progress: bool,
+    /// Print no warnings about the scene or the lights (errors still print).
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// Counts the heap, so that renders can check the process against its memory budget.
@@ -407,36 +417,226 @@ fn parse_light(s: &str) -> Result<(String, Rgb), String> {
     Ok((name.to_string(), colour))
 }
 
+/// `--progress` on stderr: a bar on a terminal; elsewhere (a log, a CI job) plain lines, one
+/// when a phase begins and at most one per tenth of it, which a log can keep.
 struct StderrProgress {
-    on: bool,
+    sink: Option<ProgressSink>,
+    run: parking_lot::Mutex<PhaseRun>,
 }
 
-impl Progress for StderrProgress {
-    fn report(&self, phase: Phase, fraction: f32) {
-        if self.on {
-            eprint!("\r{phase:?} {:5.1}%   ", fraction * 100.0);
+enum ProgressSink {
+    Bar(indicatif::ProgressBar),
+    Lines,
+}
+
+impl StderrProgress {
+    /// Reports go nowhere unless `on`.
+    fn new(on: bool) -> StderrProgress {
+        let sink = on.then(|| {
+            if std::io::stderr().is_terminal() {
+                ProgressSink::Bar(progress_bar())
+            } else {
+                ProgressSink::Lines
+            }
+        });
+        StderrProgress { sink, run: parking_lot::Mutex::new(PhaseRun::default()) }
+    }
+
+    /// Leave the last state on stderr, ended by a newline, before anything else is printed.
+    fn finish(&self, completed: bool) {
+        let run = self.run.lock();
+        match &self.sink {
+            None => {}
+            Some(ProgressSink::Bar(bar)) => {
+                if completed {
+                    bar.finish();
+                } else {
+                    bar.abandon();
+                }
+                // indicatif leaves the cursor at the end of the bar, where the next line would go.
+                eprintln!();
+            }
+            // The last reports of a phase may fall inside a tenth already printed.
+            Some(ProgressSink::Lines) if run.reported > run.printed => print_progress_line(&run),
+            Some(ProgressSink::Lines) => {}
         }
     }
 }
 
-fn render(a: RenderArgs) -> Result<(), String> {
-    set_threads(a.threads)?;
+impl Progress for StderrProgress {
+    fn report(&self, phase: Phase, fraction: f32) {
+        let Some(sink) = &self.sink else { return };
+        if fraction.is_nan() {
+            return;
+        }
+        // Printed under the lock, so that lines from several threads come out in order.
+        let mut run = self.run.lock();
+        let Some(step) = run.advance(phase, fraction.clamp(0.0, 1.0)) else { return };
+        match sink {
+            ProgressSink::Bar(bar) => {
+                // The ticker draws a new position, but a new label draws at once: set last, it
+                // is drawn over its own phase's position, not over the last phase's.
+                bar.set_position((run.reported * PROGRESS_BAR_STEPS as f32).round() as u64);
+                if step == Step::Began {
+                    bar.set_message(run.label());
+                }
+            }
+            ProgressSink::Lines if step != Step::Advanced => print_progress_line(&run),
+            ProgressSink::Lines => {}
+        }
+    }
+}
+
+/// Positions of the bar: finer than a terminal's width.
+const PROGRESS_BAR_STEPS: u64 = 1000;
+
+fn progress_bar() -> indicatif::ProgressBar {
+    let style = indicatif::ProgressStyle::with_template("{msg:<16} [{bar:40}] {percent:>3}%  {elapsed}")
+        // A constant template: the default style only if indicatif ever refuses it.
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    let bar = indicatif::ProgressBar::new(PROGRESS_BAR_STEPS).with_style(style);
+    // Drawn by the ticker, the elapsed time moves during a long gather that reports nothing.
+    bar.enable_steady_tick(std::time::Duration::from_millis(100));
+    bar
+}
+
+fn print_progress_line(run: &PhaseRun) {
+    eprintln!("progress: {} {}%", run.label(), (run.reported * 100.0).floor() as u32);
+}
+
+/// The phase being reported, how far it has got and where its last line was. Reports come
+/// from worker threads, a late one with less done than an earlier one; the solver also goes
+/// through a phase more than once (a first refinement and its gather weigh the second), so
+/// each run of a phase counts.
+#[derive(Default)]
+struct PhaseRun {
+    phase: Option<Phase>,
+    /// Runs begun of each phase, by [`phase_index`].
+    runs: [u32; 4],
+    /// The highest fraction reported in this run.
+    reported: f32,
+    /// The fraction of the last line due in this run.
+    printed: f32,
+}
+
+/// What a report changed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Step {
+    /// A run of a phase began: a line is due.
+    Began,
+    /// The run passed into a tenth that has no line yet: a line is due.
+    NextTenth,
+    /// The run got further within a tenth that has a line.
+    Advanced,
+}
+
+impl PhaseRun {
+    /// Take a report in; `None` when it tells nothing new (less done than already reported).
+    fn advance(&mut self, phase: Phase, fraction: f32) -> Option<Step> {
+        if self.phase != Some(phase) {
+            self.phase = Some(phase);
+            self.runs[phase_index(phase)] += 1;
+            self.reported = fraction;
+            self.printed = fraction;
+            return Some(Step::Began);
+        }
+        if fraction <= self.reported {
+            return None;
+        }
+        self.reported = fraction;
+        let tenth = |f: f32| (f * 10.0).floor() as u32;
+        if tenth(fraction) > tenth(self.printed) {
+            self.printed = fraction;
+            Some(Step::NextTenth)
+        } else {
+            Some(Step::Advanced)
+        }
+    }
+
+    /// The phase's name, with the run's number from the second run on.
+    fn label(&self) -> String {
+        let Some(phase) = self.phase else { return String::new() };
+        let name = phase_name(phase);
+        match self.runs[phase_index(phase)] {
+            0 | 1 => name.to_string(),
+            n => format!("{name}, pass {n}"),
+        }
+    }
+}
+
+fn phase_index(phase: Phase) -> usize {
+    match phase {
+        Phase::Load => 0,
+        Phase::Refine => 1,
+        Phase::Gather => 2,
+        Phase::Image => 3,
+    }
+}
+
+fn phase_name(phase: Phase) -> &'static str {
+    match phase {
+        Phase::Load => "load",
+        Phase::Refine => "refine",
+        Phase::Gather => "gather",
+        Phase::Image => "image",
+    }
+}
+
+/// Each warning once, as a `warning: ` line on stderr, unless `quiet`.
+fn print_warnings(warnings: &[String], quiet: bool) {
+    if quiet {
+        return;
+    }
+    let mut seen = std::collections::HashSet::new();
+    for w in warnings.iter().filter(|w| seen.insert(w.as_str())) {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// The warnings a render of `scene` (its light overrides applied, `unmatched` those that named
+/// nothing) lists in its statistics, in the same order: a reference warns as a render does.
+fn scene_warnings(scene: &Scene, unmatched: &[String]) -> Vec<String> {
+    let mut warnings = scene.warnings.clone();
+    // The sentence `pipeline::view_scene_keeping` adds when the importer did not say it.
+    if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
+        warnings.push("no emitter: the image is black".to_string());
+    }
+    warnings.extend(unmatched.iter().map(|name| trirad::pipeline::unmatched_light(name)));
+    warnings
+}
+
+/// [`load_scene`] for a benchmark, which may load several: its warnings name it.
+fn load_bench_scene(name: &str, quiet: bool) -> Result<Scene, String> {
+    let scene = load_scene(name)?;
+    warn_bench_scene(name, &scene, quiet);
+    Ok(scene)
+}
+
+fn warn_bench_scene(name: &str, scene: &Scene, quiet: bool) {
+    let warnings: Vec<String> = scene_warnings(scene, &[]).iter().map(|w| format!("{name}: {w}")).collect();
+    print_warnings(&warnings, quiet);
+}
+
+/// Fail before the solve, not after it, when an output cannot be written.
+fn check_outputs(a: &RenderArgs) -> Result<(), String> {
     for out in &a.out {
         let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         if !matches!(ext.as_deref(), Some("png") | Some("exr")) {
             return Err(format!("--out {}: the name must end in .png or .exr", out.display()));
         }
     }
-    // Fail before the solve, not after it, when an output cannot be written.
     for path in a.out.iter().chain(&a.mesh).chain(&a.stats) {
         let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
             return Err(format!("cannot write {}: no such directory {}", path.display(), dir.display()));
         }
     }
-    let t0 = Instant::now();
-    let scene = load_scene(&a.scene)?;
-    let load_s = t0.elapsed().as_secs_f64();
+    Ok(())
+}
+
+/// The preset of `--quality` with the knobs given on the command line.
+fn solver_params(a: &RenderArgs) -> trirad::solver::SolverParams {
     // A local render, not a service's: its limits are the machine's unless given.
     let mut params = trirad::solver::SolverParams {
         max_triples: usize::try_from(a.max_triples).unwrap_or(usize::MAX),
@@ -474,19 +674,28 @@ fn render(a: RenderArgs) -> Result<(), String> {
     if let Some(v) = a.seed {
         params.seed = v;
     }
+    params
+}
+
+fn render(a: RenderArgs) -> Result<(), String> {
+    set_threads(a.threads)?;
+    check_outputs(&a)?;
+    let t0 = Instant::now();
+    let scene = load_scene(&a.scene)?;
+    let load_s = t0.elapsed().as_secs_f64();
     let settings = RenderSettings {
         width: a.width,
         height: a.height,
-        params,
+        params: solver_params(&a),
         mesh: a.mesh.is_some(),
         ..RenderSettings::default()
     };
     let settings = a.light.apply(settings)?;
-    let progress = StderrProgress { on: a.progress };
-    let mut out = render_scene(&scene, &settings, &progress).map_err(|e| e.to_string())?;
-    if a.progress {
-        eprintln!();
-    }
+    let progress = StderrProgress::new(a.progress);
+    let rendered = render_scene(&scene, &settings, &progress);
+    progress.finish(rendered.is_ok());
+    let mut out = rendered.map_err(|e| e.to_string())?;
+    print_warnings(&out.stats.warnings, a.quiet);
     out.stats.timings_s.load = load_s;
     out.stats.timings_s.total += load_s;
     for path in &a.out {
@@ -513,9 +722,8 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     let mut scene = load_scene(&a.scene)?;
     let settings = a.light.apply(RenderSettings::default())?;
     trirad::pipeline::validate(&settings).map_err(|e| e.to_string())?;
-    for name in trirad::pipeline::apply_lights(&mut scene, &settings) {
-        eprintln!("warning: {}", trirad::pipeline::unmatched_light(&name));
-    }
+    let unmatched = trirad::pipeline::apply_lights(&mut scene, &settings);
+    print_warnings(&scene_warnings(&scene, &unmatched), a.quiet);
     let tracer = trirad::geometry::Tracer::new(&scene);
     let params = trirad::reference::ReferenceParams {
         width: a.width,
@@ -601,7 +809,7 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
         "growth" => {
             println!("scene,aeps,n,elements,triples");
             for name in ["fig6-parallel", "fig6-perpendicular", "fig6-oriented"] {
-                let scene = load_scene(name)?;
+                let scene = load_bench_scene(name, args.quiet)?;
                 let eps = if name.ends_with("oriented") { 0.005 } else { 0.1 };
                 let pts = trirad::bench::growth(&scene, eps, 1e-2, 6).map_err(|e| e.to_string())?;
                 for p in &pts {
@@ -617,7 +825,7 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
         "solve" => {
             println!("scene,quality,elements,triples,solve_median_s,solve_min_s,image_s,peak_mb");
             for name in samples::names() {
-                let scene = load_scene(name)?;
+                let scene = load_bench_scene(name, args.quiet)?;
                 for quality in [Quality::Draft, Quality::Normal] {
                     let settings = RenderSettings { params: quality.params(), ..RenderSettings::default() };
                     let t =
@@ -640,11 +848,16 @@ fn bench(args: &BenchArgs) -> Result<(), String> {
             }
             config.size = args.size.unwrap_or(config.size);
             config.ref_spp = args.ref_spp.unwrap_or(config.ref_spp);
+            // `trade::run` loads its scenes itself and keeps no warnings: loaded once more here,
+            // they are said before the long sweep, not after it.
+            for name in &config.scenes {
+                warn_bench_scene(name, &trade::load_scene(name)?, args.quiet);
+            }
             let t0 = Instant::now();
             let result =
                 trade::run(&config, dir, &|line| eprintln!("[{:7.1} s] {line}", t0.elapsed().as_secs_f64()))?;
             plot::trade_plot(&dir.join("trade.png"), &result)?;
-            let scene = load_scene("fig6-parallel")?;
+            let scene = load_bench_scene("fig6-parallel", args.quiet)?;
             let steps = if args.quick { 3 } else { 6 };
             let curves = trirad::bench::growth_by_exponent(&scene, &[25.0, 100.0, 500.0], 0.002, 1e-2, steps)
                 .map_err(|e| e.to_string())?;
@@ -758,4 +971,33 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         api_keys: a.api_keys_file.as_deref().map(trirad::service::ApiKeys::load).transpose()?,
     };
     trirad::service::serve(config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Phase, PhaseRun, Step};
+
+    #[test]
+    fn a_phase_run_takes_no_late_report_and_wants_a_line_per_tenth() {
+        let mut run = PhaseRun::default();
+        assert_eq!(run.advance(Phase::Refine, 0.05), Some(Step::Began));
+        assert_eq!(run.advance(Phase::Refine, 0.08), Some(Step::Advanced));
+        assert_eq!(run.advance(Phase::Refine, 0.31), Some(Step::NextTenth));
+        assert_eq!(run.advance(Phase::Refine, 0.2), None, "a late report with less done");
+        assert_eq!(run.advance(Phase::Refine, 0.31), None, "nothing new");
+        assert_eq!(run.advance(Phase::Refine, 0.39), Some(Step::Advanced));
+        assert_eq!((run.reported, run.printed), (0.39, 0.31));
+        assert_eq!(run.advance(Phase::Refine, 1.0), Some(Step::NextTenth));
+        assert_eq!(run.label(), "refine");
+    }
+
+    #[test]
+    fn a_phase_gone_through_again_is_a_new_run_that_says_so() {
+        let mut run = PhaseRun::default();
+        run.advance(Phase::Refine, 1.0);
+        assert_eq!(run.advance(Phase::Gather, 0.5), Some(Step::Began));
+        assert_eq!(run.advance(Phase::Refine, 0.0), Some(Step::Began));
+        assert_eq!(run.label(), "refine, pass 2");
+        assert_eq!(run.advance(Phase::Refine, 0.15), Some(Step::NextTenth));
+    }
 }
