@@ -9,7 +9,7 @@ info:
     that changes only lights re-gathers without refining, one that changes only the camera or
     the image size redoes only the view. Every error is an RFC 9457 problem
     (`application/problem+json`). The sample scenes are registered at start under their names
-    (for example `cornell`); they may be deleted like uploaded scenes. Finished renders expire
+    (for example `cornell`); they are read-only (`DELETE` is `403`). Finished renders expire
     after one hour, and at most 256 holding at most 1 GB of images are kept (oldest dropped
     first). Every limit (body size, input patches per scene, elements and triples per render,
     time per render, queue length, image side, finished renders) is the service's default here
@@ -675,10 +675,10 @@ components:
         started: {description: When a worker took it (RFC 3339)., type: [string, 'null'], format: date-time}
         finished: {description: When it reached a terminal state (RFC 3339)., type: [string, 'null'], format: date-time}
     Stats:
-      description: The statistics contract of DESIGN.md.
+      description: The statistics contract of docs/CONTRACTS.md ("Statistics contract").
       type: object
       required: [input_patches, patches, elements, triples, potential_triples, links_by_kind, eye_triples,
-                 clusters, cluster_links, iterations, residual, degenerate_dropped, timings_s, cache, peak_mb, warnings]
+                 clusters, cluster_links, ray_links, iterations, residual, degenerate_dropped, timings_s, cache, peak_mb, warnings]
       properties:
         input_patches: {type: integer}
         patches: {type: integer}

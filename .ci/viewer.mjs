@@ -137,6 +137,8 @@ try {
   let relit;
   await step('relight', async () => {
     const slider = page.locator('#lights input[type=range]').first();
+    // Mouse events land only on what the viewport shows.
+    await slider.scrollIntoViewIfNeeded();
     const box = await slider.boundingBox();
     const before = posts.length;
     const y = box.y + box.height / 2;
@@ -163,6 +165,7 @@ try {
 
   let orbited;
   await step('orbit', async () => {
+    await page.locator('#image').scrollIntoViewIfNeeded();
     const box = await page.locator('#image').boundingBox();
     const [x, y] = [box.x + box.width / 2, box.y + box.height / 2];
     await page.mouse.move(x, y);
@@ -203,6 +206,56 @@ try {
     assert.equal(stats.stats.cache, 'hit');
   });
 
+  let lit;
+  await step('sky-and-exposure', async () => {
+    await page.check('#sky-on');
+    const skied = await settled(orbited.id);
+    const sky = posts.at(-1).body.sky;
+    assert.ok(Array.isArray(sky) && sky.length === 3 && sky.every((c) => c > 0), JSON.stringify(sky));
+    assert.notDeepEqual(skied.png, orbited.png, 'the sky lit the image');
+    const exposure = page.locator('#exposure');
+    await exposure.fill('2');
+    await exposure.dispatchEvent('change');
+    lit = await settled(skied.id);
+    assert.equal(posts.at(-1).body.exposure, 2);
+    assert.equal(lit.stats.cache, 'hit', 'exposure re-renders from the cache');
+    assert.notDeepEqual(lit.png, skied.png, 'the exposure changed the PNG');
+    // Back to the scene's own light, so the latency below is measured as before.
+    await page.uncheck('#sky-on');
+    lit = await settled(lit.id);
+    await exposure.fill('0');
+    await exposure.dispatchEvent('change');
+    lit = await settled(lit.id);
+    assert.equal(posts.at(-1).body.sky, undefined);
+    assert.equal(posts.at(-1).body.exposure, undefined);
+  });
+
+  await step('seed', async () => {
+    await page.fill('#seed', '7');
+    await page.click('#render');
+    lit = await settled(lit.id);
+    assert.equal(posts.at(-1).body.solver.seed, 7);
+    await page.fill('#seed', '');
+  });
+
+  await step('cancel', async () => {
+    await page.selectOption('#quality', 'high');
+    await page.fill('#width', '512');
+    await page.fill('#height', '512');
+    await page.click('#render');
+    await page.waitForSelector('#cancel:not([disabled])');
+    await page.click('#cancel');
+    await page.waitForFunction(() => document.getElementById('status').textContent === 'cancelled');
+    const id = posts.at(-1).id;
+    const headers = KEY ? { authorization: `Basic ${Buffer.from(`viewer:${KEY}`).toString('base64')}` } : {};
+    const status = await (await page.request.get(new URL(`/v1/renders/${id}`, base).href, { headers })).json();
+    assert.equal(status.status, 'cancelled', JSON.stringify(status));
+    assert.equal(await page.isDisabled('#cancel'), true, 'nothing left to cancel');
+    await page.selectOption('#quality', 'draft');
+    await page.fill('#width', '128');
+    await page.fill('#height', '128');
+  });
+
   await step('drop', async () => {
     // What a drop from the desktop delivers: a DataTransfer holding the file.
     await page.evaluate(([name, text]) => {
@@ -212,7 +265,15 @@ try {
     }, ['dropped.gltf', readFileSync(SCENE, 'utf8')]);
     await page.waitForFunction(() => /^uploaded dropped\.gltf as scene-/.test(document.getElementById('status').textContent));
     const dropped = await page.inputValue('#scene');
-    assert.ok(dropped !== scene && /^scene-/.test(dropped), `${dropped} chosen after ${scene}`);
+    assert.equal(dropped, scene, 'the same bytes dropped are the scene uploaded before');
+  });
+
+  await step('delete-scene', async () => {
+    assert.equal(await page.isDisabled('#delete-scene'), false, 'an upload can be deleted');
+    await page.click('#delete-scene');
+    await page.waitForFunction((id) => ![...document.querySelectorAll('#scene option')].some((o) => o.value === id), scene);
+    await page.selectOption('#scene', 'cornell');
+    await page.waitForFunction(() => document.getElementById('delete-scene').disabled);
   });
 
   await step('error', async () => {
@@ -243,6 +304,7 @@ try {
         const image = document.getElementById('image');
         image.addEventListener('load', () => window.latency.loads.push({ t: performance.now(), src: image.src }));
       });
+      await slider.scrollIntoViewIfNeeded();
       const box = await slider.boundingBox();
       const y = box.y + box.height / 2;
       const samples = [];

@@ -280,7 +280,8 @@ mod tests {
 
     #[test]
     fn albedo_matches_design_figures() {
-        // DESIGN.md: about 1.26 at α = 25, θ = 84° with the 85° bound; up to 3.9 at α = 1.
+        // docs/CONTRACTS.md, "Energy of the glossy lobe": about 1.26 at α = 25, θ = 84° with the
+        // 85° bound; up to 3.9 at α = 1.
         let b = 85f32.to_radians();
         let a25 = glossy_albedo(84f32.to_radians(), 25.0, b);
         assert!((a25 - 1.26).abs() < 0.05, "albedo(α=25, 84°) = {a25}");

@@ -1,5 +1,6 @@
 //! One render from a scene to an image and its statistics: the sequence the CLI and the
-//! service share (refine, gather, view, image), with the statistics contract of DESIGN.md.
+//! service share (refine, gather, view, image), with the statistics contract of `docs/CONTRACTS.md`
+//! ("Statistics contract").
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -75,7 +76,8 @@ pub struct Timings {
     pub total: f64,
 }
 
-/// The statistics contract of DESIGN.md (the `--stats` file and the service's render status).
+/// The statistics contract of `docs/CONTRACTS.md` ("Statistics contract"): the `--stats` file and the
+/// service's render status.
 ///
 /// Read back from the service's render records: a key a record lacks takes its default.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]

@@ -3,11 +3,12 @@
 //! used to make the service's images.
 //!
 //! # Model
-//! Exactly the scene conventions of `DESIGN.md`: every [`Polygon`] is one-sided (a back face
-//! blocks light and ends the path black), emitters emit their radiance uniformly and diffusely
-//! from the front face only, and materials reflect by the paper's `fr = ρd/π + ρs fg(α)`
-//! (section 4.1), `fg` being [`crate::brdf::glossy_lobe`] with its horizon clamp. There is no
-//! environment light: a ray that leaves the scene carries nothing.
+//! Exactly the scene conventions of `docs/CONTRACTS.md` ("Scene conventions"): every
+//! [`Polygon`] is one-sided (a back face blocks light and ends the path black), emitters emit
+//! their radiance uniformly and diffusely from the front face only, and materials reflect by
+//! the paper's `fr = ρd/π + ρs fg(α)` (section 4.1), `fg` being [`crate::brdf::glossy_lobe`]
+//! with its horizon clamp. A ray that leaves the scene sees the sky when the scene has one,
+//! and nothing otherwise; punctual lights are sampled as the emitters are.
 //!
 //! # Estimator
 //! Next-event estimation on the area emitters (an emitter picked with probability proportional

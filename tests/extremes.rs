@@ -1,4 +1,4 @@
-//! The extremes of DESIGN.md ("Extremes the solver must survive"), each with a scene that
+//! The extremes of `docs/CONTRACTS.md` ("Extremes the solver must survive"), each with a scene that
 //! exercises it and an assertion on the result: near-mirror exponents, grazing views and lights,
 //! patches touching along an edge or at a corner, scene scale, reflectance near 1 in a closed
 //! room, emission over twelve decades, the smallest Aeps and the element/triple limits, a single

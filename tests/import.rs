@@ -1,4 +1,4 @@
-//! glTF import: the sample scenes, the conventions of DESIGN.md ("Scene conventions"), and
+//! glTF import: the sample scenes, the conventions of `docs/CONTRACTS.md` ("Scene conventions"), and
 //! hostile input that must give a clear error, never a panic.
 
 mod common;

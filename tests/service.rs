@@ -381,9 +381,15 @@ fn bad_input_is_a_problem_naming_it() {
     let detail = v.unwrap()["detail"].as_str().unwrap().to_string();
     assert!(detail.contains("\"lamp\"") && detail.contains("\"light\""), "{detail}");
     // `sky` is a name once the request brings a sky.
-    let sky = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft",
-                     "sky": [0.1, 0.1, 0.1], "lights": {"sky": [0.2, 0.2, 0.2]}});
-    assert_eq!(submit(&c, base, &sky).status(), StatusCode::ACCEPTED);
+    // On a server of its own: the shared one's cache counters are asserted elsewhere.
+    let own = &start(Config::default());
+    for name in ["sky", "sky_zenith", "sky_horizon"] {
+        let sky = json!({"scene": "cornell", "width": 8, "height": 8, "quality": "draft",
+                         "sky": [0.1, 0.1, 0.1], "lights": {name: [0.2, 0.2, 0.2]}});
+        assert_eq!(submit(&c, own, &sky).status(), StatusCode::ACCEPTED, "{name}");
+    }
+    let r = submit(&c, own, &json!({"scene": "cornell", "lights": {"sky_zenith": [1, 1, 1]}}));
+    assert_problem(r, StatusCode::UNPROCESSABLE_ENTITY, "a request's \"sky\" adds");
     assert_problem(submit(&c, base, &json!([1, 2, 3])), StatusCode::BAD_REQUEST, "JSON object");
     assert_problem(
         submit(&c, base, &json!({"scene": "cornell", "exposure": 1e9})),
@@ -428,7 +434,7 @@ fn a_full_queue_answers_429_and_oversized_bodies_413() {
         let r = submit(&c, base, &slow);
         if r.status() == StatusCode::TOO_MANY_REQUESTS {
             assert!(r.headers().contains_key("retry-after"));
-            assert_problem(r, StatusCode::TOO_MANY_REQUESTS, "queue");
+            assert_problem(r, StatusCode::TOO_MANY_REQUESTS, "(1 job waiting");
             refused += 1;
         } else {
             assert_eq!(r.status(), StatusCode::ACCEPTED);
@@ -759,7 +765,10 @@ fn every_answer_validates_against_its_schema_in_openapi_yaml() {
     assert_eq!(s, StatusCode::CREATED);
     let uploaded = scene.unwrap()["id"].as_str().unwrap().to_string();
     assert_eq!(upload("model/gltf+json", b"{\"asset\": ".to_vec()).0, StatusCode::BAD_REQUEST);
-    assert_eq!(upload("text/plain", gltf).0, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let (s, problem) = upload("text/plain", gltf);
+    assert_eq!(s, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains("application/octet-stream"), "every accepted type is named: {detail}");
     assert_eq!(upload("model/gltf+json", vec![b' '; 128 << 10]).0, StatusCode::PAYLOAD_TOO_LARGE);
     let delete = |path: &str, template: &str| {
         checked(template, "DELETE", c.delete(format!("{base}{path}")).send().unwrap())
@@ -1146,7 +1155,7 @@ fn with_api_keys_every_route_but_healthz_answers_401_without_a_valid_key() {
             let (s, problem) = checked(&path, &method, r);
             assert_eq!(s, StatusCode::UNAUTHORIZED, "{method} {path} with {auth:?}");
             let detail = problem.unwrap()["detail"].as_str().unwrap().to_string();
-            let needle = if auth.is_none() { "API key is required" } else { "not valid" };
+            let needle = if auth.is_none() { "HTTP Basic with the key as the password" } else { "not valid" };
             assert!(detail.contains(needle), "{detail}");
         }
     }

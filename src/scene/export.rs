@@ -1,4 +1,5 @@
-//! A scene written back as a binary glTF file, in the conventions the importer reads (DESIGN.md):
+//! A scene written back as a binary glTF file, in the conventions the importer reads
+//! (`docs/CONTRACTS.md`, "Scene conventions"):
 //! one mesh primitive per material and emission, Lambertian materials as metallic 0 and
 //! roughness 1, glossy ones with `extras.glossy`, emission as `emissiveFactor` times
 //! `KHR_materials_emissive_strength`, and the camera as a node. The scale benchmark's rooms can

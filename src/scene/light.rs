@@ -1,7 +1,7 @@
 //! Lights that are not surfaces: glTF's punctual lights (`KHR_lights_punctual`) and an optional
-//! sky. Both are radiometric here (DESIGN.md, "Punctual lights"): a point or spot light carries
-//! its radiant intensity in W/sr, a directional light the irradiance it gives a surface facing
-//! it in W/m², the sky its radiance.
+//! sky. Both are radiometric here (`docs/CONTRACTS.md`, "Punctual lights"): a point or spot
+//! light carries its radiant intensity in W/sr, a directional light the irradiance it gives a
+//! surface facing it in W/m², the sky its radiance.
 //!
 //! Every light is linear in one colour (`intensity`): the solver and the view keep the geometry
 //! of each light's contribution apart from its colour, so a re-light only re-weighs.

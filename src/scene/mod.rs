@@ -1,7 +1,8 @@
 //! The internal scene: input polygons, materials, emitters and a camera, as imported from glTF.
 //!
 //! Everything downstream (geometry, solver, render, reference) reads only these types; the glTF
-//! specifics live in [`gltf_import`]. Conventions are those of `DESIGN.md` ("Scene conventions").
+//! specifics live in [`gltf_import`]. Conventions are those of `docs/CONTRACTS.md` ("Scene
+//! conventions").
 
 pub mod export;
 pub mod gltf_import;
@@ -158,7 +159,8 @@ pub struct Material {
     pub name: String,
     /// Lambertian reflectance ρd per channel, in [0, 1].
     pub diffuse: Rgb,
-    /// Glossy reflectance ρs per channel (after the energy scaling of DESIGN.md).
+    /// Glossy reflectance ρs per channel (after the energy scaling of `docs/CONTRACTS.md`, "Energy of
+    /// the glossy lobe").
     pub specular: Rgb,
     /// Blinn facet-distribution exponent α of the glossy lobe.
     pub exponent: f32,

@@ -1,4 +1,4 @@
-//! The HTTP render service (DESIGN.md, "HTTP contract"): scenes, render jobs on worker
+//! The HTTP render service (`docs/CONTRACTS.md`, "HTTP contract"): scenes, render jobs on worker
 //! threads, a byte-bounded hierarchy cache, Prometheus metrics and problem+json errors.
 //!
 //! [`app`] builds the router over an [`AppState`] so tests can drive it; [`run`] serves it on a

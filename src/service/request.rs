@@ -157,12 +157,13 @@ fn bounded(what: &str, v: f64, lo: f64, hi: f64) -> Result<f32, ApiError> {
 const NAMES_SHOWN: usize = 20;
 
 impl RenderRequest {
-    /// A `422` unless every name in `lights` is one of the scene's `known` names (or `sky`
+    /// A `422` unless every name in `lights` is one of the scene's `known` names (or a sky's
     /// when the request brings a sky).
     pub fn check_lights(&self, scene: &str, known: &BTreeSet<String>) -> Result<(), ApiError> {
         let sky = self.sky.is_some();
+        let sky_name = |n: &str| matches!(n, "sky" | "sky_zenith" | "sky_horizon");
         let unknown: Vec<&String> =
-            self.lights.keys().filter(|n| !(known.contains(*n) || (sky && *n == "sky"))).collect();
+            self.lights.keys().filter(|n| !(known.contains(*n) || (sky && sky_name(n)))).collect();
         let Some(first) = unknown.first() else { return Ok(()) };
         let quoted = |names: &mut dyn Iterator<Item = &String>| {
             names.take(NAMES_SHOWN).map(|n| format!("{:?}", short(n))).collect::<Vec<_>>().join(", ")
@@ -172,14 +173,19 @@ impl RenderRequest {
             n => format!(" (and {} more unknown)", n - 1),
         };
         let names = if known.is_empty() {
-            "it has none (a request's \"sky\" adds one named \"sky\")".to_string()
+            "it has none".to_string()
         } else {
             let extra = known.len().saturating_sub(NAMES_SHOWN);
             let tail = if extra > 0 { format!(" and {extra} more") } else { String::new() };
             format!("its names are {}{tail}", quoted(&mut known.iter()))
         };
+        let hint = if unknown.iter().any(|n| sky_name(n)) {
+            "; a request's \"sky\" adds \"sky\", \"sky_zenith\" and \"sky_horizon\""
+        } else {
+            ""
+        };
         Err(ApiError::Unprocessable(format!(
-            "lights: scene {scene:?} has no emitter or light named {:?}{more}; {names} (GET /v1/scenes/{scene})",
+            "lights: scene {scene:?} has no emitter or light named {:?}{more}; {names}{hint} (GET /v1/scenes/{scene})",
             short(first)
         )))
     }

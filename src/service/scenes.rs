@@ -81,10 +81,10 @@ impl SceneEntry {
             for l in &s.lights {
                 if l.shape.is_sky() {
                     names.insert("sky".to_string());
-                } else {
-                    names.insert(l.name.clone());
-                    names.insert(l.node_name.clone());
                 }
+                // A sky's parts are named `sky_zenith` and `sky_horizon`.
+                names.insert(l.name.clone());
+                names.insert(l.node_name.clone());
             }
             names.remove("");
             names

@@ -3,7 +3,7 @@
 //! Pure and synchronous: no threads of its own beyond rayon's pool, no I/O. The caller passes a
 //! [`Progress`] for progress reports and cancellation.
 //!
-//! What is modelled follows what the scene needs (DESIGN.md, "Model only what a scene
+//! What is modelled follows what the scene needs (`docs/CONTRACTS.md`, "Model only what a scene
 //! requires"): every patch carries one direction-independent radiance `B` (emission plus its
 //! Lambertian part, gathered through form factors, `R_kji = ρ_j F_ji`), and only a glossy
 //! reflector `j` gets interactions `jk` whose glossy radiance is gathered over three-point

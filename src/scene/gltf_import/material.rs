@@ -1,5 +1,6 @@
 //! glTF materials to the paper's BRDF: `extras.glossy`, the metallic-roughness mapping, the
-//! base colour texture's mean, and the energy check of DESIGN.md.
+//! base colour texture's mean, and the energy check of `docs/CONTRACTS.md` ("Energy of the glossy
+//! lobe", under "Scene conventions").
 
 use std::collections::HashMap;
 use std::sync::Arc;

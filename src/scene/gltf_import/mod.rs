@@ -1,5 +1,5 @@
 //! glTF 2.0 import (`.gltf` with data URIs or side files, and `.glb`) into a [`Scene`], with the
-//! conventions of `DESIGN.md` ("Scene conventions").
+//! conventions of `docs/CONTRACTS.md` ("Scene conventions").
 //!
 //! # What is read
 //! - Geometry: every triangle primitive (modes 4, 5, 6) of every mesh under the default scene
@@ -9,8 +9,8 @@
 //!   A mirroring transform (negative determinant) flips the winding so normals stay outward.
 //! - Materials: the paper's BRDF from `extras.glossy`, or from the metallic-roughness factors
 //!   (see [`load_slice`] for the mapping), with ρs scaled down where the lobe would reflect
-//!   more than it receives. The base colour texture contributes its mean (linear RGB, texture
-//!   coordinates ignored); a texture that cannot be had is a warning.
+//!   more than it receives. The base colour texture contributes, per patch, its mean over
+//!   the part of the texture the patch covers (linear RGB); one that cannot be had is a warning.
 //! - Emission: `emissiveFactor * KHR_materials_emissive_strength`, front face only. A
 //!   `doubleSided` surface gets a back-to-back twin that reflects but does not emit.
 //! - Camera: the first node (depth-first, in scene order) with a perspective camera; without
@@ -66,11 +66,12 @@ const MAX_TEXTURE_PIXELS: u64 = 64 * 1024 * 1024;
 pub const MAX_GLOSSY_LOBES: usize = 512;
 /// Most punctual lights a scene may hold (each costs a shadow ray per pixel sample).
 pub const MAX_LIGHTS: usize = 256;
-/// Largest exponent accepted (DESIGN: "Exponent from 1 to 10^6").
+/// Largest exponent accepted (`docs/CONTRACTS.md`, "Extremes the solver must survive": exponents
+/// from 1 to 10^6).
 const MAX_EXPONENT: f32 = 1e6;
 /// Derived lobes broader than this exponent are modelled as Lambertian.
 const LAMBERTIAN_EXPONENT: f32 = 2.0;
-/// Largest exponent a metallic-roughness material maps to (DESIGN).
+/// Largest exponent a metallic-roughness material maps to (`docs/CONTRACTS.md`, "Materials").
 const MAX_DERIVED_EXPONENT: f32 = 1e4;
 /// Two triangles merge into a quad only when their unit normals differ by less than this.
 const MERGE_NORMAL_TOLERANCE: f32 = 1e-4;
@@ -873,7 +874,8 @@ impl<'a> Importer<'a> {
         Ok(())
     }
 
-    /// A punctual light at its node, converted to radiometric units at 683 lm/W (DESIGN.md).
+    /// A punctual light at its node, converted to radiometric units at 683 lm/W
+    /// (`docs/CONTRACTS.md`, "Punctual lights").
     fn take_light(
         &mut self,
         light: &gltf::khr_lights_punctual::Light,

@@ -61,10 +61,16 @@ export async function submitRender(body) {
   return { status, location: res.headers.get('location') || `/v1/renders/${status.id}` };
 }
 
-/** Ask the service to stop a render nobody waits for any more; failures do not matter. */
+/** Delete a render nobody waits for any more (it stops if it runs); failures do not matter. */
 export function cancelRender(location) {
   fetch(location, { method: 'DELETE' }).catch(() => {});
 }
+
+/** Stop a render the user no longer wants, keeping its record (`cancelled`). */
+export const stopRender = (location) => request(`${location}/cancel`, { method: 'POST' });
+
+/** Delete an uploaded scene (samples are read-only: the service answers 403). */
+export const deleteScene = (id) => request(`/v1/scenes/${encodeURIComponent(id)}`, { method: 'DELETE' });
 
 const TERMINAL = new Set(['done', 'failed', 'cancelled']);
 

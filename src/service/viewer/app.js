@@ -3,7 +3,8 @@
 // render to compare with, and downloads.
 
 import {
-  cancelRender, follow, getCamera, getScene, listScenes, request, submitRender, uploadScene,
+  cancelRender, deleteScene, follow, getCamera, getScene, listScenes, request, stopRender,
+  submitRender, uploadScene,
 } from './api.js';
 import { orbit, orbitAxis } from './orbit.js';
 
@@ -22,6 +23,7 @@ const state = {
   camera: null, // the camera of the next render; null: the scene's own
   lights: new Map(), // override name -> {base: [r, g, b], scale}
   shown: null, // {location, status, body} of the render on screen
+  running: null, // the location of the render being waited for, which Cancel stops
   statsUrl: null,
 };
 
@@ -115,18 +117,38 @@ class Latest {
   }
 }
 
+/** What the status line says of a render on its way. */
+function progressText(v) {
+  const pass = v.progress.pass ? `, pass ${v.progress.pass}` : '';
+  return `${v.status}: ${v.progress.phase}${pass} ${Math.round(v.progress.fraction * 100)}%`;
+}
+
+function setRunning(location) {
+  state.running = location;
+  $('cancel').disabled = !location;
+}
+
 const renders = new Latest(async (body, isStale) => {
   const { location } = await submitRender(body);
   if (isStale()) {
     cancelRender(location);
     return;
   }
-  const final = await follow(location, (v) => {
-    if (!isStale()) setStatus(`${v.status}: ${v.progress.phase} ${Math.round(v.progress.fraction * 100)}%`, v.progress.fraction);
-  }, isStale);
-  if (!final || isStale()) return;
-  if (final.status !== 'done') throw new Error(final.error || `render ${final.status}`);
-  await show({ location, status: final, body }, isStale);
+  setRunning(location);
+  try {
+    const final = await follow(location, (v) => {
+      if (!isStale()) setStatus(progressText(v), v.progress.fraction);
+    }, isStale);
+    if (!final || isStale()) return;
+    if (final.status === 'cancelled') {
+      setStatus('cancelled', 0);
+      return;
+    }
+    if (final.status !== 'done') throw new Error(final.error || `render ${final.status}`);
+    await show({ location, status: final, body }, isStale);
+  } finally {
+    if (state.running === location) setRunning(null);
+  }
 });
 
 /** What the next render asks for, from the form, the sliders and the orbited camera. */
@@ -142,7 +164,18 @@ function renderBody() {
     const v = $(id).value.trim();
     if (v !== '') solver[key] = Number(v);
   }
+  const seed = $('seed').value.trim();
+  if (seed !== '') solver.seed = Number(seed);
   if (Object.keys(solver).length) body.solver = solver;
+  if ($('sky-on').checked) {
+    const hex = $('sky-colour').value;
+    const strength = Number($('sky-strength').value);
+    // The picker's sRGB colour as linear radiance, so the sky looks the colour picked.
+    const linear = (c) => (c <= 0.04045 ? c / 12.92 : ((c + 0.055) / 1.055) ** 2.4);
+    body.sky = [1, 3, 5].map((i) => linear(parseInt(hex.slice(i, i + 2), 16) / 255) * strength);
+  }
+  const exposure = Number($('exposure').value);
+  if (exposure !== 0) body.exposure = exposure;
   if (state.lights.size) {
     body.lights = {};
     for (const [name, l] of state.lights) body.lights[name] = l.base.map((c) => c * l.scale);
@@ -243,6 +276,7 @@ async function chooseScene(id) {
     if ($('scene').value !== id) return;
     Object.assign(state, { scene, home, axis: orbitAxis(home) });
     buildLights(scene);
+    $('delete-scene').disabled = scene.sample;
     const warnings = scene.warnings.length ? ` Warnings: ${scene.warnings.join(' ')}` : '';
     $('scene-info').textContent = `${scene.input_patches} input patches, ${scene.materials.length} materials.${warnings}`;
     showError('');
@@ -343,6 +377,52 @@ function wireCompare() {
   });
 }
 
+/** The sky and exposure controls: each change re-renders from the cache, as a light slider. */
+function wireLook() {
+  const rerender = (final) => {
+    if (!state.shown) return;
+    if (final) renders.release(renderBody());
+    else renders.soon(renderBody());
+  };
+  $('sky-strength').addEventListener('input', () => {
+    $('sky-strength-out').textContent = `x${Number($('sky-strength').value).toFixed(2)}`;
+    if ($('sky-on').checked) rerender(false);
+  });
+  $('exposure').addEventListener('input', () => {
+    $('exposure-out').textContent = `${$('exposure').value} stops`;
+    rerender(false);
+  });
+  for (const id of ['sky-strength', 'exposure']) $(id).addEventListener('change', () => rerender(true));
+  $('sky-on').addEventListener('change', () => rerender(true));
+  $('sky-colour').addEventListener('change', () => {
+    if ($('sky-on').checked) rerender(true);
+  });
+}
+
+function wireSceneAndCancel() {
+  $('cancel').addEventListener('click', async () => {
+    const location = state.running;
+    if (!location) return;
+    try {
+      await stopRender(location);
+      setStatus('cancelling');
+    } catch (e) {
+      showError(e.message);
+    }
+  });
+  $('delete-scene').addEventListener('click', async () => {
+    const id = $('scene').value;
+    if (!id || !state.scene || state.scene.sample) return;
+    try {
+      await deleteScene(id);
+      setStatus(`deleted scene ${id}`);
+      await refreshScenes();
+    } catch (e) {
+      showError(`${id}: ${e.message}`);
+    }
+  });
+}
+
 function main() {
   $('controls').addEventListener('submit', (e) => {
     e.preventDefault();
@@ -370,6 +450,8 @@ function main() {
   });
   wireUpload();
   wireOrbit();
+  wireLook();
+  wireSceneAndCancel();
   wireCompare();
   refreshScenes().catch((e) => showError(e.message));
 }
