@@ -14,8 +14,9 @@ use std::time::Instant;
 
 use axum::body::Bytes;
 
-use super::jobs::{cache_key, time_limit_message, Job, JobOutput, Source, WorkerContext};
+use super::job::{Job, JobOutput, Source};
 use super::records::{save_render, Images};
+use super::workers::{cache_key, time_limit_message, WorkerContext};
 use super::ApiError;
 use crate::pipeline::{mesh_picture, solve_scene, RenderError};
 use crate::render::Image;

@@ -8,6 +8,7 @@ mod auth;
 mod cache;
 mod config;
 mod error;
+mod job;
 mod jobs;
 mod mesh;
 mod metrics;
@@ -16,9 +17,11 @@ mod queue;
 mod records;
 mod renders;
 mod request;
+mod scene_routes;
 mod scenes;
 mod store;
 mod viewer;
+mod workers;
 
 use std::future::Future;
 use std::io::IsTerminal;
@@ -38,14 +41,15 @@ use tower_http::limit::RequestBodyLimitLayer;
 pub use auth::ApiKeys;
 pub use config::{default_memory_mb, default_workers, Config, Limits, MAX_IMAGE_SIDE};
 pub use error::{ApiError, PROBLEM_JSON};
-pub use jobs::{JobView, Status};
+pub use job::{JobView, Status};
 
 use cache::HierarchyCache;
-use jobs::{settle, Jobs, WorkerContext};
+use jobs::Jobs;
 use metrics::{Gauges, Metrics};
 use queue::Queue;
 use scenes::Scenes;
 use store::{Kind, Store};
+use workers::{settle, WorkerContext};
 
 /// The OpenAPI description served at `GET /openapi.yaml`.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
@@ -107,8 +111,10 @@ impl AppState {
         if store.is_persistent() {
             scenes.continue_after(records::highest_id(&store, Kind::Scene, "scene-"));
             jobs.continue_after(records::highest_id(&store, Kind::Render, "r"));
-            let kept_scenes = records::restore_scenes(&store, &scenes);
-            let kept_renders = records::restore_renders(&store, &jobs, &scenes, l);
+            let kept_scenes = records::restore_scenes(&store);
+            let kept_scenes = kept_scenes.into_iter().map(|e| scenes.insert(e)).count();
+            let kept_renders = records::restore_renders(&store, &scenes, l);
+            let kept_renders = kept_renders.into_iter().map(|j| jobs.insert(j)).count();
             for id in jobs.prune() {
                 store.delete(Kind::Render, &id);
             }
@@ -124,7 +130,7 @@ impl AppState {
             job_timeout: config.limits.job_timeout,
             store,
         });
-        jobs::spawn_workers(config.workers, workers.clone())?;
+        workers::spawn_workers(config.workers, workers.clone())?;
         let mesh_permits = Arc::new(tokio::sync::Semaphore::new(config.workers));
         Ok(AppState(Arc::new(Shared {
             scenes,
@@ -147,8 +153,8 @@ pub fn app(state: AppState) -> Router {
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route("/openapi.yaml", get(openapi))
-        .route("/v1/scenes", get(scenes::list).post(scenes::upload))
-        .route("/v1/scenes/{id}", get(scenes::get).delete(scenes::delete))
+        .route("/v1/scenes", get(scene_routes::list).post(scene_routes::upload))
+        .route("/v1/scenes/{id}", get(scene_routes::get).delete(scene_routes::delete))
         .route("/v1/renders", get(renders::list).post(renders::create))
         .route("/v1/renders/{id}", get(renders::get).delete(renders::delete))
         .route("/v1/renders/{id}/cancel", post(renders::cancel))

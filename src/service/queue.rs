@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use parking_lot::{Condvar, Mutex};
 
-use super::jobs::Job;
+use super::job::Job;
 
 /// Why a job was not queued.
 #[derive(Debug, PartialEq, Eq)]

@@ -15,7 +15,7 @@ use axum::body::Bytes;
 use serde::{Deserialize, Serialize};
 
 use super::auth::Owner;
-use super::jobs::{Job, JobOutput, JobView, Jobs, Source, Status};
+use super::job::{Job, JobOutput, JobView, Source, Status};
 use super::request::RenderRequest;
 use super::scenes::{SceneEntry, Scenes};
 use super::store::{Kind, Store};
@@ -107,15 +107,12 @@ pub fn highest_id(store: &Store, kind: Kind, prefix: &str) -> u64 {
     store.ids(kind).iter().filter_map(|id| id_number(id, prefix)).max().unwrap_or(0)
 }
 
-/// Import every kept scene into `scenes`; one that fails is skipped with a warning.
-pub fn restore_scenes(store: &Store, scenes: &Scenes) -> usize {
-    let mut restored = 0;
+/// Every kept scene, imported again; one that fails is skipped with a warning.
+pub fn restore_scenes(store: &Store) -> Vec<Arc<SceneEntry>> {
+    let mut restored = Vec::new();
     for record in store.load(Kind::Scene) {
         match scene_of(&record.id, &record.parts) {
-            Ok(entry) => {
-                scenes.insert(Arc::new(entry));
-                restored += 1;
-            }
+            Ok(entry) => restored.push(Arc::new(entry)),
             Err(why) => store.skip(Kind::Scene, &record.id, &why),
         }
     }
@@ -134,12 +131,12 @@ fn scene_of(id: &str, parts: &[Vec<u8>]) -> Result<SceneEntry, String> {
     Ok(SceneEntry::uploaded(id.to_string(), scene, header.owner, file))
 }
 
-/// Bring back every kept render into `jobs`, with its scene from `scenes` when it is still
-/// there; a render cut off by a stop comes back `failed` (and is written so), one past its
-/// expiry is deleted, and one that does not read is skipped with a warning.
-pub fn restore_renders(store: &Store, jobs: &Jobs, scenes: &Scenes, limits: &Limits) -> usize {
+/// Every kept render, with its scene from `scenes` when it is still there; a render cut off by
+/// a stop comes back `failed` (and is written so), one past its expiry is deleted, and one
+/// that does not read is skipped with a warning.
+pub fn restore_renders(store: &Store, scenes: &Scenes, limits: &Limits) -> Vec<Arc<Job>> {
     let now = (Instant::now(), SystemTime::now());
-    let mut restored = 0;
+    let mut restored = Vec::new();
     for record in store.load(Kind::Render) {
         match job_of(&record.id, &record.parts, scenes, limits, now) {
             Ok(Some((job, rewrite))) => {
@@ -149,8 +146,7 @@ pub fn restore_renders(store: &Store, jobs: &Jobs, scenes: &Scenes, limits: &Lim
                         tracing::warn!(render = %job.id, "cannot rewrite the record: {e}");
                     }
                 }
-                jobs.insert(job);
-                restored += 1;
+                restored.push(job);
             }
             Ok(None) => store.delete(Kind::Render, &record.id),
             Err(why) => store.skip(Kind::Render, &record.id, &why),

@@ -14,11 +14,12 @@ use axum::Json;
 use serde::Deserialize;
 
 use super::auth::Caller;
-use super::jobs::{settle, Job, JobView, Status};
+use super::job::{Job, JobView, Status};
 use super::queue::Refused;
 use super::records::{id_number, save_render};
 use super::request::RenderRequest;
 use super::store::Kind as RecordKind;
+use super::workers::settle;
 use super::{ApiError, AppState};
 
 /// `POST /v1/renders`: validate, queue, answer `202` with the status.
