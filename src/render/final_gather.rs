@@ -12,7 +12,8 @@
 use glam::Vec3;
 
 use super::lights::sky_terms;
-use super::view::{element_at, front_point, SurfacePoint, Term};
+use super::surface::{element_at, front_point, SurfacePoint};
+use super::terms::Term;
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;

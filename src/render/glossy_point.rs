@@ -6,7 +6,9 @@ use std::f32::consts::{FRAC_PI_2, PI};
 use glam::{Vec2, Vec3};
 
 use super::eye::{EyeSource, View};
-use super::view::{element_terms, PixelShadows, SurfacePoint, Term, TermKind};
+use super::shadows::PixelShadows;
+use super::surface::SurfacePoint;
+use super::terms::{element_terms, Term, TermKind};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::form_factor_point_patch;
 use crate::geometry::patch::locate_child;

@@ -8,7 +8,8 @@ use std::f32::consts::PI;
 
 use glam::{Vec2, Vec3};
 
-use super::view::{SurfacePoint, Term, TermKind};
+use super::surface::SurfacePoint;
+use super::terms::{Term, TermKind};
 use crate::brdf::{glossy_lobe, HalfVectorLobe};
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;

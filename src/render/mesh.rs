@@ -4,10 +4,10 @@
 use rayon::prelude::*;
 
 use super::eye::View;
-use super::view::surface_point;
+use super::image::Image;
+use super::surface::surface_point;
 use crate::geometry::patch::locate_child;
 use crate::geometry::{PatchGeom, PatchKey, Tracer};
-use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::scene::Scene;
 use crate::solver::Hierarchy;

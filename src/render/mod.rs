@@ -7,7 +7,11 @@ mod glossy_point;
 pub mod image;
 mod lights;
 mod mesh;
+mod shadows;
+mod surface;
+mod terms;
 pub mod view;
 
 pub use image::{relative_rmse, Image};
-pub use view::{render_image, render_mesh, render_transport, Term, View, ViewTransport};
+pub use terms::Term;
+pub use view::{render_image, render_mesh, render_transport, View, ViewTransport};

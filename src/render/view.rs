@@ -1,101 +1,36 @@
 //! The image of a view: each pixel gathers over the links into the element it sees:
 //! form-factor links for the Lambertian part, eye triples (see `eye`) for the glossy part, both
 //! evaluated at the pixel's own point so the image is smooth within elements.
+//!
+//! Still over 600 lines: `pixel_terms`, a pixel's sampling passes as one closure of some 320
+//! lines, is whole until it is split into its passes (issue 31, item 2).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use glam::{DVec2, Vec2, Vec3};
+use glam::{DVec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, CoverWeights, Footprints};
 use super::final_gather::gather_terms;
 use super::glossy_point::{glossy_terms, GlossySamples};
+use super::image::Image;
 use super::lights::{light_terms, sky_terms};
+use super::shadows::PixelShadows;
+use super::surface::{element_at, surface_point, trace_eye_ray, SurfacePoint};
+use super::terms::{pixel_detail_links, pixel_emitters, share_glossy_variation};
 use crate::geometry::form_factor::form_factor_point_patch;
-use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::{PatchGeom, Tracer};
-use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Camera, Scene};
-use crate::solver::direct::DirectIrradiance;
-use crate::solver::emitters::{faces, Tally};
-use crate::solver::{DLink, Hierarchy, Phase, Progress, SolveError, SolverParams};
+use crate::solver::emitters::Tally;
+use crate::solver::{Hierarchy, Phase, Progress, SolveError, SolverParams};
 
-// The view and the mesh picture live in their own modules; their paths here stay as they were.
+// The view, the mesh picture and the terms live in their own modules; their paths here stay as
+// they were.
 pub use super::eye::View;
 pub use super::mesh::render_mesh;
-
-/// What a pixel sample needs to know about the surface it sees.
-pub(super) struct SurfacePoint {
-    pub(super) input: u32,
-    pub(super) uv: Vec2,
-    pub(super) point: Vec3,
-    pub(super) normal: Vec3,
-    /// The shading normal there (the geometric one without `NORMAL`s).
-    pub(super) shading: Vec3,
-}
-
-/// What a term weighs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum TermKind {
-    /// The radiance of patch `src` toward a reflector (its glossy interaction `node`, or
-    /// `u32::MAX`).
-    Radiance,
-    /// The emission of input polygon `src`.
-    Emission,
-    /// The intensity of cluster source `src` of the view (an index into its cluster sources).
-    Cluster,
-    /// The colour of light `src` of the scene (a punctual light or a part of the sky).
-    Light,
-    /// The radiance of patch `src` toward a Lambertian receiver (its glossy interaction `node`,
-    /// or `u32::MAX`): as `Radiance` but without a sampled emitter's emission.
-    Linked,
-}
-
-/// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
-/// terms, linear in the solution, so a view computed once can be re-lit by re-weighing.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Term {
-    /// A patch index, an input polygon index or a cluster source's, as `kind` says.
-    pub src: u32,
-    /// The patch's glossy interaction toward the point's reflector, or `u32::MAX`.
-    pub node: u32,
-    /// What `src` names.
-    pub kind: TermKind,
-    /// The weight, per channel.
-    pub w: Rgb,
-}
-
-impl Term {
-    /// A weight on patch `src`'s radiance through interaction `node`.
-    pub(super) fn radiance(src: u32, node: u32, w: Rgb) -> Term {
-        Term { src, node, kind: TermKind::Radiance, w }
-    }
-
-    /// A weight on what patch `src` sends a Lambertian receiver through a link.
-    pub(super) fn linked(src: u32, node: u32, w: Rgb) -> Term {
-        Term { src, node, kind: TermKind::Linked, w }
-    }
-
-    /// A weight on the emission of input polygon `src`.
-    pub(super) fn emission(src: u32, w: Rgb) -> Term {
-        Term { src, node: u32::MAX, kind: TermKind::Emission, w }
-    }
-
-    /// The term's radiance under the hierarchy's current solution; `clusters` holds the
-    /// intensities of the view's cluster sources under it.
-    pub fn value(&self, h: &Hierarchy, clusters: &[Rgb]) -> Rgb {
-        let radiance = match self.kind {
-            TermKind::Emission => h.emission[self.src as usize],
-            TermKind::Radiance => h.source_radiance(self.src, self.node),
-            TermKind::Cluster => clusters[self.src as usize],
-            TermKind::Light => h.direct.colour[self.src as usize],
-            TermKind::Linked => h.linked_radiance(self.src, self.node),
-        };
-        radiance * self.w
-    }
-}
+pub use super::terms::{Term, TermKind};
 
 /// A computed view as terms: what [`render_image`] sums, kept so that a new emission only
 /// re-weighs (see [`ViewTransport::image`]).
@@ -711,182 +646,6 @@ pub fn render_transport(
     Ok(ViewTransport { width, height, start, terms, cluster_sources: view.cluster_sources.clone() })
 }
 
-pub(super) fn surface_point(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> Option<SurfacePoint> {
-    trace_eye_ray(scene, tracer, origin, dir).0
-}
-
-/// The front face a ray from `origin` along `dir` meets (none for a back face or a miss), and
-/// whether it left the scene.
-fn trace_eye_ray(scene: &Scene, tracer: &Tracer, origin: Vec3, dir: Vec3) -> (Option<SurfacePoint>, bool) {
-    match tracer.intersect(origin, dir, 0.0) {
-        None => (None, true),
-        Some(hit) if !hit.front => (None, false),
-        Some(hit) => (Some(front_point(scene, &hit)), false),
-    }
-}
-
-/// The surface point of a front-face hit.
-pub(super) fn front_point(scene: &Scene, hit: &crate::geometry::Hit) -> SurfacePoint {
-    let poly = &scene.polygons[hit.polygon as usize];
-    let uv = polygon_uv(poly, hit.point);
-    SurfacePoint {
-        input: hit.polygon,
-        uv,
-        point: hit.point,
-        normal: poly.normal,
-        shading: poly.shading_normal(uv),
-    }
-}
-
-/// Shadow rays toward partly visible sources, stratified over the source across all the eye
-/// samples of a pixel: sample `(sx, sy)`'s ray `(rx, ry)` takes stratum
-/// `(rx * spp_side + sx, ry * spp_side + sy)` of a `(ray_side * spp_side)²` grid, so each sample
-/// sees the whole source and the pixel covers every stratum once.
-pub(super) struct ShadowSampler<'r> {
-    rng: &'r mut Rng,
-    sample: (u32, u32),
-    spp_side: u32,
-    ray_side: u32,
-}
-
-/// How a pixel's shadow rays are laid out: its random numbers, which stratum each sample takes
-/// (a permutation of the samples), its samples per side and the rays per side of each sample.
-pub(super) struct PixelShadows<'r> {
-    pub(super) rng: &'r mut Rng,
-    pub(super) order: &'r [u32],
-    pub(super) spp_side: u32,
-    pub(super) ray_side: u32,
-}
-
-impl PixelShadows<'_> {
-    /// The shadow sampler of the pixel's sample `s` (row-major over its `spp_side²`).
-    pub(super) fn sampler(&mut self, s: u32) -> ShadowSampler<'_> {
-        let s = self.order.get(s as usize).copied().unwrap_or(s);
-        let sample = (s % self.spp_side, s / self.spp_side);
-        ShadowSampler { rng: self.rng, sample, spp_side: self.spp_side, ray_side: self.ray_side }
-    }
-}
-
-impl ShadowSampler<'_> {
-    /// This sample's shadow rays toward sampled emitter `e` from `x` (normals `(ng, ns)`).
-    pub(super) fn tally(&mut self, tracer: &Tracer, x: Vec3, normals: (Vec3, Vec3), e: &PatchGeom) -> Tally {
-        let n = (self.ray_side * self.spp_side) as f32;
-        let mut tally = Tally::default();
-        for ry in 0..self.ray_side {
-            for rx in 0..self.ray_side {
-                let gx = (rx * self.spp_side + self.sample.0) as f32;
-                let gy = (ry * self.spp_side + self.sample.1) as f32;
-                let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
-                tally.cast(tracer, x, normals, e, uv, self.rng);
-            }
-        }
-        tally
-    }
-
-    pub(super) fn visible_fraction(
-        &mut self,
-        tracer: &Tracer,
-        x: Vec3,
-        normal: Vec3,
-        src: &PatchGeom,
-    ) -> f32 {
-        let n = (self.ray_side * self.spp_side) as f32;
-        let eps = tracer.epsilon();
-        let (mut seen, mut facing) = (0u32, 0u32);
-        for ry in 0..self.ray_side {
-            for rx in 0..self.ray_side {
-                let gx = (rx * self.spp_side + self.sample.0) as f32;
-                let gy = (ry * self.spp_side + self.sample.1) as f32;
-                let uv = Vec2::new((gx + self.rng.next_f32()) / n, (gy + self.rng.next_f32()) / n);
-                let y = src.point(uv) + src.normal * eps;
-                // Only rays between points that face each other count: the point form factor
-                // already clips away the part of the source behind the receiver's plane (or
-                // facing away), and a ray to it would be read as a shadow a second time.
-                if normal.dot(y - x) <= 0.0 || src.normal.dot(x - y) <= 0.0 {
-                    continue;
-                }
-                facing += 1;
-                if tracer.visible(x, y) {
-                    seen += 1;
-                }
-            }
-        }
-        if facing == 0 {
-            1.0
-        } else {
-            seen as f32 / facing as f32
-        }
-    }
-}
-
-/// The radiance of element `p` at point `x` (normal `n`) as terms weighted by `scale`: the
-/// element's gathered radiance (emission included), corrected at the point for the links whose
-/// form factor or visibility varies across the element.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn element_terms(
-    h: &Hierarchy,
-    tracer: &Tracer,
-    p: u32,
-    (x, n): (Vec3, Vec3),
-    shadow: &mut ShadowSampler<'_>,
-    detail_share: f32,
-    scale: Rgb,
-    terms: &mut Vec<Term>,
-) {
-    terms.push(Term::radiance(p, u32::MAX, scale));
-    let rho_d = h.rho_d[h.patches[p as usize].geom.key.input as usize] * h.tint(p)[0] * scale;
-    let links: Vec<usize> = pixel_detail_links(h, p, detail_share).collect();
-    let mut seen: Vec<f32> = links
-        .iter()
-        .map(|&k| {
-            let l = &h.detail_links[k];
-            let src = &h.patches[l.src as usize].geom;
-            let f = form_factor_point_patch(x, n, src);
-            if l.vis < 1.0 && f > 0.0 {
-                f * shadow.visible_fraction(tracer, x, n, src)
-            } else {
-                f
-            }
-        })
-        .collect();
-    share_glossy_variation(h, |i| &h.detail_links[links[i]], &mut seen, 1.0);
-    for (&k, f) in links.iter().zip(seen) {
-        let l = &h.detail_links[k];
-        terms.push(Term::linked(l.src, l.src_node, rho_d * (f - l.ff)));
-    }
-    for (k, d) in pixel_emitters(h, p, detail_share) {
-        let e = &h.direct.emitter_geoms[k];
-        let f = form_factor_point_patch(x, n, e);
-        let fv = if f > 0.0 { f * shadow.tally(tracer, x, (n, n), e).fraction() } else { 0.0 };
-        let mean = d.map_or(0.0, |d| d.g);
-        terms.push(Term::emission(h.direct.emitters[k], rho_d * (fv - mean * std::f32::consts::FRAC_1_PI)));
-    }
-}
-
-/// The sampled emitters element `p`'s pixels evaluate at their own points, each with its index
-/// among the hierarchy's emitters and what the element keeps of it: every one whose light the
-/// element's mean holds at `detail_share` of its gathered light or more, and every one it faces
-/// but found hidden from its points (only rays from a pixel's own points can tell whether a
-/// sliver of it is seen there).
-fn pixel_emitters(
-    h: &Hierarchy,
-    p: u32,
-    detail_share: f32,
-) -> impl Iterator<Item = (usize, Option<&DirectIrradiance>)> + '_ {
-    let d = &h.direct;
-    let floor = detail_share * h.gather_weight[p as usize];
-    let eg = &h.patches[p as usize].geom;
-    (0..d.emitters.len()).filter_map(move |k| {
-        let kept = d.emitters_of(p).find(|&(j, _)| j == k).map(|(_, d)| d);
-        let e = &d.emitter_geoms[k];
-        let wanted = match kept {
-            Some(kept) => kept.g * std::f32::consts::FRAC_1_PI >= floor,
-            None => e.key.input != eg.key.input && faces(eg, e, 0.0),
-        };
-        wanted.then_some((k, kept))
-    })
-}
-
 impl EmitterSum {
     /// Cast sample `s`'s shadow rays (at `xs`, on `sp`) toward the emitter: the preset's
     /// `shadow_side` a side, or `penumbra_side` where the element is in its penumbra; `side` is
@@ -925,64 +684,6 @@ struct EmitterSum {
     partly: bool,
     /// The samples' shadow rays toward it.
     tally: Tally,
-}
-
-/// The pieces of a glossy source each bring their radiance toward the element, constant over
-/// it, while the light a point receives from each piece shifts with the point: toward a lower
-/// point the bright reflection moves down the source too. Weighing each piece by its own form
-/// factor at the point moved the light between the pieces and not with the reflection (a
-/// sawtooth down every element of a wall beside a glossy one, 6% bright at its top edge and
-/// 8-10% dark at its foot at 256x256). So the pieces of one glossy source share the variation
-/// of their summed form factor and visibility across the element, which is geometry alone (a
-/// contact line, a shadow), and each keeps its share of the element's value. `seen[i]` is link `i`'s form
-/// factor times visibility summed over `count` points, replaced by its share.
-fn share_glossy_variation<'a>(
-    h: &Hierarchy,
-    link: impl Fn(usize) -> &'a DLink,
-    seen: &mut [f32],
-    count: f32,
-) {
-    let input = |l: &DLink| h.patches[l.src as usize].geom.key.input;
-    // Per glossy source input: the summed seen form factors and the element's.
-    let mut sums: Vec<(u32, f32, f32)> = Vec::new();
-    for (i, &fv) in seen.iter().enumerate() {
-        let l = link(i);
-        if l.src_node == u32::MAX {
-            continue;
-        }
-        let j = input(l);
-        match sums.iter_mut().find(|s| s.0 == j) {
-            Some(s) => {
-                s.1 += fv;
-                s.2 += count * l.ff;
-            }
-            None => sums.push((j, fv, count * l.ff)),
-        }
-    }
-    for (i, fv) in seen.iter_mut().enumerate() {
-        let l = link(i);
-        if l.src_node == u32::MAX {
-            continue;
-        }
-        if let Some(&(_, got, had)) = sums.iter().find(|s| s.0 == input(l)) {
-            if had > 0.0 {
-                *fv = count * l.ff * (got / had);
-            }
-        }
-    }
-}
-
-/// Indices into `h.detail_links` of the links of element `p` that a pixel re-evaluates. A link
-/// that brings under `detail_share` of the element's light cannot change the pixel by more than
-/// that however its form factor varies: the element's value stands. Judged by refinement's
-/// radiance weights, not the solution, so a re-lit view makes the same choices as a fresh one.
-fn pixel_detail_links(h: &Hierarchy, p: u32, detail_share: f32) -> impl Iterator<Item = usize> + '_ {
-    let (s, e) = (h.detail_start[p as usize] as usize, h.detail_start[p as usize + 1] as usize);
-    let floor = detail_share * h.gather_weight[p as usize];
-    (s..e).filter(move |&k| {
-        let l = &h.detail_links[k];
-        l.ff * h.input_weights[h.patches[l.src as usize].geom.key.input as usize] >= floor
-    })
 }
 
 /// The samples of a pixel that see one element: their count, summed points and the element's
@@ -1030,17 +731,4 @@ impl LinkSum {
         self.lit |= v > 0.0;
         self.shadowed |= v < 1.0;
     }
-}
-
-/// The element of the hierarchy under surface point `sp`.
-pub(super) fn element_at(scene: &Scene, h: &Hierarchy, sp: &SurfacePoint) -> u32 {
-    let mut p = h.roots[sp.input as usize];
-    let mut uv = sp.uv;
-    let tri = scene.polygons[sp.input as usize].is_triangle();
-    while !h.patches[p as usize].is_leaf() {
-        let (c, local) = locate_child(tri, uv);
-        p = h.patches[p as usize].children[c as usize];
-        uv = local;
-    }
-    p
 }

@@ -16,35 +16,14 @@ use std::f32::consts::PI;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::assemble::Hierarchy;
 use super::emitters::{faces, point_light, rays_side, sampled_emitters};
-use super::interactions::Target;
+pub use super::hierarchy::{DirectGlossy, DirectIrradiance, DirectLight};
+use super::hierarchy::{Hierarchy, Target};
 use crate::brdf::glossy_lobe;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{LightShape, Material, Scene};
-
-/// One light's irradiance on one element per unit of its colour.
-#[derive(Clone, Copy, Debug)]
-pub struct DirectIrradiance {
-    /// The light (index into the scene's lights).
-    pub light: u32,
-    /// Mean irradiance over the element per unit colour.
-    pub g: f32,
-    /// For a sampled emitter: the element's points disagreed about seeing it (it is in the
-    /// emitter's penumbra), so the view gives its pixels more shadow rays from the start.
-    pub partly: bool,
-}
-
-/// One light's glossy radiance along one interaction per unit of its colour.
-#[derive(Clone, Copy, Debug)]
-pub struct DirectGlossy {
-    /// The light.
-    pub light: u32,
-    /// Glossy radiance per unit colour.
-    pub r: Rgb,
-}
 
 /// Points per side of the stratified grid over an element for point and directional lights:
 /// at least this many, more on elements larger than Aeps (a spot's edge or a shadow across a
@@ -273,97 +252,6 @@ fn area_irradiance(
 /// One emitter's irradiance at one point of an element, whether some shadow ray arrived and
 /// whether some was blocked.
 type PointLight = (f32, bool, bool);
-
-/// Direct light per element of a hierarchy, in compressed rows.
-#[derive(Clone, Debug, Default)]
-pub struct DirectLight {
-    /// Per element, the lights that reach it.
-    pub irradiance: Vec<DirectIrradiance>,
-    /// `irradiance[start[p]..start[p + 1]]` belong to patch `p` (empty but for elements).
-    pub start: Vec<u32>,
-    /// Per glossy interaction leaf (not toward the eye), what each punctual light reflects
-    /// along it.
-    pub glossy: Vec<DirectGlossy>,
-    /// `glossy[glossy_start[n]..glossy_start[n + 1]]` belong to interaction `n`.
-    pub glossy_start: Vec<u32>,
-    /// The current colour of each light.
-    pub colour: Vec<Rgb>,
-    /// Per patch, true for an element that sees part of the sky and not all of it: the view
-    /// evaluates the sky again at each of its samples (empty without a sky).
-    pub sky_partly: Vec<bool>,
-    /// The sampled emitters' polygons: light `punctual + k` is polygon `emitters[k]`.
-    pub emitters: Vec<u32>,
-    /// Their geometry, as whole polygons.
-    pub emitter_geoms: Vec<PatchGeom>,
-    /// How many of the lights are the scene's own (punctual lights and the sky).
-    pub punctual: u32,
-    /// Per input polygon, true for a sampled emitter (empty when there is none).
-    pub sampled: Vec<bool>,
-}
-
-impl DirectLight {
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        use std::mem::size_of;
-        self.irradiance.capacity() * size_of::<DirectIrradiance>()
-            + self.glossy.capacity() * size_of::<DirectGlossy>()
-            + (self.start.capacity() + self.glossy_start.capacity()) * 4
-            + self.colour.capacity() * size_of::<Rgb>()
-            + self.sky_partly.capacity()
-            + self.emitters.capacity() * 4
-            + self.emitter_geoms.capacity() * size_of::<PatchGeom>()
-            + self.sampled.capacity()
-    }
-
-    /// True when input polygon `input` is a sampled emitter: its emission reaches Lambertian
-    /// surfaces from here, not through the links.
-    #[inline]
-    pub fn is_sampled(&self, input: u32) -> bool {
-        self.sampled.get(input as usize).copied().unwrap_or(false)
-    }
-
-    /// The lights of element `p` that are sampled emitters, each with its index among
-    /// [`DirectLight::emitters`].
-    pub fn emitters_of(&self, p: u32) -> impl Iterator<Item = (usize, &DirectIrradiance)> + '_ {
-        let first = self.punctual;
-        self.of_element(p)
-            .iter()
-            .filter(move |d| d.light >= first)
-            .map(move |d| ((d.light - first) as usize, d))
-    }
-
-    /// True when element `p` sees part of the sky and not all of it.
-    pub fn sky_partly(&self, p: u32) -> bool {
-        self.sky_partly.get(p as usize).copied().unwrap_or(false)
-    }
-
-    /// The lights of element `p` (none without lights).
-    fn of_element(&self, p: u32) -> &[DirectIrradiance] {
-        match self.start.get(p as usize..p as usize + 2) {
-            Some(&[s, e]) => &self.irradiance[s as usize..e as usize],
-            _ => &[],
-        }
-    }
-
-    /// Element `p`'s mean irradiance from light `light` per unit of its colour.
-    pub fn stored(&self, p: u32, light: u32) -> f32 {
-        self.of_element(p).iter().find(|d| d.light == light).map_or(0.0, |d| d.g)
-    }
-
-    /// Element `p`'s irradiance under the current colours.
-    pub fn irradiance_of(&self, p: u32) -> Rgb {
-        self.of_element(p).iter().map(|d| self.colour[d.light as usize] * d.g).sum()
-    }
-
-    /// Interaction `n`'s direct glossy radiance under the current colours.
-    pub fn glossy_of(&self, n: u32) -> Rgb {
-        if self.glossy_start.is_empty() {
-            return Rgb::BLACK;
-        }
-        let (s, e) = (self.glossy_start[n as usize] as usize, self.glossy_start[n as usize + 1] as usize);
-        self.glossy[s..e].iter().map(|d| self.colour[d.light as usize] * d.r).sum()
-    }
-}
 
 impl Hierarchy {
     /// Compute the direct light of `scene`'s lights and sampled emitters on every element, and

@@ -1,10 +1,9 @@
 //! The diffuse links expanded to the elements under their receivers (see
 //! [`Hierarchy::expand_to_leaves`]), and the detail links the image re-evaluates per pixel.
 
-use super::assemble::{row_starts, DLink, Hierarchy, NONE, NO_SHARES};
 use super::estimate::Side;
-use super::interactions::Target;
-use super::SolverParams;
+use super::hierarchy::{row_starts, DLink, Hierarchy, Target, NONE, NO_SHARES};
+use super::params::SolverParams;
 use crate::geometry::Tracer;
 
 /// Rays that re-check, per element, a link its coarser pair judged fully visible.

@@ -1,10 +1,12 @@
 //! Gathering (section 3.3) and radiance within the hierarchy (section 3.4): Jacobi gathers
 //! over the links, then push (unchanged, to the leaves) and pull (area-averaged, to the roots).
 
+use glam::Vec3;
 use rayon::prelude::*;
 
-use super::assemble::{DLink, Hierarchy, Member, NONE, NO_SHARES};
-use super::gather_cluster::Carrier;
+use super::gather_cluster::{BinnedFlux, Carrier};
+use super::hierarchy::{DLink, Hierarchy, Member, NONE, NO_SHARES};
+use super::links::NORMAL_BINS;
 use super::{Phase, Progress, SolveError};
 use crate::rgb::Rgb;
 
@@ -118,6 +120,17 @@ impl Hierarchy {
         // Emission and direct light at the elements, their area averages above: the first
         // gather then carries the first bounce of everything that lights the scene.
         self.push_pull_all();
+    }
+
+    /// Bytes one gather allocates for its own buffers: gathered radiance per patch and per
+    /// interaction, flux and near-link irradiance per cluster, irradiance per input polygon.
+    pub fn gather_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let per_cluster = size_of::<BinnedFlux>() + NORMAL_BINS * size_of::<Rgb>() + 4;
+        (self.patches.len() * 2 + self.nodes.len()) * size_of::<Rgb>()
+            + self.clusters.nodes.len() * per_cluster
+            + self.roots.len() * size_of::<Rgb>()
+            + (self.clinks.len() + self.nlinks.len()) * (size_of::<Rgb>() + size_of::<(Rgb, Vec3)>())
     }
 
     /// One Jacobi gather over every link (diffuse links at the elements, triple links at their

@@ -12,7 +12,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, Member, NONE};
+use super::hierarchy::{Hierarchy, Member, NONE};
 use super::links::{normal_bin, NORMAL_BINS};
 use crate::geometry::cluster::{Child, Facing};
 use crate::rgb::Rgb;

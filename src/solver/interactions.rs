@@ -5,49 +5,11 @@
 //! interaction splits is a function of the interaction alone, so every refinement that meets it
 //! agrees, and a link toward any receiver, cluster or patch, finds the interaction holding it.
 
-use super::assemble::{Hierarchy, NONE};
 use super::estimate::{canonical_split, Side};
+use super::hierarchy::{Hierarchy, Node, Target, NONE};
 use crate::geometry::cluster::Child;
 use crate::geometry::PatchGeom;
 use crate::rgb::Rgb;
-
-/// The receiving end of a glossy interaction.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Target {
-    /// A patch (index into the patch arena).
-    Patch(u32),
-    /// A cluster of the cluster tree.
-    Cluster(u32),
-    /// The eye.
-    Eye,
-}
-
-/// A glossy interaction `jk` (section 3): the glossy radiance of patch `from` toward `to`.
-#[derive(Clone, Debug)]
-pub struct Node {
-    /// The reflecting patch `j`.
-    pub from: u32,
-    /// The receiver `k`.
-    pub to: Target,
-    /// Parent index, [`NONE`] for a root.
-    pub parent: u32,
-    /// Children (all [`NONE`] for a leaf), made by splitting `split`; a split cluster has two,
-    /// the rest [`NONE`].
-    pub children: [u32; 4],
-    /// Which end the children split.
-    pub split: Side,
-    /// Glossy radiance `L` toward `to`.
-    pub l: Rgb,
-    /// Radiance gathered in the current iteration.
-    pub lg: Rgb,
-}
-
-impl Node {
-    /// True for an interaction that was not split.
-    pub fn is_leaf(&self) -> bool {
-        self.children[0] == NONE
-    }
-}
 
 /// Key of the tree of interactions from reflector input `j` toward every receiving patch.
 const TOWARD_RECEIVERS: u32 = u32::MAX - 1;

@@ -7,9 +7,9 @@
 
 use rayon::prelude::*;
 
-use super::assemble::{Hierarchy, NONE};
 use super::direct::cosine_direction;
-use super::interactions::Target;
+use super::hierarchy::{Hierarchy, Target, NONE};
+pub use super::hierarchy::{RayLinks, Rays};
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;
@@ -18,61 +18,6 @@ use crate::scene::Scene;
 
 /// One element's rays: what each met, and their summed direct-light corrections by emitter.
 type ElementRays = (Vec<(u32, u32)>, Vec<(u32, Rgb)>);
-
-/// The rays of one element: what each met, and their summed direct-light corrections.
-#[derive(Clone, Copy, Debug)]
-pub struct Rays<'a> {
-    /// What each ray met (see [`RayLinks::hits`]).
-    pub hits: &'a [(u32, u32)],
-    /// Their summed corrections by emitter (see [`RayLinks::corrections`]).
-    pub corrections: &'a [(u32, Rgb)],
-}
-
-/// The kept rays of every ray-linked element.
-#[derive(Clone, Debug, Default)]
-pub struct RayLinks {
-    /// Rays per element.
-    pub per_element: u32,
-    /// Per patch, the index of its first ray in `hits`, or [`NONE`] for a patch that gathers
-    /// through its links.
-    pub first: Vec<u32>,
-    /// What each ray met: a patch and its glossy interaction toward the element ([`NONE`]), or
-    /// `(NONE, NONE)` for a ray that left the scene or met a back face.
-    pub hits: Vec<(u32, u32)>,
-    /// Per ray-linked element (in the order of `hits`), its rays' summed corrections of the met
-    /// elements' direct light to the points met (see [`Hierarchy::direct_correction`]), per
-    /// unit of each sampled emitter's emission: `corrections[start[i]..start[i + 1]]`.
-    pub corrections: Vec<(u32, Rgb)>,
-    /// See `corrections`.
-    pub correction_start: Vec<u32>,
-}
-
-impl RayLinks {
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        self.first.capacity() * 4
-            + self.hits.capacity() * 8
-            + self.corrections.capacity() * std::mem::size_of::<(u32, Rgb)>()
-            + self.correction_start.capacity() * 4
-    }
-
-    /// The summed direct-light corrections of the rays of the element whose first ray is `first`.
-    #[inline]
-    fn corrections_of(&self, first: u32) -> &[(u32, Rgb)] {
-        let i = (first / self.per_element) as usize;
-        &self.corrections[self.correction_start[i] as usize..self.correction_start[i + 1] as usize]
-    }
-
-    /// The rays of patch `p`, when it gathers by rays.
-    #[inline]
-    pub fn of(&self, p: u32) -> Option<Rays<'_>> {
-        let s = *self.first.get(p as usize)?;
-        (s != NONE).then(|| Rays {
-            hits: &self.hits[s as usize..(s + self.per_element) as usize],
-            corrections: self.corrections_of(s),
-        })
-    }
-}
 
 impl Hierarchy {
     /// Cast `side²` rays from every element of the polygons cluster links light (see
