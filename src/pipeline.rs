@@ -250,6 +250,8 @@ impl KeptView {
             image: t0.elapsed().as_secs_f64(),
             total: solved.report.gather_s + t0.elapsed().as_secs_f64(),
         };
+        stats.warnings.retain(|w| !w.ends_with("(a solver bug: please report the scene)"));
+        stats.warnings.extend(non_finite_warning(&image));
         RenderOutput { image, mesh: None, stats }
     }
 }
@@ -313,6 +315,7 @@ pub fn view_scene_keeping(
     if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
         warnings.push("no emitter: the image is black".to_string());
     }
+    warnings.extend(non_finite_warning(&image));
     let stats = Stats {
         input_patches: scene.polygons.len(),
         patches,
@@ -348,6 +351,13 @@ pub fn view_scene_keeping(
     };
     let kept = KeptView { transport, view, stats: stats.clone(), image: image.clone(), lights: h.lights() };
     Ok((RenderOutput { image, mesh, stats }, kept))
+}
+
+/// A warning when pixels of `image` are not finite numbers: a solver bug, said rather than
+/// hidden (PNG shows them black, EXR keeps them).
+pub fn non_finite_warning(image: &Image) -> Option<String> {
+    let n = image.pixels.iter().filter(|p| !p.is_finite()).count();
+    (n > 0).then(|| format!("{n} pixels are not finite numbers (a solver bug: please report the scene)"))
 }
 
 /// The whole render: apply light overrides, solve, view.

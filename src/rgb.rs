@@ -65,6 +65,13 @@ impl Rgb {
         self.r == 0.0 && self.g == 0.0 && self.b == 0.0
     }
 
+    /// Negative channels raised to zero, a NaN kept: a rounding's undershoot is no light, but
+    /// a NaN is a bug the image statistics must see, not a black pixel.
+    pub fn non_negative(self) -> Rgb {
+        let up = |v: f32| if v < 0.0 { 0.0 } else { v };
+        Rgb::new(up(self.r), up(self.g), up(self.b))
+    }
+
     /// True when every channel is finite.
     pub fn is_finite(self) -> bool {
         self.r.is_finite() && self.g.is_finite() && self.b.is_finite()

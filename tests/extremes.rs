@@ -771,8 +771,10 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
 #[test]
 fn cornell_box_radiance_is_never_negative() {
     let out = render(&cornell(), &settings(64, Quality::Draft));
-    let worst = out.image.pixels.iter().map(|p| p.r.min(p.g).min(p.b)).fold(0.0, f32::min);
-    assert!(worst >= 0.0, "most negative pixel channel {worst}");
+    // `>=` is false for a NaN: a pixel that is not a number fails too.
+    let bad: Vec<&Rgb> =
+        out.image.pixels.iter().filter(|p| !(p.r >= 0.0 && p.g >= 0.0 && p.b >= 0.0)).collect();
+    assert!(bad.is_empty(), "{} pixels negative or not a number, e.g. {:?}", bad.len(), bad.first());
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -57,7 +57,9 @@ impl ViewTransport {
             .with_min_len(256)
             .map(|p| {
                 let (s, e) = (self.start[p] as usize, self.start[p + 1] as usize);
-                non_negative(self.terms[s..e].iter().map(|t| t.value(h, &clusters)).sum())
+                // The per-point correction of an element's radiance can undershoot in a deep
+                // shadow by a rounding's worth.
+                self.terms[s..e].iter().map(|t| t.value(h, &clusters)).sum::<Rgb>().non_negative()
             })
             .collect();
         Image { width: self.width, height: self.height, pixels }
@@ -67,12 +69,6 @@ impl ViewTransport {
     pub fn bytes(&self) -> usize {
         self.start.capacity() * 4 + self.terms.capacity() * std::mem::size_of::<Term>()
     }
-}
-
-/// Radiance is never negative: the per-point correction of an element's radiance can undershoot
-/// in a deep shadow by a rounding's worth.
-fn non_negative(c: Rgb) -> Rgb {
-    Rgb::new(c.r.max(0.0), c.g.max(0.0), c.b.max(0.0))
 }
 
 /// Eye samples per side, at most, in pixels that straddle an edge between surfaces (four times
@@ -585,7 +581,7 @@ pub fn render_image(
 ) -> Result<Image, SolveError> {
     let clusters = h.cluster_intensities(&view.cluster_sources);
     let pixels = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
-        non_negative(terms.iter().map(|t| t.value(h, &clusters)).sum())
+        terms.iter().map(|t| t.value(h, &clusters)).sum::<Rgb>().non_negative()
     })?;
     Ok(Image { width, height, pixels })
 }

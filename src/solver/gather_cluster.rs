@@ -61,10 +61,6 @@ pub enum Carrier {
 /// their members' intensities one by one; larger ones by normal bin.
 const EXACT_MEMBERS: u32 = 8;
 
-fn non_negative(c: Rgb) -> Rgb {
-    Rgb::new(c.r.max(0.0), c.g.max(0.0), c.b.max(0.0))
-}
-
 /// Members of a cluster nearer the leaves than this are summed one by one on a parallel branch.
 const PARALLEL_MEMBERS: u32 = 2048;
 
@@ -155,7 +151,7 @@ impl Hierarchy {
                     Facing::Some if n.count <= EXACT_MEMBERS => {
                         n.children.iter().map(|&ch| self.cluster_intensity(flux, ch, d, carrier)).sum()
                     }
-                    Facing::Some => flux[c as usize].0.iter().map(|v| non_negative(v.dot(d))).sum(),
+                    Facing::Some => flux[c as usize].0.iter().map(|v| v.dot(d).non_negative()).sum(),
                 }
             }
         }
