@@ -33,13 +33,13 @@ use std::f64::consts::PI;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
+use crate::geometry::light_query::light_at;
 use crate::geometry::patch::polygon_uv;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::render::image::Image;
 use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::{Material, Polygon, Scene};
-use crate::solver::direct::light_at;
 
 /// Bounces after which Russian roulette starts.
 const ROULETTE_DEPTH: u32 = 3;

@@ -4,6 +4,7 @@
 pub mod cluster;
 pub mod cone;
 pub mod form_factor;
+pub mod light_query;
 pub mod patch;
 pub mod solid_angle;
 pub mod tracer;

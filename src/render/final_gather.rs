@@ -14,11 +14,11 @@ use glam::Vec3;
 use super::lights::sky_terms;
 use super::surface::{element_at, front_point, SurfacePoint};
 use super::terms::Term;
+use crate::geometry::light_query::cosine_direction;
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::direct::cosine_direction;
 use crate::solver::{Hierarchy, Target};
 
 /// The gathered diffuse light at sample `sp` (lifted to `xs`) on element `p` as terms: `side²`

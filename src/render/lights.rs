@@ -11,11 +11,11 @@ use glam::{Vec2, Vec3};
 use super::surface::SurfacePoint;
 use super::terms::{Term, TermKind};
 use crate::brdf::{glossy_lobe, HalfVectorLobe};
+use crate::geometry::light_query::{light_at, SkyRays};
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::direct::{light_at, SkyRays};
 use crate::solver::Hierarchy;
 
 /// Lobe samples per pixel sample per side for the sky's glossy reflection.

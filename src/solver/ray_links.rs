@@ -7,9 +7,9 @@
 
 use rayon::prelude::*;
 
-use super::direct::cosine_direction;
 use super::hierarchy::{Hierarchy, Target, NONE};
 pub use super::hierarchy::{RayLinks, Rays};
+use crate::geometry::light_query::cosine_direction;
 use crate::geometry::patch::{locate_child, polygon_uv};
 use crate::geometry::Tracer;
 use crate::rgb::Rgb;

@@ -11,9 +11,9 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::RefineContext;
+use crate::geometry::light_query::cosine_directions;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::sampling::{hash_words, Rng};
-use crate::solver::direct::cosine_directions;
 use crate::solver::estimate::splittable;
 
 /// Directions per side shared by a patch's test points.
