@@ -9,13 +9,13 @@ use std::f32::consts::PI;
 use glam::Vec3;
 use trirad::brdf::glossy_lobe;
 use trirad::geometry::form_factor::form_factor_disk;
+use trirad::geometry::form_factor::patch_form_factor;
 use trirad::geometry::{PatchGeom, Tracer};
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::reference::ReferenceParams;
 use trirad::render::{render_image, Image, View};
 use trirad::rgb::Rgb;
 use trirad::scene::{load_slice, samples, Camera, Material, MaterialId, Polygon, Scene};
-use trirad::solver::estimate::patch_form_factor;
 use trirad::solver::{solve, Quality, Silent};
 
 fn sample(name: &str) -> Scene {

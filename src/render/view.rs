@@ -72,10 +72,8 @@ impl ViewTransport {
 }
 
 /// Eye samples per side, at most, in pixels that straddle an edge between surfaces (four times
-/// the preset's own: `draft`'s one a pixel gets 4x4. At 6x6 cube-slabs' draft image took 1.2 s
-/// instead of 0.8 s at 128x128 for the same error; at 3x3, 0.5 s, but rounding moved enough
-/// edge samples to put the Cornell box scaled by 1e-3 1.1% from the unscaled one over 4x4
-/// blocks, past the 1% of `cornell_box_scaled_by_a_thousandth_and_ten_thousand_renders_the_same_image`).
+/// the preset's own: `draft`'s one a pixel gets 4x4): more cost image time for no less error,
+/// fewer let rounding move edge samples enough that a scaled scene no longer renders the same.
 const EDGE_SPP_SIDE: u32 = 6;
 
 /// Shadow rays per pixel, about, toward a source whose first rays in the pixel disagree (the

@@ -5,6 +5,7 @@ use glam::{Vec2, Vec3};
 use crate::brdf::{facet_range, half_vector_cone, secant_range};
 use crate::geometry::cone::{angle_range, sphere_cone};
 use crate::geometry::form_factor::form_factor_disk;
+pub use crate::geometry::form_factor::{pair_disk_form_factor, patch_form_factor};
 use crate::geometry::patch::MAX_DEPTH;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::sampling::{hash_words, Rng};
@@ -332,39 +333,6 @@ fn fraction_seen(tracer: &Tracer, na: Vec3, pairs: impl Iterator<Item = (Vec3, V
     } else {
         seen as f32 / facing as f32
     }
-}
-
-/// `F_ji`: the form factor from patch `j` to patch `i`, unoccluded, as the average over `j` of
-/// the exact point-to-polygon form factor at a few quadrature points (2x2 Gauss points on a
-/// quad, the three-point rule on a triangle). Averaging over the receiver keeps the sum over a
-/// patch's links equal, on the average, to what the patch sees, however coarse the link.
-/// Returns `(mean, spread)`: the spread (max - min over the points) measures how much the form
-/// factor varies across `j`, which is what a constant-radiance element cannot represent.
-pub fn patch_form_factor(j: &PatchGeom, i: &PatchGeom) -> (f32, f32) {
-    use crate::geometry::form_factor::form_factor_point_polygon;
-    let ci = i.vertices();
-    let f = |uv: Vec2| form_factor_point_polygon(j.point(uv), j.normal, ci, i.normal);
-    let (a, b) = (0.5 - 0.5 / 3f32.sqrt(), 0.5 + 0.5 / 3f32.sqrt());
-    let quad = [Vec2::new(a, a), Vec2::new(b, a), Vec2::new(a, b), Vec2::new(b, b)];
-    let tri =
-        [Vec2::new(1.0 / 6.0, 1.0 / 6.0), Vec2::new(2.0 / 3.0, 1.0 / 6.0), Vec2::new(1.0 / 6.0, 2.0 / 3.0)];
-    let pts: &[Vec2] = if j.triangle { &tri } else { &quad };
-    let (mut sum, mut lo, mut hi) = (0.0f32, f32::INFINITY, 0.0f32);
-    for &p in pts {
-        let v = f(p);
-        sum += v;
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    (sum / pts.len() as f32, hi - lo)
-}
-
-/// The geometric size of an interaction for its error estimate: the larger of the two disk
-/// form factors, so that a large receiver near a small source counts as coarse too.
-pub fn pair_disk_form_factor(i: &PatchGeom, j: &PatchGeom) -> f32 {
-    let ji = form_factor_disk(j.center, j.normal, i.center, i.normal, i.area);
-    let ij = form_factor_disk(i.center, i.normal, j.center, j.normal, j.area);
-    ji.max(ij)
 }
 
 #[cfg(test)]

@@ -13,9 +13,8 @@ const VISIBILITY_PROBE_RAYS: u32 = 8;
 const PROBE_FROM_RAYS: u32 = 32;
 
 /// Relative spread of a form factor across an element above which the image re-evaluates the
-/// link at every pixel rather than take the element's value. At 0.1 the lamp's light on the
-/// Cornell box's back wall showed its elements (`high` 3.0% against 2.7% at 0.03, for 10% more
-/// image time; 0.01 buys nothing more: README, Accuracy).
+/// link at every pixel rather than take the element's value: coarser lets a lamp's light show
+/// the elements it was solved on, finer costs image time and buys nothing visible.
 pub const DETAIL_SPREAD: f32 = 0.03;
 
 /// One element's expanded links, their children's shares, and its detail links.

@@ -133,8 +133,15 @@ impl Hierarchy {
             + (self.clinks.len() + self.nlinks.len()) * (size_of::<Rgb>() + size_of::<(Rgb, Vec3)>())
     }
 
-    /// One Jacobi gather over every link (diffuse links at the elements, triple links at their
-    /// interactions), then push/pull. Returns the relative change.
+    /// One Jacobi gather of the discrete three-point transport equation (the paper's eq. 2),
+    ///
+    /// `L_jk = E_jk + Σ_i L_ij R_kji`,
+    ///
+    /// the radiance leaving `j` toward `k` as its emission plus what each source `i` sends it,
+    /// reflected toward `k`: a triple link carries `R_kji = π F_ji S_kji` at its interaction; a
+    /// Lambertian reflector's radiance does not depend on `k`, so its links carry `ρ_j F_ji` at
+    /// the element (and cluster links and ray links the same sum gathered otherwise). Then
+    /// push/pull makes the hierarchy consistent. Returns the relative change.
     pub fn gather_once(&mut self) -> f32 {
         let bg: Vec<Rgb> = (0..self.patches.len())
             .into_par_iter()

@@ -118,11 +118,9 @@ const PARALLEL_TASKS: usize = 512;
 const NEAR_REACH: f32 = 0.5;
 
 /// How much more than Feps a link between clusters below Aeps may carry, in proportion to its
-/// receiver's share of an Aeps element, before they are split. At 10 the lit 2CylinderEngine at
-/// `normal` went from 0.24 to 0.14 relative RMSE (its fins, the Aeps-sized clusters averaging
-/// the light in their grooves) for 1.4 times the time; on scale-4k and scale-16k, held out,
-/// from 0.122 to 0.087 and 0.131 to 0.103 at the same time (README, Accuracy). At 1: 0.11 for
-/// 8 times the time.
+/// receiver's share of an Aeps element, before they are split: splitting sooner stops Aeps-sized
+/// clusters averaging the light across grooves and fins, and 10 takes most of that gain for a
+/// fraction of the time a tighter bound costs.
 const FINE_TOLERANCE: f32 = 10.0;
 
 /// Fewest member pairs a near link is sampled over.

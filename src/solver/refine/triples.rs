@@ -403,19 +403,15 @@ impl RefineContext<'_> {
 
 /// Points per side on the reflector for [`mean_lobe`], and samples of each strategy per point.
 /// Where the lobe is narrow, where on `j` the light reflects decides where its footprint falls
-/// on `k`: the points on `j` matter more than the directions at each. Cube-slabs at 128x128
-/// `normal`, seeds 1-5, erred 0.059-0.093 (mean 0.073, block 16 0.030) with 2x2 points of 16
-/// samples, nearly all of it the lobe means' noise (with their seed fixed the image seeds
-/// agreed within 0.002), and 0.055-0.059 (mean 0.057, block 0.022) with 4x4 of 2, for a
-/// quarter less refinement time.
+/// on `k`: the points on `j` matter more than the directions at each, so many points of few
+/// samples beat few points of many, in noise and in time.
 const LOBE_POINT_SIDE: u32 = 4;
 const LOBE_SAMPLES: u32 = 2;
 
 /// The share of Seps, bound on what a triple can carry, from which its lobe mean reads all
 /// `LOBE_POINT_SIDE²` points; from a sixteenth of it a quarter of them, below that one.
-/// Samples in proportion to what a triple carries (on mixed-exponents' second pass, 32x32
-/// seed 1, the triples under this share were 4.0 of 4.3 M lobe means and carried 48% of the
-/// light, those under a sixteenth of it 1.8 M and 1.3%).
+/// Samples in proportion to what a triple carries: most lobe means are of triples carrying a
+/// small part of the light, so reading fewer points there saves much and loses little.
 const FULL_SHARE: f32 = 2.0;
 
 /// How near, in `i`'s bounding radii, [`mean_lobe`] draws directions over `i`'s solid angle.
