@@ -1,6 +1,5 @@
 //! The `trirad` command line: thin over the library.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -8,7 +7,17 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use trirad::pipeline::{render_scene, RenderSettings};
 use trirad::scene::{load_path, load_slice, samples, Scene};
-use trirad::solver::{Phase, Progress, Quality};
+use trirad::solver::Quality;
+
+use cli::bench::bench;
+use cli::compare::{compare, parse_region};
+use cli::progress::StderrProgress;
+
+mod cli {
+    pub mod bench;
+    pub mod compare;
+    pub mod progress;
+}
 use trirad::Rgb;
 
 #[derive(Parser)]
@@ -447,172 +456,6 @@ fn parse_light(s: &str) -> Result<(String, Rgb), String> {
     Ok((name.to_string(), colour))
 }
 
-/// `--progress` on stderr: a bar on a terminal; elsewhere (a log, a CI job) plain lines, one
-/// when a phase begins and at most one per tenth of it, which a log can keep.
-struct StderrProgress {
-    sink: Option<ProgressSink>,
-    run: parking_lot::Mutex<PhaseRun>,
-}
-
-enum ProgressSink {
-    Bar(indicatif::ProgressBar),
-    Lines,
-}
-
-impl StderrProgress {
-    /// Reports go nowhere unless `on`.
-    fn new(on: bool) -> StderrProgress {
-        let sink = on.then(|| {
-            if std::io::stderr().is_terminal() {
-                ProgressSink::Bar(progress_bar())
-            } else {
-                ProgressSink::Lines
-            }
-        });
-        StderrProgress { sink, run: parking_lot::Mutex::new(PhaseRun::default()) }
-    }
-
-    /// Leave the last state on stderr, ended by a newline, before anything else is printed.
-    fn finish(&self, completed: bool) {
-        let run = self.run.lock();
-        match &self.sink {
-            None => {}
-            Some(ProgressSink::Bar(bar)) => {
-                if completed {
-                    bar.finish();
-                } else {
-                    bar.abandon();
-                }
-                // indicatif leaves the cursor at the end of the bar, where the next line would go.
-                eprintln!();
-            }
-            // The last reports of a phase may fall inside a tenth already printed.
-            Some(ProgressSink::Lines) if run.reported > run.printed => print_progress_line(&run),
-            Some(ProgressSink::Lines) => {}
-        }
-    }
-}
-
-impl Progress for StderrProgress {
-    fn report(&self, phase: Phase, fraction: f32) {
-        let Some(sink) = &self.sink else { return };
-        if fraction.is_nan() {
-            return;
-        }
-        // Printed under the lock, so that lines from several threads come out in order.
-        let mut run = self.run.lock();
-        let Some(step) = run.advance(phase, fraction.clamp(0.0, 1.0)) else { return };
-        match sink {
-            ProgressSink::Bar(bar) => {
-                // The ticker draws a new position, but a new label draws at once: set last, it
-                // is drawn over its own phase's position, not over the last phase's.
-                bar.set_position((run.reported * PROGRESS_BAR_STEPS as f32).round() as u64);
-                if step == Step::Began {
-                    bar.set_message(run.label());
-                }
-            }
-            ProgressSink::Lines if step != Step::Advanced => print_progress_line(&run),
-            ProgressSink::Lines => {}
-        }
-    }
-}
-
-/// Positions of the bar: finer than a terminal's width.
-const PROGRESS_BAR_STEPS: u64 = 1000;
-
-fn progress_bar() -> indicatif::ProgressBar {
-    let style = indicatif::ProgressStyle::with_template("{msg:<16} [{bar:40}] {percent:>3}%  {elapsed}")
-        // A constant template: the default style only if indicatif ever refuses it.
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> ");
-    let bar = indicatif::ProgressBar::new(PROGRESS_BAR_STEPS).with_style(style);
-    // Drawn by the ticker, the elapsed time moves during a long gather that reports nothing.
-    bar.enable_steady_tick(std::time::Duration::from_millis(100));
-    bar
-}
-
-fn print_progress_line(run: &PhaseRun) {
-    eprintln!("progress: {} {}%", run.label(), (run.reported * 100.0).floor() as u32);
-}
-
-/// The phase being reported, how far it has got and where its last line was. Reports come
-/// from worker threads, a late one with less done than an earlier one; the solver also goes
-/// through a phase more than once (a first refinement and its gather weigh the second), so
-/// each run of a phase counts.
-#[derive(Default)]
-struct PhaseRun {
-    phase: Option<Phase>,
-    /// Runs begun of each phase, by [`phase_index`].
-    runs: [u32; 4],
-    /// The highest fraction reported in this run.
-    reported: f32,
-    /// The fraction of the last line due in this run.
-    printed: f32,
-}
-
-/// What a report changed.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Step {
-    /// A run of a phase began: a line is due.
-    Began,
-    /// The run passed into a tenth that has no line yet: a line is due.
-    NextTenth,
-    /// The run got further within a tenth that has a line.
-    Advanced,
-}
-
-impl PhaseRun {
-    /// Take a report in; `None` when it tells nothing new (less done than already reported).
-    fn advance(&mut self, phase: Phase, fraction: f32) -> Option<Step> {
-        if self.phase != Some(phase) {
-            self.phase = Some(phase);
-            self.runs[phase_index(phase)] += 1;
-            self.reported = fraction;
-            self.printed = fraction;
-            return Some(Step::Began);
-        }
-        if fraction <= self.reported {
-            return None;
-        }
-        self.reported = fraction;
-        let tenth = |f: f32| (f * 10.0).floor() as u32;
-        if tenth(fraction) > tenth(self.printed) {
-            self.printed = fraction;
-            Some(Step::NextTenth)
-        } else {
-            Some(Step::Advanced)
-        }
-    }
-
-    /// The phase's name, with the run's number from the second run on.
-    fn label(&self) -> String {
-        let Some(phase) = self.phase else { return String::new() };
-        let name = phase_name(phase);
-        match self.runs[phase_index(phase)] {
-            0 | 1 => name.to_string(),
-            n => format!("{name}, pass {n}"),
-        }
-    }
-}
-
-fn phase_index(phase: Phase) -> usize {
-    match phase {
-        Phase::Load => 0,
-        Phase::Refine => 1,
-        Phase::Gather => 2,
-        Phase::Image => 3,
-    }
-}
-
-fn phase_name(phase: Phase) -> &'static str {
-    match phase {
-        Phase::Load => "load",
-        Phase::Refine => "refine",
-        Phase::Gather => "gather",
-        Phase::Image => "image",
-    }
-}
-
 /// Each warning once, as a `warning: ` line on stderr, unless `quiet`.
 fn print_warnings(warnings: &[String], quiet: bool) {
     if quiet {
@@ -627,25 +470,9 @@ fn print_warnings(warnings: &[String], quiet: bool) {
 /// The warnings a render of `scene` (its light overrides applied, `unmatched` those that named
 /// nothing) lists in its statistics, in the same order: a reference warns as a render does.
 fn scene_warnings(scene: &Scene, unmatched: &[String]) -> Vec<String> {
-    let mut warnings = scene.warnings.clone();
-    // The sentence `pipeline::view_scene_keeping` adds when the importer did not say it.
-    if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
-        warnings.push("no emitter: the image is black".to_string());
-    }
+    let mut warnings = trirad::pipeline::scene_warnings(scene);
     warnings.extend(unmatched.iter().map(|name| trirad::pipeline::unmatched_light(name)));
     warnings
-}
-
-/// [`load_scene`] for a benchmark, which may load several: its warnings name it.
-fn load_bench_scene(name: &str, quiet: bool) -> Result<Scene, String> {
-    let scene = load_scene(name)?;
-    warn_bench_scene(name, &scene, quiet);
-    Ok(scene)
-}
-
-fn warn_bench_scene(name: &str, scene: &Scene, quiet: bool) {
-    let warnings: Vec<String> = scene_warnings(scene, &[]).iter().map(|w| format!("{name}: {w}")).collect();
-    print_warnings(&warnings, quiet);
 }
 
 /// Fail before the solve, not after it, when an output cannot be written.
@@ -769,216 +596,6 @@ fn reference(a: ReferenceArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn parse_region(s: &str) -> Result<[u32; 4], String> {
-    let v: Vec<u32> =
-        s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
-    match v[..] {
-        [x0, y0, x1, y1] if x0 < x1 && y0 < y1 => Ok([x0, y0, x1, y1]),
-        _ => Err(format!("expected X0,Y0,X1,Y1 with X0 < X1 and Y0 < Y1, got {s:?}")),
-    }
-}
-
-fn compare(
-    image: &Path,
-    reference: &Path,
-    diff: Option<&Path>,
-    block: Option<u32>,
-    region: Option<[u32; 4]>,
-) -> Result<(), String> {
-    use trirad::render::relative_rmse;
-    let a = trirad::render::Image::load_exr(image).map_err(|e| e.to_string())?;
-    let b = trirad::render::Image::load_exr(reference).map_err(|e| e.to_string())?;
-    if (a.width, a.height) != (b.width, b.height) {
-        return Err(format!("sizes differ: {}x{} and {}x{}", a.width, a.height, b.width, b.height));
-    }
-    let ratio = |a: &trirad::render::Image, b: &trirad::render::Image| {
-        a.mean_luminance() / b.mean_luminance().max(f32::MIN_POSITIVE)
-    };
-    let mut out = format!("{{\"rel_rmse\": {}, \"mean_ratio\": {}", relative_rmse(&a, &b), ratio(&a, &b));
-    if let Some(n) = block {
-        let (ba, bb) = (a.block_means(n), b.block_means(n));
-        if ba.pixels.is_empty() {
-            return Err(format!("--block {n} is larger than the {}x{} image", a.width, a.height));
-        }
-        out += &format!(", \"block_rel_rmse\": {}", relative_rmse(&ba, &bb));
-    }
-    if let Some([x0, y0, x1, y1]) = region {
-        let (ra, rb) = (a.crop((x0, y0), (x1, y1)), b.crop((x0, y0), (x1, y1)));
-        if ra.pixels.is_empty() {
-            return Err(format!(
-                "--region {x0},{y0},{x1},{y1} is outside the {}x{} image",
-                a.width, a.height
-            ));
-        }
-        out += &format!(", \"region_ratio\": {}", ratio(&ra, &rb));
-    }
-    println!("{out}}}");
-    if let Some(path) = diff {
-        let scale = 2.0 / b.mean_luminance().max(f32::MIN_POSITIVE);
-        let pixels = a
-            .pixels
-            .iter()
-            .zip(&b.pixels)
-            .map(|(p, q)| {
-                let d = (p.min_scalar(1.0).mean() - q.min_scalar(1.0).mean()) * scale;
-                if d > 0.0 {
-                    Rgb::new(d, 0.0, 0.0)
-                } else {
-                    Rgb::new(0.0, 0.0, -d)
-                }
-            })
-            .collect();
-        let img = trirad::render::Image { width: a.width, height: a.height, pixels };
-        img.save(path).map_err(|e| e.to_string())?;
-    }
-    Ok(())
-}
-
-fn bench(args: &BenchArgs) -> Result<(), String> {
-    match args.what {
-        Measurement::Growth => bench_growth(args),
-        Measurement::Solve => bench_solve(args),
-        Measurement::Trade => bench_trade(args),
-        Measurement::Scale => bench_scale(args),
-    }
-}
-
-/// Triples against elements for the Figure 6 pairs, as CSV on stdout.
-fn bench_growth(args: &BenchArgs) -> Result<(), String> {
-    println!("scene,aeps,n,elements,triples");
-    for name in ["fig6-parallel", "fig6-perpendicular", "fig6-oriented"] {
-        let scene = load_bench_scene(name, args.quiet)?;
-        let eps = if name.ends_with("oriented") { 0.005 } else { 0.1 };
-        let pts = trirad::bench::growth(&scene, eps, 1e-2, 6).map_err(|e| e.to_string())?;
-        for p in &pts {
-            println!("{name},{},{},{},{}", p.aeps, p.n, p.elements, p.triples);
-        }
-        eprintln!(
-            "{name}: log-log slope over the finest three points {:.3}",
-            trirad::bench::log_log_slope(&pts, 3)
-        );
-    }
-    Ok(())
-}
-
-/// Solve and image times of every sample scene at `draft` and `normal`, as CSV on stdout.
-fn bench_solve(args: &BenchArgs) -> Result<(), String> {
-    println!("scene,quality,elements,triples,solve_median_s,solve_min_s,image_s,peak_mb");
-    for name in samples::names() {
-        let scene = load_bench_scene(name, args.quiet)?;
-        for quality in [Quality::Draft, Quality::Normal] {
-            let settings = RenderSettings { params: quality.params(), ..RenderSettings::default() };
-            let t = trirad::bench::solve_timing(name, &scene, &settings, 5).map_err(|e| e.to_string())?;
-            println!(
-                "{name},{quality:?},{},{},{:.4},{:.4},{:.3},{:.2}",
-                t.elements, t.triples, t.median_s, t.min_s, t.image_s, t.peak_mb
-            );
-        }
-    }
-    Ok(())
-}
-
-/// The speed/accuracy sweep: CSV on stdout, plots and references in `--out`.
-fn bench_trade(args: &BenchArgs) -> Result<(), String> {
-    use trirad::bench::{plot, trade};
-    let dir = args.out.as_deref().ok_or("bench trade needs --out DIR")?;
-    let mut config = if args.quick { trade::TradeConfig::quick() } else { trade::TradeConfig::full() };
-    if !args.scenes.is_empty() {
-        config.scenes = trade::expand_scenes(&args.scenes);
-    }
-    config.size = args.size.unwrap_or(config.size);
-    config.ref_spp = args.ref_spp.unwrap_or(config.ref_spp);
-    // `trade::run` loads its scenes itself and keeps no warnings: loaded once more here,
-    // they are said before the long sweep, not after it.
-    for name in &config.scenes {
-        warn_bench_scene(name, &trade::load_scene(name)?, args.quiet);
-    }
-    let t0 = Instant::now();
-    let result =
-        trade::run(&config, dir, &|line| eprintln!("[{:7.1} s] {line}", t0.elapsed().as_secs_f64()))?;
-    plot::trade_plot(&dir.join("trade.png"), &result)?;
-    let scene = load_bench_scene("fig6-parallel", args.quiet)?;
-    let steps = if args.quick { 3 } else { 6 };
-    let curves = trirad::bench::growth_by_exponent(&scene, &[25.0, 100.0, 500.0], 0.002, 1e-2, steps)
-        .map_err(|e| e.to_string())?;
-    plot::growth_plot(&dir.join("growth.png"), &curves)?;
-    for (e, c) in &curves {
-        let pts: Vec<String> = c.iter().map(|p| format!("n={} triples={}", p.n, p.triples)).collect();
-        eprintln!(
-            "growth exponent {e}: {}; log-log slope {:.3}",
-            pts.join(", "),
-            trirad::bench::log_log_slope(c, 3)
-        );
-    }
-    if !plot::font_available() {
-        eprintln!("no TrueType font found (set TRIRAD_PLOT_FONT): plots drawn without text");
-    }
-    print!("{}", trade::trade_csv(&result.rows));
-    Ok(())
-}
-
-/// The scale rooms: links, times and memory against triangles.
-fn bench_scale(args: &BenchArgs) -> Result<(), String> {
-    use trirad::bench::{plot, scale};
-    let sizes: Vec<usize> = if args.sizes.is_empty() {
-        vec![1_000, 4_000, 16_000, 64_000, 256_000]
-    } else {
-        args.sizes
-            .iter()
-            .map(|s| parse_size(s).ok_or_else(|| format!("--sizes {s:?}: expected a count like 16k or 2000")))
-            .collect::<Result<_, _>>()?
-    };
-    let quality = args.quality.unwrap_or(Quality::Draft);
-    // A measurement, not a service: the bounds are the preset's, the limits the machine's.
-    let params = trirad::solver::SolverParams {
-        max_triples: 500_000_000,
-        max_elements: 100_000_000,
-        max_memory_mb: trirad::memory::machine_memory().map_or(16_000, |b| b / 1_000_000 * 3 / 4),
-        ..quality.params()
-    };
-    let settings = RenderSettings {
-        width: args.size.unwrap_or(128),
-        height: args.size.unwrap_or(128),
-        params,
-        ..RenderSettings::default()
-    };
-    eprintln!(
-        "scale: the room of scale-N at {} triangles, {quality:?}, {}x{}",
-        sizes.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "),
-        settings.width,
-        settings.height
-    );
-    let points = scale::run(&sizes, &settings, &|p| {
-        eprintln!(
-            "{} triangles: {} links, {} triples, {:.1} s, {:.0} MB hierarchy, {} MB heap peak",
-            p.triangles,
-            p.links,
-            p.triples,
-            p.seconds(),
-            p.hierarchy_mb,
-            p.heap_peak_mb.map_or("?".into(), |m| format!("{m:.0}"))
-        )
-    })
-    .map_err(|e| e.to_string())?;
-    if points.len() >= 3 {
-        let heap = |p: &scale::ScalePoint| p.heap_peak_mb.unwrap_or(p.hierarchy_mb);
-        eprintln!(
-                "log-log slopes over the largest three sizes: seconds {:.2}, links + triples {:.2}, heap peak {:.2}",
-                scale::slope(&points, 3, scale::ScalePoint::seconds),
-                scale::slope(&points, 3, |p| p.all_links() as f64),
-                scale::slope(&points, 3, heap)
-            );
-    }
-    if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        std::fs::write(dir.join("scale.csv"), scale::csv(&points))
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
-        plot::scale_plot(&dir.join("scale.png"), &points)?;
-    }
-    print!("{}", scale::csv(&points));
-    Ok(())
-}
-
 fn serve(a: ServeArgs) -> Result<(), String> {
     use std::time::Duration;
     set_threads(a.threads)?;
@@ -1009,33 +626,4 @@ fn serve(a: ServeArgs) -> Result<(), String> {
         log_json: a.log_format == LogFormat::Json,
     };
     trirad::service::serve(config)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{Phase, PhaseRun, Step};
-
-    #[test]
-    fn a_phase_run_takes_no_late_report_and_wants_a_line_per_tenth() {
-        let mut run = PhaseRun::default();
-        assert_eq!(run.advance(Phase::Refine, 0.05), Some(Step::Began));
-        assert_eq!(run.advance(Phase::Refine, 0.08), Some(Step::Advanced));
-        assert_eq!(run.advance(Phase::Refine, 0.31), Some(Step::NextTenth));
-        assert_eq!(run.advance(Phase::Refine, 0.2), None, "a late report with less done");
-        assert_eq!(run.advance(Phase::Refine, 0.31), None, "nothing new");
-        assert_eq!(run.advance(Phase::Refine, 0.39), Some(Step::Advanced));
-        assert_eq!((run.reported, run.printed), (0.39, 0.31));
-        assert_eq!(run.advance(Phase::Refine, 1.0), Some(Step::NextTenth));
-        assert_eq!(run.label(), "refine");
-    }
-
-    #[test]
-    fn a_phase_gone_through_again_is_a_new_run_that_says_so() {
-        let mut run = PhaseRun::default();
-        run.advance(Phase::Refine, 1.0);
-        assert_eq!(run.advance(Phase::Gather, 0.5), Some(Step::Began));
-        assert_eq!(run.advance(Phase::Refine, 0.0), Some(Step::Began));
-        assert_eq!(run.label(), "refine, pass 2");
-        assert_eq!(run.advance(Phase::Refine, 0.15), Some(Step::NextTenth));
-    }
 }

@@ -311,10 +311,7 @@ pub fn view_scene_keeping(
     let image_s = t0.elapsed().as_secs_f64() - eye_refine_s;
     let (patches, elements) = view.patch_counts(h);
     progress.report(Phase::Image, 1.0);
-    let mut warnings = scene.warnings.clone();
-    if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
-        warnings.push("no emitter: the image is black".to_string());
-    }
+    let mut warnings = scene_warnings(scene);
     warnings.extend(non_finite_warning(&image));
     let stats = Stats {
         input_patches: scene.polygons.len(),
@@ -351,6 +348,16 @@ pub fn view_scene_keeping(
     };
     let kept = KeptView { transport, view, stats: stats.clone(), image: image.clone(), lights: h.lights() };
     Ok((RenderOutput { image, mesh, stats }, kept))
+}
+
+/// What a render of `scene` (its light overrides applied) warns of before its image: the
+/// importer's warnings, and a scene with nothing to light it.
+pub fn scene_warnings(scene: &Scene) -> Vec<String> {
+    let mut warnings = scene.warnings.clone();
+    if !scene.has_emitter() && !warnings.iter().any(|w| w.starts_with("no emitter")) {
+        warnings.push("no emitter: the image is black".to_string());
+    }
+    warnings
 }
 
 /// A warning when pixels of `image` are not finite numbers: a solver bug, said rather than

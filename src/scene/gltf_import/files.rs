@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use super::{invalid, label, read_file, view_slice, Origin, MAX_TEXTURE_PIXELS, MAX_TEXTURE_SIDE};
+use super::accessors::view_slice;
+use super::validate::{invalid, label};
+use super::{Origin, MAX_TEXTURE_PIXELS, MAX_TEXTURE_SIDE};
 use crate::rgb::Rgb;
 use crate::scene::texture::Texture;
 use crate::scene::SceneError;
@@ -164,4 +166,23 @@ pub(super) fn decode_texture(
         texture.alpha = decoded.pixels().map(|p| f32::from(p.0[3]) / 255.0).collect();
     }
     Ok(texture)
+}
+
+/// Largest scene, buffer or image file read from disk.
+const MAX_FILE_BYTES: u64 = 1 << 31;
+
+/// A regular file of at most [`MAX_FILE_BYTES`] (a device or a pipe could read forever).
+pub(super) fn read_file(path: &Path, what: &str) -> Result<Vec<u8>, SceneError> {
+    use std::io::Read;
+    let io = |e: std::io::Error| SceneError::Io { path: what.to_string(), reason: e.to_string() };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if !file.metadata().map_err(io)?.is_file() {
+        return Err(SceneError::Io { path: what.to_string(), reason: "not a regular file".into() });
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(SceneError::TooLarge(format!("{what} is larger than {MAX_FILE_BYTES} bytes")));
+    }
+    Ok(bytes)
 }

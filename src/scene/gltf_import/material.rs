@@ -5,7 +5,8 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::{decode_texture, invalid, Origin, LAMBERTIAN_EXPONENT, MAX_DERIVED_EXPONENT, MAX_EXPONENT};
+use super::validate::{invalid, shorten};
+use super::{decode_texture, Origin, LAMBERTIAN_EXPONENT, MAX_DERIVED_EXPONENT, MAX_EXPONENT};
 use crate::rgb::Rgb;
 use crate::scene::texture::{BaseTexture, Texture, Wrap};
 use crate::scene::{Material, MaterialId, SceneError};
@@ -171,7 +172,7 @@ pub(super) fn convert_material(
     let explicit = match m.extras().as_ref() {
         Some(raw) => {
             let extras: serde_json::Value = serde_json::from_str(raw.get())
-                .map_err(|e| invalid(format!("{what}: extras: {}", super::shorten(&e.to_string(), 200))))?;
+                .map_err(|e| invalid(format!("{what}: extras: {}", shorten(&e.to_string(), 200))))?;
             match extras.get("glossy") {
                 Some(g) => Some(GlossyExtras::parse(g, what)?),
                 None => None,

@@ -28,6 +28,7 @@ use crate::scene::Scene;
 mod cluster;
 mod ends;
 mod glossy;
+mod lobe_mean;
 mod memo;
 mod sky;
 mod triples;
