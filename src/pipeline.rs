@@ -250,7 +250,6 @@ impl KeptView {
             image: t0.elapsed().as_secs_f64(),
             total: solved.report.gather_s + t0.elapsed().as_secs_f64(),
         };
-        stats.warnings.retain(|w| !w.ends_with("(a solver bug: please report the scene)"));
         stats.warnings.extend(non_finite_warning(&image));
         RenderOutput { image, mesh: None, stats }
     }
@@ -311,9 +310,8 @@ pub fn view_scene_keeping(
     let image_s = t0.elapsed().as_secs_f64() - eye_refine_s;
     let (patches, elements) = view.patch_counts(h);
     progress.report(Phase::Image, 1.0);
-    let mut warnings = scene_warnings(scene);
-    warnings.extend(non_finite_warning(&image));
-    let stats = Stats {
+    let warnings = scene_warnings(scene);
+    let mut stats = Stats {
         input_patches: scene.polygons.len(),
         patches,
         elements,
@@ -346,7 +344,9 @@ pub fn view_scene_keeping(
         peak_mb: (h.bytes() + view.bytes()) as f64 / 1e6,
         warnings,
     };
+    // Kept without the image's own warning: each image re-weighed from it says its own.
     let kept = KeptView { transport, view, stats: stats.clone(), image: image.clone(), lights: h.lights() };
+    stats.warnings.extend(non_finite_warning(&image));
     Ok((RenderOutput { image, mesh, stats }, kept))
 }
 

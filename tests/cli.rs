@@ -72,19 +72,22 @@ fn trirad<I: AsRef<OsStr>>(args: impl IntoIterator<Item = I>) -> std::process::O
 
 /// A tiny draft `trirad render SCENE` into `dir` with `extra` arguments; it must succeed.
 fn render_ok(scene: &Path, extra: &[&str], dir: &Path) -> String {
-    let out = dir.join("render.exr");
-    let mut args: Vec<&OsStr> = vec!["render".as_ref(), scene.as_ref()];
-    args.extend(["--width", "16", "--height", "16", "--quality", "draft", "--out"].map(OsStr::new));
-    args.push(out.as_ref());
-    args.extend(extra.iter().map(OsStr::new));
-    succeeded(trirad(args))
+    tiny_ok("render", scene, &["--quality", "draft"], extra, dir)
 }
 
 /// A tiny `trirad reference SCENE` into `dir` with `extra` arguments; it must succeed.
 fn reference_ok(scene: &Path, extra: &[&str], dir: &Path) -> String {
-    let out = dir.join("reference.exr");
-    let mut args: Vec<&OsStr> = vec!["reference".as_ref(), scene.as_ref()];
-    args.extend(["--width", "16", "--height", "16", "--spp", "4", "--out"].map(OsStr::new));
+    tiny_ok("reference", scene, &["--spp", "4"], extra, dir)
+}
+
+/// `trirad COMMAND SCENE` at 16x16 with its `effort` arguments, an EXR into `dir`, then
+/// `extra`; it must succeed. Its stderr.
+fn tiny_ok(command: &str, scene: &Path, effort: &[&str], extra: &[&str], dir: &Path) -> String {
+    let out = dir.join(format!("{command}.exr"));
+    let mut args: Vec<&OsStr> = vec![command.as_ref(), scene.as_ref()];
+    args.extend(["--width", "16", "--height", "16"].map(OsStr::new));
+    args.extend(effort.iter().map(OsStr::new));
+    args.push("--out".as_ref());
     args.push(out.as_ref());
     args.extend(extra.iter().map(OsStr::new));
     succeeded(trirad(args))

@@ -112,6 +112,19 @@ fn wait(c: &Client, base: &str, id: &str, limit: Duration) -> Value {
     }
 }
 
+/// Two renders of `body` on a one-worker service: the first once it runs, the second queued
+/// behind it.
+fn running_and_queued(c: &Client, base: &str, body: &Value) -> (String, String) {
+    let running = submit_ok(c, base, body);
+    let queued = submit_ok(c, base, body);
+    let t0 = Instant::now();
+    while status(c, base, &running)["status"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    (running, queued)
+}
+
 fn exr(c: &Client, base: &str, id: &str) -> Image {
     let r = c.get(format!("{base}/v1/renders/{id}/image.exr")).send().unwrap();
     assert_eq!(r.status(), StatusCode::OK);
@@ -233,13 +246,7 @@ fn a_deleted_job_stops_within_seconds_and_is_gone() {
     let base = &start(Config { workers: 1, ..Config::default() });
     let c = client();
     let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
-    let running = submit_ok(&c, base, &slow);
-    let queued = submit_ok(&c, base, &slow);
-    let t0 = Instant::now();
-    while status(&c, base, &running)["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let (running, queued) = running_and_queued(&c, base, &slow);
     let r = c.get(format!("{base}/v1/renders/{running}/image.png")).send().unwrap();
     assert_problem(r, StatusCode::CONFLICT, "no image yet");
     let t0 = Instant::now();
@@ -272,13 +279,7 @@ fn post_cancel_stops_a_job_and_keeps_its_record_readable() {
     let base = &start(Config { workers: 1, ..Config::default() });
     let c = client();
     let slow = json!({"scene": "cube-slabs", "width": 512, "height": 512, "quality": "high"});
-    let running = submit_ok(&c, base, &slow);
-    let queued = submit_ok(&c, base, &slow);
-    let t0 = Instant::now();
-    while status(&c, base, &running)["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "the first job never ran");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let (running, queued) = running_and_queued(&c, base, &slow);
     let cancel = |id: &str| {
         checked(
             "/v1/renders/{id}/cancel",
@@ -535,9 +536,11 @@ fn progress_over_events_covers_the_whole_job_and_never_goes_back() {
         submit_ok(&c, base, &json!({"scene": "cornell", "width": 64, "height": 64, "quality": "normal"}));
     // Queued behind the first: its phase says so.
     let v = status(&c, base, &second);
-    if v["status"] == "queued" {
-        assert_eq!(v["progress"]["phase"], "queued", "{v}");
-    }
+    assert_eq!(
+        (v["status"].as_str(), v["progress"]["phase"].as_str()),
+        (Some("queued"), Some("queued")),
+        "{v}"
+    );
     wait(&c, base, &first, Duration::from_secs(60));
     let text = c.get(format!("{base}/v1/renders/{second}/events")).send().unwrap().text().unwrap();
     let views: Vec<Value> = text

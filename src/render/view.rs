@@ -332,16 +332,13 @@ fn pixel_terms(
                     if !scene.polygons[sp.input as usize].emission.is_black() {
                         terms.push(Term::emission(sp.input, Rgb::splat(1.0)));
                     }
-                    for sum in &mut g.emitters {
-                        sum.cast(
-                            tracer,
-                            h,
-                            (s, xs, sp),
-                            (order, side, shadow_side, penumbra_side),
-                            shadow.rng,
-                        );
-                    }
-                    g.points.push((s, xs, sp.normal));
+                    g.add_sample(
+                        tracer,
+                        h,
+                        (s, xs, sp),
+                        (order, side, shadow_side, penumbra_side),
+                        shadow.rng,
+                    );
                 }
                 Some(g) => {
                     // The element's radiance includes its emission (and a textured polygon
@@ -356,16 +353,13 @@ fn pixel_terms(
                         };
                         sum.add(v);
                     }
-                    for sum in &mut g.emitters {
-                        sum.cast(
-                            tracer,
-                            h,
-                            (s, xs, sp),
-                            (order, side, shadow_side, penumbra_side),
-                            shadow.rng,
-                        );
-                    }
-                    g.points.push((s, xs, sp.normal));
+                    g.add_sample(
+                        tracer,
+                        h,
+                        (s, xs, sp),
+                        (order, side, shadow_side, penumbra_side),
+                        shadow.rng,
+                    );
                 }
                 None => terms.push(Term {
                     src: sp.input,
@@ -698,6 +692,24 @@ struct ElementSamples {
     emitters: Vec<EmitterSum>,
     /// Each sample's index in the pixel, offset point and normal.
     points: Vec<(u32, Vec3, Vec3)>,
+}
+
+impl ElementSamples {
+    /// Sample `s` (at `xs`, on `sp`) of the pixel joins the element's: its shadow rays toward
+    /// each sampled emitter (see [`EmitterSum::cast`]) and its point.
+    fn add_sample(
+        &mut self,
+        tracer: &Tracer,
+        h: &Hierarchy,
+        (s, xs, sp): (u32, Vec3, &SurfacePoint),
+        sides: (&[u32], u32, u32, u32),
+        rng: &mut Rng,
+    ) {
+        for sum in &mut self.emitters {
+            sum.cast(tracer, h, (s, xs, sp), sides, rng);
+        }
+        self.points.push((s, xs, sp.normal));
+    }
 }
 
 /// One detail link over the samples of an element in a pixel.

@@ -146,8 +146,6 @@ pub struct Job {
     /// What it renders; `None` only for a render restored from disk whose scene is gone (or
     /// whose request today's limits refuse): its images stay, its mesh cannot be drawn.
     pub source: Option<Source>,
-    /// The request as submitted, kept in the render's record.
-    pub request: Option<serde_json::Value>,
     cancel: AtomicBool,
     cancel_reason: OnceLock<String>,
     pub(super) state: watch::Sender<JobView>,
@@ -178,7 +176,7 @@ impl Job {
             progress: ProgressView::queued(),
             stats: None,
             error: None,
-            request: request.clone(),
+            request,
             created: Some(rfc3339(SystemTime::now())),
             started: None,
             finished: None,
@@ -187,7 +185,6 @@ impl Job {
             id,
             owner,
             source: Some(Source { scene, settings }),
-            request,
             cancel: AtomicBool::new(false),
             cancel_reason: OnceLock::new(),
             state: watch::channel(view).0,
@@ -203,7 +200,6 @@ impl Job {
         view: JobView,
         owner: Option<Owner>,
         source: Option<Source>,
-        request: Option<serde_json::Value>,
         output: Option<JobOutput>,
         finished: (Instant, SystemTime),
     ) -> Job {
@@ -215,7 +211,6 @@ impl Job {
             id: view.id.clone(),
             owner,
             source,
-            request,
             cancel: AtomicBool::new(false),
             cancel_reason: OnceLock::new(),
             state: watch::channel(view).0,

@@ -47,8 +47,9 @@ struct RenderHeader {
     /// The key that submitted it.
     #[serde(default)]
     owner: Option<Owner>,
-    /// The request as submitted (a record without one restores without its mesh picture).
-    #[serde(default)]
+    /// The request as submitted, in records written before the status held it (one without
+    /// either restores without its mesh picture).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     request: Option<serde_json::Value>,
     /// When it reached its terminal state.
     #[serde(default)]
@@ -65,12 +66,8 @@ pub fn save_render(store: &Store, job: &Job, view: &JobView, images: Option<&Ima
     let Some(_kept) = job.record_guard() else { return Ok(()) };
     let finished_unix_ms =
         view.status.is_terminal().then(|| unix_ms(job.finished_wall().unwrap_or_else(SystemTime::now)));
-    let header = RenderHeader {
-        view: view.clone(),
-        owner: job.owner.clone(),
-        request: job.request.clone(),
-        finished_unix_ms,
-    };
+    let header =
+        RenderHeader { view: view.clone(), owner: job.owner.clone(), request: None, finished_unix_ms };
     let header = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
     let empty: &[u8] = &[];
     let (png, exr, mesh) = images
@@ -199,9 +196,9 @@ fn job_of(
         (Status::Done, _, _) => return Err("a done render without both images".into()),
         _ => None,
     };
-    let source = source_of(&view.scene, header.request.as_ref(), scenes, limits);
+    let source = source_of(&view.scene, view.request.as_ref(), scenes, limits);
     let finished = (now.checked_sub(age).unwrap_or(now), wall.checked_sub(age).unwrap_or(wall));
-    let job = Job::restored(view, header.owner, source, header.request, output, finished);
+    let job = Job::restored(view, header.owner, source, output, finished);
     Ok(Some((Arc::new(job), cut_off)))
 }
 
