@@ -322,6 +322,10 @@ struct RenderArgs {
     /// the element's radiance there).
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=64))]
     final_gather: Option<u32>,
+    /// Most further bounces a final gather ray takes where it meets a surface nearer than the
+    /// element there is large (0: read the element's indirect light).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=8))]
+    gather_bounces: Option<u32>,
     /// Rays per side per element by which surfaces that cluster links light gather their
     /// indirect light (0: through their links).
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=16))]
@@ -524,6 +528,9 @@ fn solver_params(a: &RenderArgs) -> trirad::solver::SolverParams {
     }
     if let Some(v) = a.final_gather {
         params.final_gather = v;
+    }
+    if let Some(v) = a.gather_bounces {
+        params.gather_bounces = v;
     }
     if let Some(v) = a.ray_links {
         params.ray_links = v;

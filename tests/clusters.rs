@@ -155,3 +155,66 @@ fn a_clustered_room_agrees_with_the_path_tracer() {
     assert!(d < 0.065, "relative RMSE {d}");
     assert!((ratio - 1.0).abs() < 0.03, "mean ratio {ratio}");
 }
+
+/// Thirty thin parallel fins on a floor under a square lamp, white (0.85), every fin face one
+/// polygon much larger than the gaps between fins: light bounces many times in the grooves,
+/// and a face's one element value is seen from a fin's width away.
+fn finned_block() -> Scene {
+    use glam::Vec3;
+    use trirad::scene::{Camera, Material, MaterialId, Polygon};
+    let v = Vec3::new;
+    let mut polygons = Vec::new();
+    let mut quad = |c: [Vec3; 4], material: u32, emission: f32, name: &str| {
+        let p = Polygon::new(&c, MaterialId(material), Rgb::splat(emission), name.to_string()).expect("quad");
+        polygons.push(p);
+    };
+    quad([v(-4.0, 0.0, -4.0), v(-4.0, 0.0, 12.0), v(4.0, 0.0, 12.0), v(4.0, 0.0, -4.0)], 1, 0.0, "floor");
+    let (len, height, thick, pitch) = (3.0, 1.0, 0.04, 0.25);
+    for k in 0..30 {
+        let (z0, z1) = (k as f32 * pitch, k as f32 * pitch + thick);
+        let name = format!("fin-{k}");
+        let (x0, x1) = (-len / 2.0, len / 2.0);
+        quad([v(x0, 0.0, z0), v(x0, height, z0), v(x1, height, z0), v(x1, 0.0, z0)], 0, 0.0, &name);
+        quad([v(x1, 0.0, z1), v(x1, height, z1), v(x0, height, z1), v(x0, 0.0, z1)], 0, 0.0, &name);
+        quad([v(x0, height, z0), v(x0, height, z1), v(x1, height, z1), v(x1, height, z0)], 0, 0.0, &name);
+        quad([v(x0, 0.0, z1), v(x0, height, z1), v(x0, height, z0), v(x0, 0.0, z0)], 0, 0.0, &name);
+        quad([v(x1, 0.0, z0), v(x1, height, z0), v(x1, height, z1), v(x1, 0.0, z1)], 0, 0.0, &name);
+    }
+    let (c, h) = (v(0.5, 3.0, 3.5), 0.5);
+    quad([c + v(-h, 0.0, -h), c + v(h, 0.0, -h), c + v(h, 0.0, h), c + v(-h, 0.0, h)], 2, 20.0, "lamp");
+    let materials = vec![
+        Material::lambertian("fins", Rgb::splat(0.85)),
+        Material::lambertian("floor", Rgb::splat(0.6)),
+        Material::lambertian("lamp", Rgb::BLACK),
+    ];
+    let camera = Camera::look_at(v(4.0, 3.2, -2.5), v(0.0, 0.4, 3.0), Vec3::Y, 0.6);
+    Scene::new(polygons, materials, camera)
+}
+
+#[test]
+fn final_gather_rays_that_meet_a_near_face_bounce_on_instead_of_reading_its_element() {
+    let scene = finned_block();
+    assert!(scene.polygons.len() > 128, "{} inputs: clustered", scene.polygons.len());
+    let tracer = Tracer::new(&scene);
+    let params = ReferenceParams { width: 48, height: 48, spp: 1024, seed: 7, max_depth: 64 };
+    let reference = render_reference(&scene, &tracer, &params, &|| false).expect("reference");
+    let render = |bounces: u32| {
+        let mut st = settings(48, Quality::Draft);
+        st.params.gather_bounces = bounces;
+        let out = render_scene(&scene, &st, &Silent).expect("render");
+        let (d, ratio) = (relative_rmse(&out.image, &reference), mean(&out.image) / mean(&reference));
+        let b = relative_rmse(&out.image.block_means(8), &reference.block_means(8));
+        eprintln!(
+            "finned block, gather bounces {bounces}: rel RMSE {d:.4}, block 8 {b:.4}, mean ratio {ratio:.4}"
+        );
+        (d, b, ratio)
+    };
+    // Measured: 0.143, block 0.062 reading the elements; 0.128, block 0.034 bouncing on (and
+    // 0.031 with four bounces): the error that does not average out over blocks is the
+    // elements' one value seen from close by.
+    let (d0, b0, _) = render(0);
+    let (d2, b2, r2) = render(Quality::Draft.params().gather_bounces);
+    assert!(b2 < 0.7 * b0 && b2 < 0.045, "block 8 error {b2} bouncing on, {b0} reading the elements");
+    assert!(d2 < d0, "rel RMSE {d2} bouncing on, {d0} reading the elements");
+    assert!((r2 - 1.0).abs() < 0.02, "mean ratio {r2}");
+}

@@ -27,6 +27,9 @@ pub enum TermKind {
     /// The radiance of patch `src` toward a Lambertian receiver (its glossy interaction `node`,
     /// or `u32::MAX`): as `Radiance` but without a sampled emitter's emission.
     Linked,
+    /// The indirect light patch `src` reflects: its radiance without its emission and the
+    /// direct light of the sampled emitters, punctual lights and sky.
+    Indirect,
 }
 
 /// One term of a pixel: a weight on one radiance of the solved hierarchy. A pixel is a sum of
@@ -54,6 +57,11 @@ impl Term {
         Term { src, node, kind: TermKind::Linked, w }
     }
 
+    /// A weight on the indirect light patch `src` reflects.
+    pub(super) fn indirect(src: u32, w: Rgb) -> Term {
+        Term { src, node: u32::MAX, kind: TermKind::Indirect, w }
+    }
+
     /// A weight on the emission of input polygon `src`.
     pub(super) fn emission(src: u32, w: Rgb) -> Term {
         Term { src, node: u32::MAX, kind: TermKind::Emission, w }
@@ -68,6 +76,7 @@ impl Term {
             TermKind::Cluster => clusters[self.src as usize],
             TermKind::Light => h.direct.colour[self.src as usize],
             TermKind::Linked => h.linked_radiance(self.src, self.node),
+            TermKind::Indirect => h.indirect_radiance(self.src),
         };
         radiance * self.w
     }

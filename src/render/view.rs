@@ -11,7 +11,7 @@ use glam::{DVec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, CoverWeights, Footprints};
-use super::final_gather::gather_terms;
+use super::final_gather::Gather;
 use super::glossy_point::{glossy_terms, GlossySamples};
 use super::image::Image;
 use super::lights::{light_terms, sky_terms};
@@ -328,7 +328,8 @@ fn pixel_terms(
             match group.map(|g| &mut groups[g]) {
                 Some(g) if g.gathered => {
                     let rho = h.rho_d[sp.input as usize] * tex;
-                    gather_terms(scene, tracer, h, (sp, xs, *p), rho, gather_side, shadow.rng, terms);
+                    let sides = (gather_side, params.gather_bounces);
+                    Gather { scene, tracer, h }.terms((sp, xs, *p), rho, sides, shadow.rng, terms);
                     if !scene.polygons[sp.input as usize].emission.is_black() {
                         terms.push(Term::emission(sp.input, Rgb::splat(1.0)));
                     }

@@ -56,7 +56,15 @@ pub struct ViewKey {
 impl ViewKey {
     /// The key of the view of `camera` at `width` x `height` over the hierarchy `generation`.
     pub fn new(generation: u64, camera: &Camera, width: u32, height: u32, p: &SolverParams) -> ViewKey {
-        let mut view = vec![width, height, p.spp_side, p.shadow_side, p.final_gather, camera.yfov.to_bits()];
+        let mut view = vec![
+            width,
+            height,
+            p.spp_side,
+            p.shadow_side,
+            p.final_gather,
+            p.gather_bounces,
+            camera.yfov.to_bits(),
+        ];
         for v in [camera.position, camera.forward, camera.up] {
             view.extend(v.to_array().map(f32::to_bits));
         }

@@ -296,7 +296,7 @@ impl Hierarchy {
         &'a self,
         tracer: &'a Tracer,
         (input, e): (u32, u32),
-        (y, n): (Vec3, Vec3),
+        (y, ng, ns): (Vec3, Vec3, Vec3),
         rng: &'a mut Rng,
     ) -> impl Iterator<Item = (usize, Rgb)> + 'a {
         let d = &self.direct;
@@ -305,7 +305,7 @@ impl Hierarchy {
         d.emitter_geoms.iter().enumerate().filter(move |(_, eg)| lit && eg.key.input != input).filter_map(
             move |(k, eg)| {
                 let mean = d.emitters_of(e).find(|&(j, _)| j == k).map_or(0.0, |(_, s)| s.g);
-                let (f, tally) = point_light(tracer, y, (n, n), eg, 1, rng);
+                let (f, tally) = point_light(tracer, y, (ng, ns), eg, 1, rng);
                 let delta = f * tally.fraction() - mean;
                 (delta != 0.0).then_some((k, rho * delta))
             },

@@ -84,6 +84,13 @@ impl Hierarchy {
         e * g + (self.direct_radiance(p) + gathered) * r
     }
 
+    /// The indirect light leaf `p` reflects: its radiance less its emission and direct light.
+    pub fn indirect_radiance(&self, p: u32) -> Rgb {
+        let e = self.emission[self.patches[p as usize].geom.key.input as usize];
+        let [r, g] = self.tint(p);
+        self.patches[p as usize].b - e * g - self.direct_radiance(p) * r
+    }
+
     /// [`Hierarchy::tints`] of patch `p`.
     #[inline]
     pub fn tint(&self, p: u32) -> [Rgb; 2] {

@@ -53,6 +53,11 @@ pub struct SolverParams {
     /// (edges) take fewer rays per sample, so a pixel casts about `(spp_side final_gather)²`.
     #[serde(default = "default_final_gather")]
     pub final_gather: u32,
+    /// Most further bounces a final gather ray takes where it meets a surface nearer than the
+    /// size of the element there (whose one value cannot say how its light varies seen from so
+    /// close), instead of reading the element's indirect light; 0 always reads the element.
+    #[serde(default = "default_gather_bounces")]
+    pub gather_bounces: u32,
     /// Rays per side per element by which the elements of surfaces that cluster links light
     /// gather their indirect light instead of through their links (see `solver::ray_links`);
     /// 0 keeps the links.
@@ -109,6 +114,7 @@ impl Quality {
             first_pass_tolerance: default_first_pass_tolerance(),
             detail_share: default_detail_share(),
             final_gather: default_final_gather(),
+            gather_bounces: default_gather_bounces(),
             ray_links: default_ray_links(),
             max_iterations: 100,
             tolerance: 1e-4,
@@ -170,6 +176,10 @@ fn default_ray_links() -> u32 {
 
 fn default_final_gather() -> u32 {
     8
+}
+
+fn default_gather_bounces() -> u32 {
+    2
 }
 
 fn default_detail_share() -> f32 {
@@ -265,6 +275,12 @@ impl SolverParams {
             return Err(SolveError::Invalid(format!(
                 "final_gather must be in 0..=64, got {}",
                 self.final_gather
+            )));
+        }
+        if self.gather_bounces > 8 {
+            return Err(SolveError::Invalid(format!(
+                "gather_bounces must be in 0..=8, got {}",
+                self.gather_bounces
             )));
         }
         if self.spp_side == 0 || self.spp_side > 16 {

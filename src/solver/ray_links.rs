@@ -61,7 +61,12 @@ impl Hierarchy {
                                 let poly = &scene.polygons[hit.polygon as usize];
                                 let y = hit.point + poly.normal * eps;
                                 let changes: Vec<(usize, Rgb)> = self
-                                    .direct_correction(tracer, (hit.polygon, met), (y, poly.normal), &mut rng)
+                                    .direct_correction(
+                                        tracer,
+                                        (hit.polygon, met),
+                                        (y, poly.normal, poly.normal),
+                                        &mut rng,
+                                    )
                                     .collect();
                                 for (k, c) in changes {
                                     match corrections.iter_mut().find(|(j, _)| *j == k as u32) {
