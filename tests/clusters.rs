@@ -218,3 +218,25 @@ fn final_gather_rays_that_meet_a_near_face_bounce_on_instead_of_reading_its_elem
     assert!(d2 < d0, "rel RMSE {d2} bouncing on, {d0} reading the elements");
     assert!((r2 - 1.0).abs() < 0.02, "mean ratio {r2}");
 }
+
+#[test]
+fn a_ray_linked_solve_links_only_pairs_that_mesh_a_polygon_larger_than_aeps() {
+    // Every receiver gathers by its rays, so a link only meshes: none between two polygons of
+    // Aeps or less (the room's columns and spheres are made of them; its walls are larger).
+    let scene = lambertian_room(4_000, None, None);
+    let tracer = Tracer::new(&scene);
+    let params = Quality::Normal.params();
+    let solved = solve_scene(&scene, &tracer, &params, &Silent).expect("solve");
+    let h = &solved.hierarchy;
+    let large = |p: u32| scene.polygons[h.patches[p as usize].geom.key.input as usize].area > h.aeps_abs;
+    let small_faces = scene.polygons.iter().filter(|p| p.area <= h.aeps_abs).count();
+    assert!(small_faces > 1_000, "{small_faces} polygons of Aeps or less");
+    assert!(!h.dlinks.is_empty() && !h.ray_links.hits.is_empty());
+    let between_small = h.dlinks.iter().filter(|l| !large(l.src) && !large(l.dst)).count();
+    assert_eq!(
+        between_small,
+        0,
+        "{between_small} of {} links join two polygons of Aeps or less",
+        h.dlinks.len()
+    );
+}

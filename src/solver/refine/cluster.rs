@@ -261,6 +261,11 @@ impl Walk<'_, '_> {
             return;
         }
         let (pi, pj) = (self.ctx.patch_geom(i), self.ctx.patch_geom(j));
+        // Where every receiver gathers by its rays, a link carries nothing: it is made only to
+        // mesh a polygon larger than Aeps, and neither of these is one.
+        if ctx.ray_linked && !splittable(&pi, ctx.aeps_abs) && !splittable(&pj, ctx.aeps_abs) {
+            return;
+        }
         if !(in_front_of(&pj, &pi, ctx.eps()) && in_front_of(&pi, &pj, ctx.eps())) {
             return;
         }
@@ -305,6 +310,10 @@ impl Walk<'_, '_> {
         }
         let straddles = sa.is_some_and(|(f, back)| f && back) || sb.is_some_and(|(f, back)| f && back);
         let can_split = self.may_split(s, r) || self.may_split(r, s);
+        if ctx.ray_linked && !can_split {
+            // Nothing below meshes a polygon, and the receivers' rays carry the light.
+            return Vec::new();
+        }
         let scale = b.rho_d / ctx.weights.reference;
         // Below Aeps, what a link could carry counts in proportion to the receiver's share of an
         // Aeps element (the power a coarse element would misplace), and the clusters of a pair
