@@ -240,3 +240,49 @@ fn a_ray_linked_solve_links_only_pairs_that_mesh_a_polygon_larger_than_aeps() {
         h.dlinks.len()
     );
 }
+
+#[test]
+fn an_element_partly_inside_a_closed_part_is_lit_by_its_open_points() {
+    // The clustered furnace (radiance 2 everywhere) with closed boxes sunk through the floor,
+    // as parts of a CAD model interpenetrate: the floor's elements under them have points
+    // inside, whose rays meet the boxes' backs. An element is seen and sends from its open part
+    // only, so every pixel still reads 2.
+    use glam::Vec3;
+    use trirad::scene::{MaterialId, Polygon};
+    let mut scene = lambertian_room(1_000, Some(0.5), Some(1.0));
+    let material = scene.polygons[0].material;
+    for (k, c) in
+        [Vec3::new(2.3, 0.0, 1.7), Vec3::new(4.1, 0.0, 3.6), Vec3::new(1.2, 0.0, 4.4)].into_iter().enumerate()
+    {
+        let (lo, hi) = (c - Vec3::new(0.6, 0.5, 0.6), c + Vec3::new(0.6, 0.5, 0.6));
+        let v = |x: bool, y: bool, z: bool| {
+            Vec3::new(if x { hi.x } else { lo.x }, if y { hi.y } else { lo.y }, if z { hi.z } else { lo.z })
+        };
+        let faces = [
+            [v(false, true, false), v(false, true, true), v(true, true, true), v(true, true, false)],
+            [v(false, false, false), v(true, false, false), v(true, false, true), v(false, false, true)],
+            [v(false, false, false), v(false, false, true), v(false, true, true), v(false, true, false)],
+            [v(true, false, false), v(true, true, false), v(true, true, true), v(true, false, true)],
+            [v(false, false, false), v(false, true, false), v(true, true, false), v(true, false, false)],
+            [v(false, false, true), v(true, false, true), v(true, true, true), v(false, true, true)],
+        ];
+        for f in faces {
+            let p =
+                Polygon::new(&f, MaterialId(material.0), Rgb::splat(1.0), format!("box-{k}")).expect("face");
+            scene.polygons.push(p);
+        }
+    }
+    let out = render_scene(&scene, &settings(48, Quality::Normal), &Silent).expect("furnace");
+    let within = out.image.pixels.iter().filter(|p| (p.mean() - 2.0).abs() < 0.06).count() as f32
+        / out.image.pixels.len() as f32;
+    let dark = out.image.pixels.iter().filter(|p| p.mean() < 1.97).count();
+    let bright = out.image.pixels.iter().filter(|p| p.mean() > 2.03).count();
+    eprintln!(
+        "furnace with sunk boxes: {:.1}% of pixels within 3% of 2, {dark} under 1.97, {bright} over 2.03",
+        100.0 * within
+    );
+    // Measured: 126 of 2,304 pixels under 1.97 and none over 2.03; 416 under when the rays of
+    // the points inside the boxes count as dark.
+    assert!(dark < 200 && bright < 20, "{dark} pixels under 1.97, {bright} over 2.03");
+    assert!(within > 0.98, "only {:.1}% of pixels within 3% of 2", 100.0 * within);
+}

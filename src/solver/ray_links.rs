@@ -16,6 +16,10 @@ use crate::rgb::Rgb;
 use crate::sampling::{hash_words, Rng};
 use crate::scene::Scene;
 
+/// What a ray link holds, in place of an interaction, for a ray from a point inside a closed
+/// part: the element's mean leaves it out.
+const ENCLOSED: u32 = NONE - 1;
+
 /// One element's rays: what each met, and their summed direct-light corrections by emitter.
 type ElementRays = (Vec<(u32, u32)>, Vec<(u32, Rgb)>);
 
@@ -81,6 +85,13 @@ impl Hierarchy {
                                 };
                                 (met, node)
                             }
+                            // The back of a surface: if straight out from the point is one too,
+                            // the point lies inside a closed part (where parts of a model
+                            // interpenetrate), sees nothing and is seen by nothing, and the
+                            // element's light is its open points' mean.
+                            Some(_) if tracer.intersect(x, g.normal, 0.0).is_some_and(|h| !h.front) => {
+                                (NONE, ENCLOSED)
+                            }
                             _ => (NONE, NONE),
                         }
                     })
@@ -130,8 +141,8 @@ impl Hierarchy {
         let first = self.direct.punctual as usize;
         let direct: Rgb =
             rays.corrections.iter().map(|&(k, c)| self.direct.colour[first + k as usize] * c).sum();
-        (met + direct)
-            * (1.0 / rays.hits.len() as f32)
-            * self.rho_d[self.patches[p as usize].geom.key.input as usize]
+        let open = rays.hits.iter().filter(|&&(_, node)| node != ENCLOSED).count();
+        let counted = if open > 0 { open } else { rays.hits.len() };
+        (met + direct) * (1.0 / counted as f32) * self.rho_d[self.patches[p as usize].geom.key.input as usize]
     }
 }
