@@ -17,14 +17,12 @@
 use glam::Vec3;
 
 use super::lights::sky_terms;
-use super::surface::{element_at, front_point, SurfacePoint};
+use super::surface::{element_at, front_point, Shading, SurfacePoint};
 use super::terms::Term;
 use crate::geometry::light_query::cosine_direction;
-use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
-use crate::scene::Scene;
-use crate::solver::{Hierarchy, Target};
+use crate::solver::Target;
 
 /// A met element is read at its own value only where the ray came from at least this many times
 /// its size (`√area`) away: nearer, the element's one value stands for light that varies across
@@ -33,21 +31,14 @@ use crate::solver::{Hierarchy, Target};
 /// path tracer.
 const NEAR_SIZES: f32 = 1.0;
 
-/// What a final gather reads: the scene, its tracer and the solved hierarchy.
-pub(super) struct Gather<'a> {
-    pub(super) scene: &'a Scene,
-    pub(super) tracer: &'a Tracer,
-    pub(super) h: &'a Hierarchy,
-}
-
-impl Gather<'_> {
+impl Shading<'_> {
     /// The gathered diffuse light at sample `sp` (lifted to `xs`) on element `p` as terms:
     /// `side²` rays stratified over the cosine-weighted hemisphere about the shading normal, each
     /// weighted by `reflectance` over their count (a Lambertian surface reflects `ρ` times the
     /// mean radiance of cosine-distributed directions), each bouncing on through near hits up to
     /// `bounces` times. A ray below the geometric surface, or that meets the back of a surface,
     /// brings nothing.
-    pub(super) fn terms(
+    pub(super) fn gather_terms(
         &self,
         (sp, xs, p): (&SurfacePoint, Vec3, u32),
         reflectance: Rgb,
@@ -61,7 +52,7 @@ impl Gather<'_> {
             if sp.normal.dot(d) <= 0.0 {
                 continue;
             }
-            self.ray((xs, d, p), w, bounces, rng, terms);
+            self.gather_ray((xs, d, p), w, bounces, rng, terms);
         }
     }
 
@@ -70,7 +61,7 @@ impl Gather<'_> {
     /// point met; where the point is near (see [`NEAR_SIZES`]) and Lambertian, its element's
     /// indirect light is replaced by one more cosine-distributed ray from there, up to `bounces`
     /// times.
-    fn ray(
+    fn gather_ray(
         &self,
         (origin, d, p): (Vec3, Vec3, u32),
         w: Rgb,
@@ -78,7 +69,7 @@ impl Gather<'_> {
         rng: &mut Rng,
         terms: &mut Vec<Term>,
     ) {
-        let Gather { scene, tracer, h } = *self;
+        let Shading { scene, tracer, h } = *self;
         match tracer.intersect(origin, d, 0.0) {
             None => {
                 let first = terms.len();
@@ -105,7 +96,7 @@ impl Gather<'_> {
                     let d = cosine_direction(q.shading, (0, 0), 1, rng);
                     terms.push(Term::indirect(e, w * -1.0));
                     if q.normal.dot(d) > 0.0 {
-                        self.ray((y, d, e), w * rho, bounces - 1, rng, terms);
+                        self.gather_ray((y, d, e), w * rho, bounces - 1, rng, terms);
                     }
                 }
             }

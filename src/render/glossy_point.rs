@@ -7,12 +7,12 @@ use glam::{Vec2, Vec3};
 
 use super::eye::{EyeSource, View};
 use super::shadows::PixelShadows;
-use super::surface::SurfacePoint;
+use super::surface::{Shading, SurfacePoint};
 use super::terms::{element_terms, Term, TermKind};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
 use crate::geometry::form_factor::form_factor_point_patch;
 use crate::geometry::patch::locate_child;
-use crate::geometry::{PatchGeom, PatchKey, Tracer};
+use crate::geometry::{PatchGeom, PatchKey};
 use crate::scene::Scene;
 use crate::solver::Hierarchy;
 
@@ -282,11 +282,8 @@ impl GlossySamples {
 
 /// The glossy part of the radiance toward the eye of the samples `g`, as terms weighted by
 /// their count.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn glossy_terms(
-    scene: &Scene,
-    tracer: &Tracer,
-    h: &Hierarchy,
+    solved: Shading<'_>,
     view: &View,
     eye: Vec3,
     g: &GlossySamples,
@@ -294,6 +291,7 @@ pub(super) fn glossy_terms(
     detail_share: f32,
     terms: &mut Vec<Term>,
 ) {
+    let Shading { scene, tracer, h } = solved;
     let eps = tracer.epsilon();
     let count = g.samples.len() as f32;
     let centroid = g.point_sum / count;
@@ -354,7 +352,7 @@ pub(super) fn glossy_terms(
                     let y = ty / t + ny * eps;
                     let w = mat.specular * (count * t);
                     let mut shadow = shadows.sampler(g.samples[0].0);
-                    element_terms(h, tracer, idx, (y, ny), &mut shadow, detail_share, w, terms);
+                    element_terms(solved, idx, (y, ny), &mut shadow, detail_share, w, terms);
                 }
                 if terms.len() > first && l.vis < 1.0 {
                     let mut v = 0.0;

@@ -8,7 +8,7 @@ use std::f32::consts::PI;
 
 use glam::{Vec2, Vec3};
 
-use super::surface::SurfacePoint;
+use super::surface::{Shading, SurfacePoint};
 use super::terms::{Term, TermKind};
 use crate::brdf::{glossy_lobe, HalfVectorLobe};
 use crate::geometry::light_query::{light_at, SkyRays};
@@ -16,7 +16,6 @@ use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::sampling::Rng;
 use crate::scene::Scene;
-use crate::solver::Hierarchy;
 
 /// Lobe samples per pixel sample per side for the sky's glossy reflection.
 const SKY_LOBE_SIDE: u32 = 2;
@@ -27,14 +26,10 @@ const SKY_PIXEL_SIDE: u32 = 4;
 /// The terms of the lights at sample `sp`, seen from `eye`, on element `p` (whose mean of each
 /// light is in its radiance when `element_counted`); `texture` scales the diffuse part (the
 /// texel over the polygon's reflectance).
-#[allow(clippy::too_many_arguments)]
 pub(super) fn light_terms(
-    scene: &Scene,
-    tracer: &Tracer,
-    h: &Hierarchy,
+    Shading { scene, tracer, h }: Shading<'_>,
     sp: &SurfacePoint,
-    p: u32,
-    element_counted: bool,
+    (p, element_counted): (u32, bool),
     texture: Rgb,
     eye: Vec3,
     rng: &mut Rng,

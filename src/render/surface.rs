@@ -9,6 +9,16 @@ use crate::geometry::Tracer;
 use crate::scene::Scene;
 use crate::solver::Hierarchy;
 
+/// What shading a pixel sample reads: the scene, its tracer and the solved hierarchy. The
+/// parts of a pixel's radiance (its lights, the final gather, the glossy reflection, an element
+/// at a point) each take it whole.
+#[derive(Clone, Copy)]
+pub(super) struct Shading<'a> {
+    pub(super) scene: &'a Scene,
+    pub(super) tracer: &'a Tracer,
+    pub(super) h: &'a Hierarchy,
+}
+
 /// What a pixel sample needs to know about the surface it sees.
 pub(super) struct SurfacePoint {
     pub(super) input: u32,

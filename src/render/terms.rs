@@ -5,8 +5,8 @@
 use glam::Vec3;
 
 use super::shadows::ShadowSampler;
+use super::surface::Shading;
 use crate::geometry::form_factor::form_factor_point_patch;
-use crate::geometry::Tracer;
 use crate::rgb::Rgb;
 use crate::solver::direct::DirectIrradiance;
 use crate::solver::emitters::faces;
@@ -85,10 +85,8 @@ impl Term {
 /// The radiance of element `p` at point `x` (normal `n`) as terms weighted by `scale`: the
 /// element's gathered radiance (emission included), corrected at the point for the links whose
 /// form factor or visibility varies across the element.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn element_terms(
-    h: &Hierarchy,
-    tracer: &Tracer,
+    Shading { tracer, h, .. }: Shading<'_>,
     p: u32,
     (x, n): (Vec3, Vec3),
     shadow: &mut ShadowSampler<'_>,

@@ -11,12 +11,11 @@ use glam::{DVec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, CoverWeights, Footprints};
-use super::final_gather::Gather;
 use super::glossy_point::{glossy_terms, GlossySamples};
 use super::image::Image;
 use super::lights::{light_terms, sky_terms};
 use super::shadows::PixelShadows;
-use super::surface::{element_at, surface_point, trace_eye_ray, SurfacePoint};
+use super::surface::{element_at, surface_point, trace_eye_ray, Shading, SurfacePoint};
 use super::terms::{pixel_detail_links, pixel_emitters, share_glossy_variation};
 use crate::geometry::form_factor::form_factor_point_patch;
 use crate::geometry::{PatchGeom, Tracer};
@@ -178,6 +177,7 @@ fn pixel_terms(
     (hint, footprints): (EdgeHint, &Footprints),
     terms: &mut Vec<Term>,
 ) {
+    let shading = Shading { scene, tracer, h };
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
@@ -324,12 +324,12 @@ fn pixel_terms(
             let group = groups.iter().position(|g| g.element == *p);
             // A gathered sample takes every light at its own point, not the element's mean.
             let counted = group.is_some_and(|g| !groups[g].gathered);
-            light_terms(scene, tracer, h, sp, *p, counted, tex, cam.position, shadow.rng, terms);
+            light_terms(shading, sp, (*p, counted), tex, cam.position, shadow.rng, terms);
             match group.map(|g| &mut groups[g]) {
                 Some(g) if g.gathered => {
                     let rho = h.rho_d[sp.input as usize] * tex;
                     let sides = (gather_side, params.gather_bounces);
-                    Gather { scene, tracer, h }.terms((sp, xs, *p), rho, sides, shadow.rng, terms);
+                    shading.gather_terms((sp, xs, *p), rho, sides, shadow.rng, terms);
                     if !scene.polygons[sp.input as usize].emission.is_black() {
                         terms.push(Term::emission(sp.input, Rgb::splat(1.0)));
                     }
@@ -383,7 +383,7 @@ fn pixel_terms(
         for g in &glossy {
             let start = terms.len();
             let mut shadows = PixelShadows { rng, order, spp_side: side, ray_side: shadow_side };
-            glossy_terms(scene, tracer, h, view, cam.position, g, &mut shadows, params.detail_share, terms);
+            glossy_terms(shading, view, cam.position, g, &mut shadows, params.detail_share, terms);
             scale_from(terms, start, Some(g.input()));
         }
         for g in &groups {
