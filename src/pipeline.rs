@@ -258,12 +258,10 @@ impl KeptView {
 /// The element mesh of `solved` drawn over `image` as seen from `camera`: through `kept`'s eye
 /// refinement when there is one computed over this hierarchy, else by refining the eye triples
 /// again (no image is shaded either way).
-#[allow(clippy::too_many_arguments)]
 pub fn mesh_picture(
     scene: &Scene,
     tracer: &Tracer,
-    solved: &Solved,
-    kept: Option<&KeptView>,
+    (solved, kept): (&Solved, Option<&KeptView>),
     camera: &Camera,
     params: &SolverParams,
     image: &Image,
@@ -300,8 +298,7 @@ pub fn view_scene_keeping(
         tracer,
         h,
         &view,
-        settings.width,
-        settings.height,
+        (settings.width, settings.height),
         &settings.params,
         progress,
     )?;

@@ -79,7 +79,7 @@ fn closed_box_radiance_is_emission_over_one_minus_reflectance() {
         let params = Quality::Normal.params();
         let (h, report) = solve(&scene, &tracer, &params, &Silent).expect("solve");
         let view = View::build(&scene, &tracer, &h, &scene.camera, &params, &Silent).expect("view");
-        let img = render_image(&scene, &tracer, &h, &view, 32, 32, &params, &Silent).expect("image");
+        let img = render_image(&scene, &tracer, &h, &view, (32, 32), &params, &Silent).expect("image");
         let exact = e / (1.0 - rho);
         let worst = img.pixels.iter().map(|p| (p.mean() - exact).abs() / exact).fold(0.0, f32::max);
         assert!(report.residual < params.tolerance, "converged: residual {}", report.residual);

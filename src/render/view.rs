@@ -165,11 +165,8 @@ fn edge_hints(
 /// by the share of `DENSE_SIDE²` eye rays that meet it), `EMITTER_EDGE_SPP_SIDE²` (one
 /// shadow ray a sample) where one of those surfaces emits, and `(spp_side + 1)²` where its
 /// corners meet one surface but different elements of it.
-#[allow(clippy::too_many_arguments)]
 fn pixel_terms(
-    scene: &Scene,
-    tracer: &Tracer,
-    h: &Hierarchy,
+    shading: Shading<'_>,
     view: &View,
     (width, height): (u32, u32),
     (x, y): (u32, u32),
@@ -177,7 +174,7 @@ fn pixel_terms(
     (hint, footprints): (EdgeHint, &Footprints),
     terms: &mut Vec<Term>,
 ) {
-    let shading = Shading { scene, tracer, h };
+    let Shading { scene, tracer, h } = shading;
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
     let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
@@ -481,17 +478,15 @@ fn pixel_terms(
 }
 
 /// Run `f` on the terms of every pixel, rows in parallel; `None` when cancelled.
-#[allow(clippy::too_many_arguments)]
 fn for_pixels<T: Send>(
-    scene: &Scene,
-    tracer: &Tracer,
-    h: &Hierarchy,
+    shading: Shading<'_>,
     view: &View,
     (width, height): (u32, u32),
     params: &SolverParams,
     progress: &dyn Progress,
     f: impl Fn(&[Term]) -> T + Sync,
 ) -> Result<Vec<T>, SolveError> {
+    let Shading { scene, tracer, h } = shading;
     if !scene.has_emitter() {
         // Nothing emits, so every pixel is black: no rays to cast.
         return Ok((0..width as usize * height as usize).map(|_| f(&[])).collect());
@@ -509,9 +504,7 @@ fn for_pixels<T: Send>(
                 .map(|x| {
                     let hint = hints[(y * width + x) as usize];
                     pixel_terms(
-                        scene,
-                        tracer,
-                        h,
+                        shading,
                         view,
                         (width, height),
                         (x, y),
@@ -561,19 +554,18 @@ impl Progress for TermBudget<'_> {
 /// Render the image of `view` over the solved hierarchy `h`: `spp_side²` jittered samples a
 /// pixel, box filtered, and more (see `pixel_terms`) where the pixel straddles an edge between
 /// surfaces.
-#[allow(clippy::too_many_arguments)]
 pub fn render_image(
     scene: &Scene,
     tracer: &Tracer,
     h: &Hierarchy,
     view: &View,
-    width: u32,
-    height: u32,
+    (width, height): (u32, u32),
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<Image, SolveError> {
     let clusters = h.cluster_intensities(&view.cluster_sources);
-    let pixels = for_pixels(scene, tracer, h, view, (width, height), params, progress, |terms| {
+    let shading = Shading { scene, tracer, h };
+    let pixels = for_pixels(shading, view, (width, height), params, progress, |terms| {
         terms.iter().map(|t| t.value(h, &clusters)).sum::<Rgb>().non_negative()
     })?;
     Ok(Image { width, height, pixels })
@@ -583,14 +575,12 @@ pub fn render_image(
 /// emission re-weighs them instead of shading again: `transport.image(&relit)` equals what
 /// `render_image` gives over the relit hierarchy, but for which links are re-evaluated per pixel
 /// (chosen by the radiance of the first solution).
-#[allow(clippy::too_many_arguments)]
 pub fn render_transport(
     scene: &Scene,
     tracer: &Tracer,
     h: &Hierarchy,
     view: &View,
-    width: u32,
-    height: u32,
+    (width, height): (u32, u32),
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<ViewTransport, SolveError> {
@@ -602,7 +592,8 @@ pub fn render_transport(
         (width as usize * height as usize).saturating_mul(std::mem::size_of::<Vec<Term>>() + 4),
     );
     let watch = TermBudget { inner: progress, used: &used, room };
-    let per_pixel = for_pixels(scene, tracer, h, view, (width, height), params, &watch, |terms| {
+    let shading = Shading { scene, tracer, h };
+    let per_pixel = for_pixels(shading, view, (width, height), params, &watch, |terms| {
         let mut merged: Vec<Term> = terms.to_vec();
         merged.sort_by_key(|t| (t.kind, t.src, t.node));
         merged.dedup_by(|b, a| {

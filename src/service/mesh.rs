@@ -120,7 +120,7 @@ fn draw(job: &Job, ctx: &WorkerContext) -> Result<Vec<u8>, RenderError> {
     let kept = view_key.filter(|k| cached.generation == k.generation()).and_then(|k| ctx.cache.view(k));
     let image = decode_exr(&out.exr)?;
     let mesh =
-        mesh_picture(&scene, tracer, &cached.solved, kept.as_deref(), &camera, params, &image, &progress)?;
+        mesh_picture(&scene, tracer, (&cached.solved, kept.as_deref()), &camera, params, &image, &progress)?;
     mesh.png_bytes().map_err(|e| RenderError::Invalid(format!("image encoding failed: {e}")))
 }
 

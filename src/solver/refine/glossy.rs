@@ -206,7 +206,7 @@ impl GlossyWalk<'_, '_> {
         }
         let vis_ij = visibility(ctx.tracer, &pi, &pj, rays, ctx.params.seed);
         if vis_ij > 0.0 {
-            ctx.refine_triple(&pi, &pj, far, vis_ij, vis_jk, importance / ctx.weights.reference, out);
+            ctx.refine_triple(&pi, &pj, far, (vis_ij, vis_jk), importance / ctx.weights.reference, out);
         }
     }
 

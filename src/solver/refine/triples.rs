@@ -86,21 +86,19 @@ impl RefineContext<'_> {
                 continue;
             }
             let scale = importance / self.weights.reference;
-            self.refine_triple(&pi, &pj, far, vis_ij, vis_jk, scale, &mut out);
+            self.refine_triple(&pi, &pj, far, (vis_ij, vis_jk), scale, &mut out);
         }
         out
     }
 
     /// `Refine(ij, jk, Feps, Seps, Aeps)` of section 3.2; `scale` times the source's radiance
     /// weighs the errors.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn refine_triple(
         &self,
         i: &PatchGeom,
         j: &PatchGeom,
         k: FarGeom,
-        vis_ij: f32,
-        vis_jk: f32,
+        (vis_ij, vis_jk): (f32, f32),
         scale: f32,
         out: &mut Vec<TripleLink>,
     ) {
@@ -167,7 +165,7 @@ impl RefineContext<'_> {
                 FarGeom::Eye(_) => info.alpha,
             };
             let share = est.peak * w * reach / seps;
-            self.link_triple(i, j, k, vis_ij, alpha, share, out);
+            self.link_triple(i, j, k, vis_ij, (alpha, share), out);
             return;
         }
         // The secant errors are errors of reflection too: SubdivS handles both.
@@ -209,7 +207,7 @@ impl RefineContext<'_> {
                     info.alpha
                 };
                 let share = est.peak * w * reach / seps;
-                self.link_triple(i, j, k, vis_ij, alpha, share, out);
+                self.link_triple(i, j, k, vis_ij, (alpha, share), out);
             }
             Split::I => {
                 let tasks: Vec<TripleTask> = i
@@ -271,14 +269,14 @@ impl RefineContext<'_> {
                 .par_iter()
                 .map(|(ci, cj, ck, vij, vjk)| {
                     let mut part = Vec::new();
-                    self.refine_triple(ci, cj, *ck, *vij, *vjk, scale, &mut part);
+                    self.refine_triple(ci, cj, *ck, (*vij, *vjk), scale, &mut part);
                     part
                 })
                 .collect();
             out.extend(parts.into_iter().flatten());
         } else {
             for (ci, cj, ck, vij, vjk) in tasks {
-                self.refine_triple(&ci, &cj, ck, vij, vjk, scale, out);
+                self.refine_triple(&ci, &cj, ck, (vij, vjk), scale, out);
             }
         }
     }
@@ -326,15 +324,13 @@ impl RefineContext<'_> {
     /// centres (section 2.3) and `F_ji` exact at `j`'s centre times the visible fraction.
     /// `share` is the cones' bound on what the triple carries per unit `F_ji`, weighed as its
     /// errors are and over Seps: how many points a lobe mean reads.
-    #[allow(clippy::too_many_arguments)]
     fn link_triple(
         &self,
         i: &PatchGeom,
         j: &PatchGeom,
         k: FarGeom,
         vis: f32,
-        alpha: f32,
-        share: f32,
+        (alpha, share): (f32, f32),
         out: &mut Vec<TripleLink>,
     ) {
         let info = &self.inputs[j.key.input as usize];
