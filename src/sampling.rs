@@ -12,6 +12,55 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The salts that keep each random stream of a render apart: every stream is
+/// `hash_words(&[seed, SALT, names...])` (some put the salt after the names), so two streams that
+/// draw for the same patches still draw independently. Each value is used in one place only.
+pub mod salt {
+    /// A pixel's eye samples, shadow rays and final gather (`render::view`).
+    pub const PIXEL: u64 = 0x1AA6E;
+    /// The points and shadow rays of the mean irradiance every light gives a patch.
+    pub const PATCH_LIGHTS: u64 = 0x6469_7265_6374;
+    /// The points and shadow rays of the emitters' mean irradiance over an element.
+    pub const AREA_IRRADIANCE: u64 = 0x6172_6561;
+    /// A glossy interaction's direct light of the punctual lights and sky.
+    pub const GLOSSY_DIRECT: u64 = 0x676c_6f73_7379;
+    /// The direct light each input polygon reflects, as refinement weighs it (no seed).
+    pub const INPUT_DIRECT: u64 = 0x0069_6e70_7574;
+    /// An element's ray links (`solver::ray_links`).
+    pub const RAY_LINKS: u64 = 0x7261_796c;
+    /// The points on the reflector of a lobe mean, shared by every source of the pair.
+    pub const LOBE_POINTS: u64 = 0x10BE;
+    /// The directions of a lobe mean, the whole triple's own.
+    pub const LOBE_DIRECTIONS: u64 = 0x10BF;
+    /// The rays of a near link between cluster ends.
+    pub const NEAR_LINK: u64 = 0x4EA2;
+    /// The spread of the sky's light over a patch.
+    pub const SKY_SPREAD: u64 = 0x736b_7973_706c;
+    /// The visibility of a link with a cluster end.
+    pub const END_VISIBILITY: u64 = 0xC1;
+    /// Which points of a patch are exposed, and the visibility from them (after the names).
+    pub const EXPOSURE: u64 = 0xE4905ED;
+    /// The visibility between a patch and the eye (after the names).
+    pub const EYE_VISIBILITY: u64 = 0xE7E;
+
+    /// Every salt, for the test that they differ.
+    pub const ALL: [u64; 13] = [
+        PIXEL,
+        PATCH_LIGHTS,
+        AREA_IRRADIANCE,
+        GLOSSY_DIRECT,
+        INPUT_DIRECT,
+        RAY_LINKS,
+        LOBE_POINTS,
+        LOBE_DIRECTIONS,
+        NEAR_LINK,
+        SKY_SPREAD,
+        END_VISIBILITY,
+        EXPOSURE,
+        EYE_VISIBILITY,
+    ];
+}
+
 /// Hash several words into one seed.
 pub fn hash_words(words: &[u64]) -> u64 {
     words.iter().fold(0x243F_6A88_85A3_08D3, |h, &w| mix64(h ^ w))
@@ -65,6 +114,14 @@ impl Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_stream_has_a_salt_of_its_own() {
+        let mut salts = salt::ALL.to_vec();
+        salts.sort_unstable();
+        salts.dedup();
+        assert_eq!(salts.len(), salt::ALL.len(), "two streams share a salt");
+    }
 
     #[test]
     fn streams_are_reproducible_and_uniform() {

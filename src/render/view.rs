@@ -177,7 +177,8 @@ fn pixel_terms(
     let Shading { scene, tracer, h } = shading;
     let aspect = width as f32 / height as f32;
     let cam = &view.camera;
-    let mut rng = Rng::new(hash_words(&[params.seed, 0x1AA6E, u64::from(x), u64::from(y)]));
+    let mut rng =
+        Rng::new(hash_words(&[params.seed, crate::sampling::salt::PIXEL, u64::from(x), u64::from(y)]));
     let eps = tracer.epsilon();
     let covers = footprints.in_pixel((x, y));
     let base_side = params.spp_side.max(1);

@@ -72,7 +72,12 @@ fn patch_irradiance(
     side: u32,
     seed: u64,
 ) -> (Vec<DirectIrradiance>, bool) {
-    let mut rng = Rng::new(hash_words(&[seed, 0x6469_7265_6374, g.key.words()[0], g.key.words()[1]]));
+    let mut rng = Rng::new(hash_words(&[
+        seed,
+        crate::sampling::salt::PATCH_LIGHTS,
+        g.key.words()[0],
+        g.key.words()[1],
+    ]));
     let mut out = Vec::new();
     let points = patch_points(g, side, &mut rng);
     let sky: Vec<SkyRays> = if scene.lights.iter().any(|l| l.shape.is_sky()) {
@@ -142,7 +147,7 @@ fn area_irradiance(
         return;
     }
     let [w0, w1] = g.key.words();
-    let mut rng = Rng::new(hash_words(&[seed, 0x6172_6561, w0, w1]));
+    let mut rng = Rng::new(hash_words(&[seed, crate::sampling::salt::AREA_IRRADIANCE, w0, w1]));
     let points: Vec<Vec3> = patch_points(g, side, &mut rng).into_iter().map(|x| x + g.normal * eps).collect();
     let rays = rays_side(side);
     // Per facing emitter, per point: the irradiance it gives, whether some ray arrived and
@@ -238,7 +243,7 @@ impl Hierarchy {
                 };
                 let g = &self.patches[node.from as usize].geom;
                 let m = scene.material_of(&scene.polygons[g.key.input as usize]);
-                let mut rng = Rng::new(hash_words(&[seed, 0x676c_6f73_7379, n as u64]));
+                let mut rng = Rng::new(hash_words(&[seed, crate::sampling::salt::GLOSSY_DIRECT, n as u64]));
                 scene
                     .lights
                     .iter()
@@ -340,7 +345,7 @@ pub fn input_direct(scene: &Scene, tracer: &Tracer) -> Vec<(Rgb, Rgb)> {
         .map(|(i, p)| {
             let m = scene.material_of(p);
             let x = p.centroid();
-            let mut rng = Rng::new(hash_words(&[0x0069_6e70_7574, i as u64]));
+            let mut rng = Rng::new(hash_words(&[crate::sampling::salt::INPUT_DIRECT, i as u64]));
             let mut e = Rgb::BLACK;
             let mut sky: Option<SkyRays> = None;
             for l in scene.lights.iter().filter(|l| !l.intensity.is_black()) {

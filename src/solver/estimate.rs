@@ -218,7 +218,7 @@ pub fn visibility(tracer: &Tracer, a: &PatchGeom, b: &PatchGeom, rays: u32, seed
 /// exposed, or none). Seeded by the patch's name.
 pub fn exposed_points(tracer: &Tracer, a: &PatchGeom, points: u32, seed: u64) -> Option<Vec<Vec3>> {
     let [a0, a1] = a.key.words();
-    let mut rng = Rng::new(hash_words(&[seed, a0, a1, 0xE4905ED]));
+    let mut rng = Rng::new(hash_words(&[seed, a0, a1, crate::sampling::salt::EXPOSURE]));
     let side = (points as f32).sqrt().ceil().max(1.0) as u32;
     let eps = tracer.epsilon();
     // A frame of the patch's own (so the rays turn with the scene): its first edge and normal.
@@ -266,7 +266,7 @@ pub fn visibility_from_points(
         return 1.0;
     }
     let ([a0, a1], [b0, b1]) = (a.key.words(), b.key.words());
-    let mut rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1, 0xE4905ED]));
+    let mut rng = Rng::new(hash_words(&[seed, a0, a1, b0, b1, crate::sampling::salt::EXPOSURE]));
     let eps = tracer.epsilon();
     let n = (rays as usize).div_ceil(points.len()) * points.len();
     let pairs =
@@ -279,7 +279,7 @@ pub fn visibility_from_points(
 /// Visibility between patch `a` and a point (the eye).
 pub fn visibility_to_point(tracer: &Tracer, a: &PatchGeom, p: Vec3, rays: u32, seed: u64) -> f32 {
     let [a0, a1] = a.key.words();
-    let rng = Rng::new(hash_words(&[seed, a0, a1, 0xE7E]));
+    let rng = Rng::new(hash_words(&[seed, a0, a1, crate::sampling::salt::EYE_VISIBILITY]));
     visible_fraction(tracer, a, rays, rng, |_| (p, None))
 }
 

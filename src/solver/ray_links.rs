@@ -46,7 +46,7 @@ impl Hierarchy {
             .map(|&e| {
                 let g = &self.patches[e as usize].geom;
                 let [w0, w1] = g.key.words();
-                let mut rng = Rng::new(hash_words(&[seed, 0x7261_796c, w0, w1]));
+                let mut rng = Rng::new(hash_words(&[seed, crate::sampling::salt::RAY_LINKS, w0, w1]));
                 let mut corrections: Vec<(u32, Rgb)> = Vec::new();
                 let hits = (0..per_element)
                     .map(|k| {

@@ -398,7 +398,8 @@ impl Walk<'_, '_> {
         let ctx = self.ctx;
         let n = ctx.params.visibility_rays.max(NEAR_SAMPLES);
         let ([s0, s1], [r0, r1]) = (self.ctx.words(s), self.ctx.words(r));
-        let mut rng = Rng::new(hash_words(&[ctx.params.seed, 0x4EA2, s0, s1, r0, r1]));
+        let mut rng =
+            Rng::new(hash_words(&[ctx.params.seed, crate::sampling::salt::NEAR_LINK, s0, s1, r0, r1]));
         let eps = ctx.eps();
         let (mut rays, mut hits, mut dir) = ([0u32; NORMAL_BINS], [0u32; NORMAL_BINS], Vec3::ZERO);
         for i in 0..n {

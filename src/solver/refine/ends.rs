@@ -255,7 +255,8 @@ impl RefineContext<'_> {
     /// other, and whether too few did face each other for the fraction to mean much.
     pub(super) fn end_visibility(&self, s: End, r: End, rays: u32) -> (f32, bool) {
         let ([s0, s1], [r0, r1]) = (self.words(s), self.words(r));
-        let mut rng = Rng::new(hash_words(&[self.params.seed, 0xC1, s0, s1, r0, r1]));
+        let mut rng =
+            Rng::new(hash_words(&[self.params.seed, crate::sampling::salt::END_VISIBILITY, s0, s1, r0, r1]));
         let eps = self.eps();
         let (mut seen, mut facing) = (0u32, 0u32);
         for n in 0..rays {

@@ -81,7 +81,7 @@ fn mean_lobe_sampled(
 ) -> f32 {
     let ([j0, j1], [k0, k1]) = (j.key.words(), k.key.words());
     // The points on `j` from a stream of their own: the same for every source of the pair.
-    let mut at = Rng::new(hash_words(&[seed, 0x10BE, j0, j1, k0, k1]));
+    let mut at = Rng::new(hash_words(&[seed, crate::sampling::salt::LOBE_POINTS, j0, j1, k0, k1]));
     let ys: Vec<Vec3> = (0..side * side)
         .map(|a| {
             j.point(Vec2::new(
@@ -93,7 +93,8 @@ fn mean_lobe_sampled(
     // The directions from a stream of the whole triple's: the sources of a pair share the
     // points, not the draws at them.
     let [i0, i1] = i.key.words();
-    let mut rng = Rng::new(hash_words(&[seed, 0x10BF, i0, i1, j0, j1, k0, k1]));
+    let mut rng =
+        Rng::new(hash_words(&[seed, crate::sampling::salt::LOBE_DIRECTIONS, i0, i1, j0, j1, k0, k1]));
     let (alpha, theta_bound) = (info.alpha.max(0.0), info.theta_bound);
     let cb = theta_bound.cos().max(0.0);
     let n = j.normal;

@@ -59,7 +59,7 @@ impl RefineContext<'_> {
     /// nine points of `g`, each direction weighed by `weight`.
     fn sky_spread(&self, g: &PatchGeom, weight: &impl Fn(Vec3) -> f32) -> f32 {
         let [a, b] = g.key.words();
-        let mut rng = Rng::new(hash_words(&[self.params.seed, 0x736b_7973_706c, a, b]));
+        let mut rng = Rng::new(hash_words(&[self.params.seed, crate::sampling::salt::SKY_SPREAD, a, b]));
         let dirs = cosine_directions(g.normal, DIRECTION_SIDE, &mut rng);
         let eps = self.tracer.epsilon();
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
