@@ -289,3 +289,29 @@ impl SolverParams {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{Quality, SolveError};
+
+    #[test]
+    fn the_presets_are_valid_and_a_gather_parameter_out_of_range_is_refused_by_name() {
+        for q in [Quality::Draft, Quality::Normal, Quality::High] {
+            assert!(q.params().validate().is_ok(), "{q:?}");
+        }
+        let refused = |edit: &dyn Fn(&mut super::SolverParams), name: &str| {
+            let mut p = Quality::Normal.params();
+            edit(&mut p);
+            match p.validate() {
+                Err(SolveError::Invalid(m)) => assert!(m.contains(name), "{m}"),
+                other => panic!("{name}: {other:?}"),
+            }
+        };
+        refused(&|p| p.gather_bounces = 9, "gather_bounces");
+        refused(&|p| p.final_gather = 65, "final_gather");
+        refused(&|p| p.ray_links = 17, "ray_links");
+        let mut p = Quality::Normal.params();
+        p.gather_bounces = 0;
+        assert!(p.validate().is_ok(), "0 reads every element");
+    }
+}
