@@ -1,6 +1,7 @@
 //! The view: the eye as an object of the hierarchy, images and mesh pictures.
 
 mod coverage;
+mod element_samples;
 mod eye;
 mod final_gather;
 mod glossy_point;

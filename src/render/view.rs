@@ -1,9 +1,7 @@
 //! The image of a view: each pixel gathers over the links into the element it sees:
 //! form-factor links for the Lambertian part, eye triples (see `eye`) for the glossy part, both
-//! evaluated at the pixel's own point so the image is smooth within elements.
-//!
-//! Still over 600 lines: `pixel_terms`, a pixel's sampling passes as one closure of some 320
-//! lines, is whole until it is split into its passes (issue 31, item 2).
+//! evaluated at the pixel's own point so the image is smooth within elements. What a pixel's
+//! samples sum per element they see is in `element_samples`.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -11,6 +9,7 @@ use glam::{DVec2, Vec3};
 use rayon::prelude::*;
 
 use super::coverage::{cover_weights, CoverWeights, Footprints};
+use super::element_samples::{ElementSamples, EmitterSum, LinkSum};
 use super::glossy_point::{glossy_terms, GlossySamples};
 use super::image::Image;
 use super::lights::{light_terms, sky_terms};
@@ -625,109 +624,4 @@ pub fn render_transport(
         start.push(terms.len() as u32);
     }
     Ok(ViewTransport { width, height, start, terms, cluster_sources: view.cluster_sources.clone() })
-}
-
-impl EmitterSum {
-    /// Cast sample `s`'s shadow rays (at `xs`, on `sp`) toward the emitter: the preset's
-    /// `shadow_side` a side, or `penumbra_side` where the element is in its penumbra; `side` is
-    /// the pixel's samples a side.
-    fn cast(
-        &mut self,
-        tracer: &Tracer,
-        h: &Hierarchy,
-        (s, xs, sp): (u32, Vec3, &SurfacePoint),
-        (order, side, shadow_side, penumbra_side): (&[u32], u32, u32, u32),
-        rng: &mut Rng,
-    ) {
-        // Seen whole from every point of the element: its own rays stand (as a fully visible
-        // link's verdict does), where one ray a sample would put noise along contact edges.
-        if self.ff <= 0.0 || (self.mean > 0.0 && !self.partly) {
-            return;
-        }
-        let e = &h.direct.emitter_geoms[self.emitter as usize];
-        let ray_side = if self.partly { penumbra_side.max(shadow_side) } else { shadow_side };
-        let mut rays = PixelShadows { rng, order, spp_side: side, ray_side };
-        let t = rays.sampler(s).tally(tracer, xs, (sp.normal, sp.shading), e);
-        self.tally.weight += t.weight;
-        self.tally.seen += t.seen;
-    }
-}
-
-/// One sampled emitter over the samples of an element in a pixel.
-struct EmitterSum {
-    /// Index among the hierarchy's sampled emitters.
-    emitter: u32,
-    /// The point form factor at the samples' centroid, about their mean shading normal.
-    ff: f32,
-    /// The element's mean irradiance from it per unit radiance.
-    mean: f32,
-    /// The element is in its penumbra.
-    partly: bool,
-    /// The samples' shadow rays toward it.
-    tally: Tally,
-}
-
-/// The samples of a pixel that see one element: their count, summed points and the element's
-/// detail links over them.
-struct ElementSamples {
-    element: u32,
-    count: u32,
-    sum: Vec3,
-    /// Summed shading normals of the samples.
-    shading: Vec3,
-    /// The samples gather their diffuse light again (see `final_gather`) instead of taking the
-    /// element's radiance.
-    gathered: bool,
-    /// Summed texel-over-element reflectance ratios of the samples (see `Scene::diffuse_at`).
-    texture: Rgb,
-    links: Vec<LinkSum>,
-    /// The sampled emitters over them.
-    emitters: Vec<EmitterSum>,
-    /// Each sample's index in the pixel, offset point and normal.
-    points: Vec<(u32, Vec3, Vec3)>,
-}
-
-impl ElementSamples {
-    /// Sample `s` (at `xs`, on `sp`) of the pixel joins the element's: its shadow rays toward
-    /// each sampled emitter (see [`EmitterSum::cast`]) and its point.
-    fn add_sample(
-        &mut self,
-        tracer: &Tracer,
-        h: &Hierarchy,
-        (s, xs, sp): (u32, Vec3, &SurfacePoint),
-        sides: (&[u32], u32, u32, u32),
-        rng: &mut Rng,
-    ) {
-        for sum in &mut self.emitters {
-            sum.cast(tracer, h, (s, xs, sp), sides, rng);
-        }
-        self.points.push((s, xs, sp.normal));
-    }
-}
-
-/// One detail link over the samples of an element in a pixel.
-struct LinkSum {
-    /// Index into the hierarchy's detail links.
-    link: u32,
-    /// The point form factor at the samples' centroid.
-    ff: f32,
-    /// Sum over the samples of `ff` times the sample's visible fraction.
-    seen: f32,
-    /// Some shadow ray reached the source.
-    lit: bool,
-    /// Some shadow ray was blocked.
-    shadowed: bool,
-}
-
-impl LinkSum {
-    fn new(link: u32, ff: f32) -> LinkSum {
-        LinkSum { link, ff, seen: 0.0, lit: false, shadowed: false }
-    }
-
-    /// One sample's visible fraction `v` of the source.
-    fn add(&mut self, v: f32) {
-        self.seen += self.ff * v;
-        self.lit |= v > 0.0;
-        self.shadowed |= v < 1.0;
-    }
 }
