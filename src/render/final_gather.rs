@@ -90,9 +90,12 @@ impl Shading<'_> {
                 for (k, delta) in h.direct_correction(tracer, (q.input, e), (y, q.normal, q.shading), rng) {
                     terms.push(Term::emission(h.direct.emitters[k], w * delta));
                 }
-                let rho = h.rho_d[q.input as usize] * h.tint(e)[0];
                 let near = hit.t * hit.t < NEAR_SIZES * NEAR_SIZES * h.patches[e as usize].geom.area;
-                if bounces > 0 && near && !glossy && !rho.is_black() {
+                if bounces == 0 || !near || glossy {
+                    return;
+                }
+                let rho = h.rho_d[q.input as usize] * h.tint(e)[0];
+                if !rho.is_black() {
                     let d = cosine_direction(q.shading, (0, 0), 1, rng);
                     terms.push(Term::indirect(e, w * -1.0));
                     if q.normal.dot(d) > 0.0 {
