@@ -54,7 +54,7 @@ fn blender_scenes_agree_with_the_path_tracer() {
         let a = common::against_path_tracer(&scene, &ours.image, &params);
         let (rmse, ratio) = (a.rmse, a.ratio);
         eprintln!("{name}: rel RMSE {rmse:.4} (raw {:.4}), mean ratio {ratio:.4}", a.raw);
-        // issue 13's bounds for a Blender scene with a point lamp: 5% in mean, 0.10 RMSE.
+        // A Blender scene with a point lamp agrees with the path tracer to 5% in mean, 0.10 RMSE.
         assert!(rmse < 0.10, "{name}: relative RMSE {rmse}");
         assert!((ratio - 1.0).abs() < 0.05, "{name}: mean ratio {ratio}");
     }

@@ -1,4 +1,4 @@
-//! Clustering (issue 11) against independent truths: a clustered furnace renders its closed
+//! Clustering against independent truths: a clustered furnace renders its closed
 //! form, a scene without an emitter gets no links however large, a clustered hierarchy re-lit
 //! equals a fresh solve, the output does not depend on the thread count, links grow no faster
 //! than the polygons, and a clustered room agrees with the path tracer.

@@ -778,7 +778,7 @@ fn cornell_box_radiance_is_never_negative() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Randomized small scenes (proptest is not a dependency: a seeded loop instead).
+// Randomized small scenes from a seeded loop, so a failure names the seed that made it.
 
 fn random_scene(rng: &mut Rng) -> Scene {
     let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.next_f32();

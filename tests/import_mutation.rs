@@ -1,4 +1,4 @@
-//! A bounded mutation test of the glTF importer (issue 5, item 4; the coverage-guided fuzzer
+//! A bounded mutation test of the glTF importer (no input panics the importer; the coverage-guided fuzzer
 //! is `fuzz/`, which CI also runs for a minute). Every sample scene, as glTF text and as a GLB
 //! with a binary chunk, is mutated thousands of times, deterministically: structurally in its
 //! JSON (numbers made huge, negative, fractional or of the wrong type; members deleted; indices

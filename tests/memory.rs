@@ -1,4 +1,4 @@
-//! Resource bounds (issue 5, item 5): a solve whose refinement would grow without end stops at
+//! Resource bounds: a solve whose refinement would grow without end stops at
 //! the memory bound with an error naming it, and the process's peak resident memory stays
 //! within a small multiple of that bound.
 //!

@@ -1,4 +1,4 @@
-//! The process-wide memory budget (issue 11, item 3): with the heap counted, a render that
+//! The process-wide memory budget: with the heap counted, a render that
 //! finds the process past its budget stops at its next checkpoint with an error naming it,
 //! and the process goes on.
 

@@ -1,4 +1,4 @@
-//! Property tests (issue 5, item 2) over random small scenes and random solver parameters:
+//! Property tests over random small scenes and random solver parameters:
 //! no NaN or infinity in any radiance, reflected energy never above incident (a closed box never
 //! passes `E_max / (1 - a_max)`, and `Σ_k R_ijk ≤ 1` for the glossy lobe), and the image is
 //! invariant under uniform scaling and rigid motion of scene and camera.

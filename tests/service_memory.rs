@@ -1,4 +1,4 @@
-//! The service under a small memory budget (issue 11, item 3): renders of a scene far over it,
+//! The service under a small memory budget: renders of a scene far over it,
 //! at every quality, fail with an error naming the budget; the service answers all along, a
 //! small render queued beside each finishes, and the process's peak resident memory stays
 //! within the budget plus a stated margin.
