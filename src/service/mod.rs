@@ -102,7 +102,7 @@ impl AppState {
         config.limits.max_job_memory_mb = per_job;
         crate::memory::set_process_budget(Some(config.limits.max_memory_mb.saturating_mul(1_000_000)));
         let store = Arc::new(match &config.data_dir {
-            Some(dir) => Store::open(dir)?,
+            Some(dir) => Store::open(dir).map_err(|e| e.to_string())?,
             None => Store::memory(),
         });
         let l = &config.limits;

@@ -18,7 +18,7 @@ use super::auth::Owner;
 use super::job::{Job, JobOutput, JobView, Source, Status};
 use super::request::RenderRequest;
 use super::scenes::{SceneEntry, Scenes};
-use super::store::{Kind, Store};
+use super::store::{Kind, Store, StoreError};
 use super::Limits;
 use crate::scene::load_slice;
 
@@ -35,9 +35,9 @@ struct SceneHeader {
 }
 
 /// Keep an uploaded scene: its id, its owner and the file as sent.
-pub fn save_scene(store: &Store, id: &str, owner: Option<Owner>, file: &[u8]) -> Result<(), String> {
+pub fn save_scene(store: &Store, id: &str, owner: Option<Owner>, file: &[u8]) -> Result<(), StoreError> {
     let header = SceneHeader { id: id.to_string(), owner };
-    let header = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
+    let header = serde_json::to_vec(&header)?;
     store.save(Kind::Scene, id, &[&header, file])
 }
 
@@ -58,7 +58,12 @@ struct RenderHeader {
 
 /// Keep `job` as `view` says it is (with its images once done, and the mesh picture if drawn).
 /// A deleted render's record is not written again.
-pub fn save_render(store: &Store, job: &Job, view: &JobView, images: Option<&Images>) -> Result<(), String> {
+pub fn save_render(
+    store: &Store,
+    job: &Job,
+    view: &JobView,
+    images: Option<&Images>,
+) -> Result<(), StoreError> {
     if !store.is_persistent() {
         return Ok(());
     }
@@ -68,7 +73,7 @@ pub fn save_render(store: &Store, job: &Job, view: &JobView, images: Option<&Ima
         view.status.is_terminal().then(|| unix_ms(job.finished_wall().unwrap_or_else(SystemTime::now)));
     let header =
         RenderHeader { view: view.clone(), owner: job.owner.clone(), request: None, finished_unix_ms };
-    let header = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
+    let header = serde_json::to_vec(&header)?;
     let empty: &[u8] = &[];
     let (png, exr, mesh) = images
         .map_or((empty, empty, empty), |i| (&i.png[..], &i.exr[..], i.mesh.as_deref().unwrap_or(empty)));
@@ -104,6 +109,23 @@ pub fn highest_id(store: &Store, kind: Kind, prefix: &str) -> u64 {
     store.ids(kind).iter().filter_map(|id| id_number(id, prefix)).max().unwrap_or(0)
 }
 
+/// Why a record that reads back whole is not restored.
+#[derive(Debug, thiserror::Error)]
+enum Refused {
+    #[error("{found} parts, a {kind} has {has}")]
+    Parts { found: usize, kind: &'static str, has: usize },
+    #[error("its header: {0}")]
+    Header(#[from] serde_json::Error),
+    #[error("it names {kind} {named:?}, its file {file:?}")]
+    OtherId { kind: &'static str, named: String, file: String },
+    #[error("the import panicked")]
+    ImportPanicked,
+    #[error("glTF import failed: {0}")]
+    Import(#[from] crate::scene::SceneError),
+    #[error("a done render without both images")]
+    DoneWithoutImages,
+}
+
 /// Every kept scene, imported again; one that fails is skipped with a warning.
 pub fn restore_scenes(store: &Store) -> Vec<Arc<SceneEntry>> {
     let mut restored = Vec::new();
@@ -116,15 +138,16 @@ pub fn restore_scenes(store: &Store) -> Vec<Arc<SceneEntry>> {
     restored
 }
 
-fn scene_of(id: &str, parts: &[Vec<u8>]) -> Result<SceneEntry, String> {
-    let [header, file] = parts else { return Err(format!("{} parts, a scene has 2", parts.len())) };
-    let header: SceneHeader = serde_json::from_slice(header).map_err(|e| format!("its header: {e}"))?;
+fn scene_of(id: &str, parts: &[Vec<u8>]) -> Result<SceneEntry, Refused> {
+    let [header, file] = parts else {
+        return Err(Refused::Parts { found: parts.len(), kind: "scene", has: 2 });
+    };
+    let header: SceneHeader = serde_json::from_slice(header)?;
     if header.id != id {
-        return Err(format!("it names scene {:?}, its file {id:?}", header.id));
+        return Err(Refused::OtherId { kind: "scene", named: header.id, file: id.to_string() });
     }
-    let imported =
-        std::panic::catch_unwind(|| load_slice(file)).map_err(|_| "the import panicked".to_string())?;
-    let scene = imported.map_err(|e| format!("glTF import failed: {e}"))?;
+    let imported = std::panic::catch_unwind(|| load_slice(file)).map_err(|_| Refused::ImportPanicked)?;
+    let scene = imported?;
     Ok(SceneEntry::uploaded(id.to_string(), scene, header.owner, file))
 }
 
@@ -159,14 +182,14 @@ fn job_of(
     scenes: &Scenes,
     limits: &Limits,
     (now, wall): (Instant, SystemTime),
-) -> Result<Option<(Arc<Job>, bool)>, String> {
+) -> Result<Option<(Arc<Job>, bool)>, Refused> {
     let [header, png, exr, mesh] = parts else {
-        return Err(format!("{} parts, a render has 4", parts.len()));
+        return Err(Refused::Parts { found: parts.len(), kind: "render", has: 4 });
     };
-    let header: RenderHeader = serde_json::from_slice(header).map_err(|e| format!("its header: {e}"))?;
+    let header: RenderHeader = serde_json::from_slice(header)?;
     let mut view = header.view;
     if view.id != id {
-        return Err(format!("it names render {:?}, its file {id:?}", view.id));
+        return Err(Refused::OtherId { kind: "render", named: view.id, file: id.to_string() });
     }
     if view.request.is_none() {
         view.request.clone_from(&header.request);
@@ -193,7 +216,7 @@ fn job_of(
             Bytes::from(exr.clone()),
             (!mesh.is_empty()).then(|| Bytes::from(mesh.clone())),
         )),
-        (Status::Done, _, _) => return Err("a done render without both images".into()),
+        (Status::Done, _, _) => return Err(Refused::DoneWithoutImages),
         _ => None,
     };
     let source = source_of(&view.scene, view.request.as_ref(), scenes, limits);

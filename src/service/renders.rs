@@ -19,6 +19,7 @@ use super::queue::Refused;
 use super::records::{id_number, save_render};
 use super::request::RenderRequest;
 use super::store::Kind as RecordKind;
+use super::store::StoreError;
 use super::workers::settle;
 use super::{ApiError, AppState};
 
@@ -77,7 +78,7 @@ pub async fn create(
         let queued = job.clone();
         let saved = tokio::task::spawn_blocking(move || save_render(&store, &queued, &queued.view(), None))
             .await
-            .map_err(|e| e.to_string())
+            .map_err(StoreError::from)
             .and_then(|r| r);
         if let Err(e) = saved {
             state.jobs.remove(&job.id);

@@ -15,7 +15,7 @@ use sha2::{Digest, Sha256};
 use super::auth::Caller;
 use super::records::save_scene;
 use super::scenes::{not_found, SceneEntry, SceneInfo};
-use super::store::Kind;
+use super::store::{Kind, StoreError};
 use super::{ApiError, AppState};
 use crate::scene::load_slice;
 
@@ -107,7 +107,7 @@ pub async fn upload(
         let (id, owner) = (entry.id.clone(), entry.owner.clone());
         let saved = tokio::task::spawn_blocking(move || save_scene(&store, &id, owner, &body))
             .await
-            .map_err(|e| e.to_string())
+            .map_err(StoreError::from)
             .and_then(|r| r);
         if let Err(e) = saved {
             tracing::error!(scene = %entry.id, "cannot keep the scene: {e}");

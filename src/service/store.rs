@@ -67,11 +67,12 @@ impl Store {
     }
 
     /// The store under `dir`, made if missing; temporary files of cut-short writes are deleted.
-    pub fn open(dir: &Path) -> Result<Store, String> {
+    pub fn open(dir: &Path) -> Result<Store, StoreError> {
         for kind in [Kind::Scene, Kind::Render] {
             let sub = dir.join(kind.folder());
-            fs::create_dir_all(&sub).map_err(|e| format!("data folder {}: {e}", sub.display()))?;
-            let entries = fs::read_dir(&sub).map_err(|e| format!("data folder {}: {e}", sub.display()))?;
+            let folder = |source| StoreError::Folder { path: sub.clone(), source };
+            fs::create_dir_all(&sub).map_err(folder)?;
+            let entries = fs::read_dir(&sub).map_err(folder)?;
             for entry in entries.flatten() {
                 let name = entry.file_name();
                 if name.to_string_lossy().contains(TEMP) {
@@ -101,21 +102,21 @@ impl Store {
     }
 
     /// Write (or replace) the record `id` atomically; a no-op without a data folder.
-    pub fn save(&self, kind: Kind, id: &str, parts: &[&[u8]]) -> Result<(), String> {
+    pub fn save(&self, kind: Kind, id: &str, parts: &[&[u8]]) -> Result<(), StoreError> {
         let Some(dir) = &self.dir else { return Ok(()) };
-        let path = self.path(kind, id).ok_or_else(|| format!("{id:?} cannot name a record file"))?;
+        let path = self.path(kind, id).ok_or_else(|| StoreError::BadId(id.to_string()))?;
         let folder = dir.join(kind.folder());
         let seq = self.temp_seq.fetch_add(1, Ordering::Relaxed);
         let temp = folder.join(format!("{id}.rec{TEMP}{}-{seq}", std::process::id()));
         let written = write_synced(&temp, &encode(parts)).and_then(|()| fs::rename(&temp, &path));
-        if let Err(e) = written {
+        if let Err(source) = written {
             let _ = fs::remove_file(&temp);
-            return Err(format!("cannot write {}: {e}", path.display()));
+            return Err(StoreError::Write { path, source });
         }
         // The rename is durable once the folder's entry is.
         File::open(&folder)
             .and_then(|f| f.sync_all())
-            .map_err(|e| format!("cannot sync {}: {e}", folder.display()))
+            .map_err(|source| StoreError::Sync { path: folder, source })
     }
 
     /// Delete the record `id`, if any; failures are logged.
@@ -147,7 +148,7 @@ impl Store {
         let mut out = Vec::new();
         for id in self.ids(kind) {
             let Some(path) = self.path(kind, &id) else { continue };
-            match fs::read(&path).map_err(|e| e.to_string()).and_then(|bytes| decode(&bytes)) {
+            match fs::read(&path).map_err(Unreadable::Read).and_then(|bytes| decode(&bytes)) {
                 Ok(parts) => out.push(Record { id, parts }),
                 Err(e) => {
                     tracing::warn!(file = %path.display(), "skipping a record that does not read back: {e}")
@@ -158,10 +159,46 @@ impl Store {
     }
 
     /// Log a record that read back whole but whose content is refused, and skip it.
-    pub fn skip(&self, kind: Kind, id: &str, why: &str) {
+    pub fn skip(&self, kind: Kind, id: &str, why: &dyn std::fmt::Display) {
         let file = self.path(kind, id).map(|p| p.display().to_string()).unwrap_or_default();
         tracing::warn!(%file, "skipping a record: {why}");
     }
+}
+
+/// Why a record could not be kept.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("data folder {}: {source}", path.display())]
+    Folder { path: PathBuf, source: std::io::Error },
+    #[error("{0:?} cannot name a record file")]
+    BadId(String),
+    #[error("cannot write {}: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error("cannot sync {}: {source}", path.display())]
+    Sync { path: PathBuf, source: std::io::Error },
+    #[error("cannot encode the record's header: {0}")]
+    Header(#[from] serde_json::Error),
+    #[error("the task writing the record failed: {0}")]
+    Task(#[from] tokio::task::JoinError),
+}
+
+/// Why a file in the data folder is not a record.
+#[derive(Debug, thiserror::Error)]
+pub enum Unreadable {
+    #[error("cannot read it: {0}")]
+    Read(std::io::Error),
+    #[error("{0} bytes: shorter than any record")]
+    Short(usize),
+    #[error("not a trirad record (no magic line)")]
+    NoMagic,
+    #[error("its digest does not match: truncated or damaged")]
+    Digest,
+    #[error("part {0} runs past the end")]
+    PartPastEnd(usize),
+    #[error("a length runs past the end")]
+    LengthPastEnd,
+    #[error("{0} bytes after the last part")]
+    Trailing(usize),
 }
 
 /// Ids the service makes (`scene-3`, `r12-9f3a0c1b`): letters, digits, `-` and `_`, so an id
@@ -195,18 +232,18 @@ fn encode(parts: &[&[u8]]) -> Vec<u8> {
 
 /// The parts of a record, or why it is not one: the digest is checked before any length is
 /// read, so a damaged length can index nothing.
-fn decode(bytes: &[u8]) -> Result<Vec<Vec<u8>>, String> {
+fn decode(bytes: &[u8]) -> Result<Vec<Vec<u8>>, Unreadable> {
     let body_len = bytes
         .len()
         .checked_sub(DIGEST)
         .filter(|&n| n >= MAGIC.len() + 4)
-        .ok_or_else(|| format!("{} bytes: shorter than any record", bytes.len()))?;
+        .ok_or(Unreadable::Short(bytes.len()))?;
     let (body, digest) = bytes.split_at(body_len);
     if !body.starts_with(MAGIC) {
-        return Err("not a trirad record (no magic line)".into());
+        return Err(Unreadable::NoMagic);
     }
     if Sha256::digest(body).as_slice() != digest {
-        return Err("its digest does not match: truncated or damaged".into());
+        return Err(Unreadable::Digest);
     }
     let mut rest = &body[MAGIC.len()..];
     let count = u32::from_le_bytes(take::<4>(&mut rest)?) as usize;
@@ -214,19 +251,19 @@ fn decode(bytes: &[u8]) -> Result<Vec<Vec<u8>>, String> {
     for i in 0..count {
         let len = u64::from_le_bytes(take::<8>(&mut rest)?);
         let len = usize::try_from(len).ok().filter(|&n| n <= rest.len());
-        let len = len.ok_or_else(|| format!("part {i} runs past the end"))?;
+        let len = len.ok_or(Unreadable::PartPastEnd(i))?;
         let (part, tail) = rest.split_at(len);
         parts.push(part.to_vec());
         rest = tail;
     }
     if !rest.is_empty() {
-        return Err(format!("{} bytes after the last part", rest.len()));
+        return Err(Unreadable::Trailing(rest.len()));
     }
     Ok(parts)
 }
 
-fn take<const N: usize>(rest: &mut &[u8]) -> Result<[u8; N], String> {
-    let (head, tail) = rest.split_first_chunk::<N>().ok_or("a length runs past the end")?;
+fn take<const N: usize>(rest: &mut &[u8]) -> Result<[u8; N], Unreadable> {
+    let (head, tail) = rest.split_first_chunk::<N>().ok_or(Unreadable::LengthPastEnd)?;
     *rest = tail;
     Ok(*head)
 }
