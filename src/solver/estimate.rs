@@ -9,6 +9,7 @@ pub use crate::geometry::form_factor::{pair_disk_form_factor, patch_form_factor}
 use crate::geometry::patch::MAX_DEPTH;
 use crate::geometry::{PatchGeom, Tracer};
 use crate::sampling::{hash_words, Rng};
+use crate::solver::SolverParams;
 
 /// Which end of an interaction a split divides.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -191,6 +192,49 @@ pub fn lobe_bounds(
     Some(TripleEstimate { geometric, reflection, secant, gamma_m, fd_ji, fd_jk: 0.0, peak })
 }
 
+/// The tolerances a triple's three error estimates are held to: section 3.2's `Feps`, `Seps`
+/// and `Ceps` times one factor, 1 except in a first pass whose solution only weighs the
+/// second's sources. Every triple, with patch or cluster ends, is judged by this one oracle.
+#[derive(Clone, Copy, Debug)]
+pub struct TripleTolerances {
+    /// Of the geometric error (the error of `F_ji`).
+    pub geometric: f32,
+    /// Of the reflection error (the lobe's variation over the cones).
+    pub reflection: f32,
+    /// Of the secant error (the obliquity terms' variation over the cones).
+    pub secant: f32,
+}
+
+/// What a triple's error estimates ask of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TripleVerdict {
+    /// Every error is under its tolerance: link it.
+    Link,
+    /// Split it; `reflection` when the reflection or secant error is over (SubdivS chooses the
+    /// end), else the geometric error alone is (SubdivG).
+    Split { reflection: bool },
+}
+
+impl TripleTolerances {
+    /// `factor` times the parameters' tolerances.
+    pub fn scaled(params: &SolverParams, factor: f32) -> TripleTolerances {
+        TripleTolerances {
+            geometric: factor * params.feps,
+            reflection: factor * params.seps,
+            secant: factor * params.ceps,
+        }
+    }
+
+    /// The verdict on a triple of weighted errors `(geometric, reflection, secant)`.
+    pub fn verdict(&self, (eg, es, ec): (f32, f32, f32)) -> TripleVerdict {
+        if eg < self.geometric && es < self.reflection && ec < self.secant {
+            TripleVerdict::Link
+        } else {
+            TripleVerdict::Split { reflection: es >= self.reflection || ec >= self.secant }
+        }
+    }
+}
+
 /// True when some corner of `p` lies strictly in front of the plane of `q`.
 pub fn in_front_of(p: &PatchGeom, q: &PatchGeom, eps: f32) -> bool {
     p.vertices().iter().any(|c| q.normal.dot(*c - q.center) > eps)
@@ -340,6 +384,23 @@ mod tests {
     use super::*;
     use crate::rgb::Rgb;
     use crate::scene::{MaterialId, Polygon};
+
+    #[test]
+    fn a_triple_links_only_under_all_three_tolerances_and_splits_for_reflection_when_its_lobe_or_secant_is_over(
+    ) {
+        let params = SolverParams::default();
+        let tol = TripleTolerances::scaled(&params, 4.0);
+        assert_eq!(tol.geometric, 4.0 * params.feps);
+        let (g, r, c) = (tol.geometric, tol.reflection, tol.secant);
+        let under = |x: f32| 0.99 * x;
+        assert_eq!(tol.verdict((under(g), under(r), under(c))), TripleVerdict::Link);
+        assert_eq!(tol.verdict((g, under(r), under(c))), TripleVerdict::Split { reflection: false });
+        assert_eq!(tol.verdict((under(g), r, under(c))), TripleVerdict::Split { reflection: true });
+        assert_eq!(tol.verdict((under(g), under(r), c)), TripleVerdict::Split { reflection: true });
+        // The same errors pass a first pass's looser tolerances and fail the parameters' own.
+        let strict = TripleTolerances::scaled(&params, 1.0);
+        assert_eq!(strict.verdict((under(g), under(r), under(c))), TripleVerdict::Split { reflection: true });
+    }
 
     /// A parallelogram of random size and orientation about a random centre in a 4-unit box.
     fn random_patch(rng: &mut Rng, input: u32) -> PatchGeom {

@@ -52,9 +52,10 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::ends::{
-    box_corners, can_face, child_end, cosine_direction, sphere_form_factor_bound, ClusterInfo, EndView,
+    box_corners, can_face, child_end, cluster_form_factor_doubt, cosine_direction, sphere_form_factor_bound,
+    ClusterInfo, EndView,
 };
-use super::{RefineContext, ROOT_VISIBILITY_RAYS};
+use super::{RefineContext, ROOT_VISIBILITY_RAYS, SPREAD_WEIGHT};
 use crate::geometry::cluster::{Child, ClusterTree};
 use crate::geometry::cone::{sphere_cone, Cone};
 use crate::geometry::PatchKey;
@@ -337,8 +338,8 @@ impl Walk<'_, '_> {
         let f_max = sphere_form_factor_bound(a.area, a.radius, gap);
         let t = a.weight * scale * f_max;
         let reach = (a.radius + b.radius) / dist;
-        let geometric = if straddles { 1.0 } else { (2.0 * reach).min(1.0) };
-        let err = t * geometric + scale * f_max * 2.0 * a.spread;
+        let geometric = if straddles { 1.0 } else { cluster_form_factor_doubt(a.radius + b.radius, dist) };
+        let err = t * geometric + scale * f_max * SPREAD_WEIGHT * a.spread;
         if err >= ctx.params.feps && can_split {
             return self.split(s, r, &a, &b);
         }

@@ -85,6 +85,13 @@ pub(super) fn sphere_form_factor_bound(area: f32, radius: f32, gap: f32) -> f32 
     by_area.min((radius / nearest).powi(2)).min(1.0)
 }
 
+/// The fraction of a cluster interaction's form-factor bound that is in doubt, for ends whose
+/// bounding spheres' radii sum to `radii` at centres `dist` apart: `min(1, 2 radii / dist)`, the
+/// relative change of `1 / r²` across the spheres (docs/CLUSTERING.md).
+pub(super) fn cluster_form_factor_doubt(radii: f32, dist: f32) -> f32 {
+    (2.0 * (radii / dist)).min(1.0)
+}
+
 /// True when some normal of `normals` has a positive dot product with some direction of `dirs`.
 pub(super) fn can_face(normals: &Cone, dirs: &Cone) -> bool {
     if normals.half_angle >= PI || dirs.half_angle >= PI {

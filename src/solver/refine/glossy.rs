@@ -23,7 +23,10 @@ use std::f32::consts::PI;
 
 use glam::Vec3;
 
-use super::ends::{box_corners, can_face, child_end, sphere_form_factor_bound, ClusterInfo, EndView};
+use super::ends::{
+    box_corners, can_face, child_end, cluster_form_factor_doubt, sphere_form_factor_bound, ClusterInfo,
+    EndView,
+};
 use super::triples::FarGeom;
 use super::{RefineContext, ROOT_VISIBILITY_RAYS};
 use crate::brdf::{band_limited_exponent, glossy_lobe};
@@ -32,7 +35,7 @@ use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::solver::estimate::{
     form_factor_error, in_front_of, lobe_bounds, patch_form_factor, splittable, visibility,
-    visibility_to_point, Lobe,
+    visibility_to_point, Lobe, TripleVerdict,
 };
 use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::{End, TripleLink};
@@ -273,7 +276,7 @@ impl GlossyWalk<'_, '_> {
             }
             End::Cluster(_) => {
                 let fd = sphere_form_factor_bound(a.area, a.radius, gap_i);
-                (fd, fd * (2.0 * (a.radius + j.radius) / dist_i.max(f32::MIN_POSITIVE)).min(1.0))
+                (fd, fd * cluster_form_factor_doubt(a.radius + j.radius, dist_i.max(f32::MIN_POSITIVE)))
             }
         };
         let Some(est) = lobe_bounds(&j, (a.center, a.radius), (kc, kr), (fd_ji, df), lobe) else {
@@ -286,10 +289,10 @@ impl GlossyWalk<'_, '_> {
             None => 1.0,
         };
         let (eg, es, ec) = (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
-        let p = &ctx.params;
-        let reflection_limited = es >= p.seps || ec >= p.ceps;
-        if (eg >= p.feps || reflection_limited) && can_split {
-            return split_larger(!reflection_limited);
+        if let TripleVerdict::Split { reflection } = ctx.triple_tolerances().verdict((eg, es, ec)) {
+            if can_split {
+                return split_larger(!reflection);
+            }
         }
         self.link(i, k, a, b, (fd_ji, est.gamma_m), out);
         Vec::new()

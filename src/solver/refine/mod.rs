@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::estimate::{
     canonical_split, form_factor_error, in_front_of, pair_disk_form_factor, patch_form_factor, visibility,
-    Side, Weights,
+    Side, TripleTolerances, Weights,
 };
 use super::gather_cluster::Carrier;
 use super::links::{ClusterLink, DiffuseLink, NearLink, PriorRadiance, Refined, TripleLink};
@@ -90,6 +90,20 @@ const PROCESS_CHECK_LINKS: usize = 4096;
 /// fully visible or fully hidden parent passes its verdict on.
 pub(super) const ROOT_VISIBILITY_RAYS: u32 = 64;
 
+/// The weight of a source's radiance spread in a link's error: the spread stands for what the
+/// form-factor estimate cannot see (the source's radiance varying over it, its hidden parts
+/// dark, which a coarse link counts twice). 0.5 would be the strict bound of the average's
+/// error; measured against the path tracer it left walls dark (docs/TUNING.md).
+pub(super) const SPREAD_WEIGHT: f32 = 2.0;
+
+/// The least form-factor error of a pair one of which straddles the other's plane: its disk
+/// estimate looks from centre to centre and may read nothing of the half in front.
+const STRADDLING_FORM_FACTOR_ERROR: f32 = 0.05;
+
+/// How far past a plane, relative to its radius, a patch's corner must lie to count as on that
+/// side: coplanar and touching patches, rounded, do not straddle.
+const STRADDLE_MARGIN: f32 = 1e-3;
+
 impl<'a> RefineContext<'a> {
     /// Prepare refinement of `scene`.
     pub fn new(
@@ -155,6 +169,11 @@ impl<'a> RefineContext<'a> {
     pub fn with_triple_tolerance(mut self, factor: f32) -> RefineContext<'a> {
         self.triple_tolerance = factor;
         self
+    }
+
+    /// The tolerances every triple, with patch or cluster ends, is judged by.
+    pub(super) fn triple_tolerances(&self) -> TripleTolerances {
+        TripleTolerances::scaled(&self.params, self.triple_tolerance)
     }
 
     /// Stop the recursions as soon as `progress` is cancelled (every caller checks
@@ -412,13 +431,8 @@ impl<'a> RefineContext<'a> {
         // coupling; a straddling pair is uncertain by all of it.
         let ff = patch_form_factor(j, i).0;
         let fd = pair_disk_form_factor(i, j).max(ff);
-        let df = if straddles { fd.max(0.05) } else { form_factor_error(fd, vis) };
-        // The spread term stands for what the form-factor estimate cannot see: the source's
-        // radiance varying over it, and hidden parts of it being dark (a coarse link then counts
-        // the darkness twice, in the average and in the visible fraction). Its weight was set on
-        // the Cornell box against the path tracer (README, Accuracy): 0.5, the strict bound of
-        // the average's error, left walls 3% dark; 2 takes them within 1%.
-        let err = w * df + scale * fd * 2.0 * spread;
+        let df = if straddles { fd.max(STRADDLING_FORM_FACTOR_ERROR) } else { form_factor_error(fd, vis) };
+        let err = w * df + scale * fd * SPREAD_WEIGHT * spread;
         let side =
             if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {
@@ -453,7 +467,7 @@ impl<'a> RefineContext<'a> {
 
     /// True when `p` has corners clearly on both sides of `q`'s plane.
     fn straddles(&self, p: &PatchGeom, q: &PatchGeom) -> bool {
-        let e = 1e-3 * p.radius.max(self.eps());
+        let e = STRADDLE_MARGIN * p.radius.max(self.eps());
         let h = |c: &Vec3| q.normal.dot(*c - q.center);
         p.vertices().iter().any(|c| h(c) > e) && p.vertices().iter().any(|c| h(c) < -e)
     }

@@ -15,7 +15,7 @@ use crate::geometry::form_factor::form_factor_disk;
 use crate::geometry::{PatchGeom, PatchKey};
 use crate::solver::estimate::{
     at_least, canonical_split, exposed_points, in_front_of, patch_form_factor, splittable, triple_estimate,
-    visibility, visibility_from_points, visibility_to_point, Far, Side, EXPOSURE_POINTS,
+    visibility, visibility_from_points, visibility_to_point, Far, Side, TripleVerdict, EXPOSURE_POINTS,
 };
 use crate::solver::gather_cluster::Carrier;
 use crate::solver::links::{End, TripleLink};
@@ -120,33 +120,29 @@ impl RefineContext<'_> {
         // zero, and every error of the triple with it, so it was never refined.
         let reach = match k {
             FarGeom::Patch(pk) => std::iter::once(pk.center)
-                .chain(pk.vertices().iter().map(|&c| pk.center + 0.999 * (c - pk.center)))
+                .chain(pk.vertices().iter().map(|&c| pk.center + CORNER_INSET * (c - pk.center)))
                 .map(|x| form_factor_disk(x, pk.normal, j.center, j.normal, j.area))
-                .fold(1e-6f32, f32::max),
+                .fold(LEAST_REACH, f32::max),
             FarGeom::Eye(_) => 1.0,
         };
         let (mut eg, es, ec) =
             (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
         // A source straddling the reflector's plane (or the reflector the source's) is only
         // partly in front: the centre-based estimates can read zero while half of it shines.
-        // Split it until it is clear of the plane, as the Lambertian refinement does.
-        // Along the line where they cross the pieces keep straddling, so this stops 16 Aeps
-        // short of the finest level: a few pieces' worth of light rather than a line of them.
-        // The same holds for a receiver straddling the reflector's plane (the floor a glossy
+        // Split it until it is clear of the plane, as the Lambertian refinement does, down to
+        // STRADDLE_SPLIT_AEPS. The same holds for a receiver straddling the reflector's plane (the floor a glossy
         // slab stands on): with its centre behind the slab the triple reads zero, and the light
         // the slab throws on the floor in front of it was lost. And for a reflector straddling
         // the receiver's plane (a glossy floor running on under a box): linked with the box's
         // face while coarse, its centre's narrow lobe read little of what its part in front of
-        // the face reflects, and the face came out 10-15% dark. That one is split to 4 Aeps: the
-        // pieces along the contact line light the receiver's foot, which at 16 Aeps caught a
-        // third to a half of its light.
-        let t = self.triple_tolerance;
-        let (feps, seps, ceps) = (t * self.params.feps, t * self.params.seps, t * self.params.ceps);
-        let coarse = 16.0 * self.aeps_abs;
+        // the face reflects, and the face came out 10-15% dark. That one is split down to
+        // CONTACT_SPLIT_AEPS.
+        let tol = self.triple_tolerances();
+        let coarse = STRADDLE_SPLIT_AEPS * self.aeps_abs;
         let k_straddles = match k {
             FarGeom::Patch(pk) => {
                 (pk.area > coarse && self.straddles(&pk, j))
-                    || (j.area > 4.0 * self.aeps_abs && self.straddles(j, &pk))
+                    || (j.area > CONTACT_SPLIT_AEPS * self.aeps_abs && self.straddles(j, &pk))
             }
             FarGeom::Eye(_) => false,
         };
@@ -154,9 +150,10 @@ impl RefineContext<'_> {
             || (j.area > coarse && self.straddles(j, i))
             || k_straddles
         {
-            eg = eg.max(feps);
+            eg = eg.max(tol.geometric);
         }
-        if eg < feps && es < seps && ec < ceps {
+        let verdict = tol.verdict((eg, es, ec));
+        if verdict == TripleVerdict::Link {
             // Toward a patch the stored S stands for the lobe's average over the triple's cones:
             // band limit it to the half-vector cone so a lobe narrower than the receiver is not
             // read as zero between the centres (toward the eye the view integrates per pixel).
@@ -164,12 +161,11 @@ impl RefineContext<'_> {
                 FarGeom::Patch(_) => band_limited_exponent(info.alpha, est.gamma_m),
                 FarGeom::Eye(_) => info.alpha,
             };
-            let share = est.peak * w * reach / seps;
+            let share = est.peak * w * reach / tol.reflection;
             self.link_triple(i, j, k, vis_ij, (alpha, share), out);
             return;
         }
-        // The secant errors are errors of reflection too: SubdivS handles both.
-        let reflection_limited = es >= seps || ec >= ceps;
+        let reflection_limited = verdict == TripleVerdict::Split { reflection: true };
         let k_geom = k.patch();
         let ij_node = self.is_glossy(i.key.input);
         let cij = canonical_split(i, Some(j), self.aeps_abs);
@@ -206,7 +202,7 @@ impl RefineContext<'_> {
                 } else {
                     info.alpha
                 };
-                let share = est.peak * w * reach / seps;
+                let share = est.peak * w * reach / tol.reflection;
                 self.link_triple(i, j, k, vis_ij, (alpha, share), out);
             }
             Split::I => {
@@ -395,6 +391,23 @@ impl RefineContext<'_> {
         }
     }
 }
+
+/// Where a receiving patch's corners are read for its reach, as a fraction of the way from its
+/// centre: just inside, so each point lies on the patch and in front of any plane it touches.
+const CORNER_INSET: f32 = 0.999;
+
+/// The least reach of a receiving patch: a receiver behind the reflector's plane at every point
+/// read still weighs its triple's errors a little, so that no error reads exactly zero.
+const LEAST_REACH: f32 = 1e-6;
+
+/// Multiples of Aeps down to which a source or receiver straddling the reflector's plane (or
+/// the reflector the source's) is split: along the line where they cross the pieces straddle
+/// for ever, so the split stops a few pieces short of the finest level.
+const STRADDLE_SPLIT_AEPS: f32 = 16.0;
+
+/// Multiples of Aeps down to which a reflector straddling its receiver's plane is split: finer
+/// than [`STRADDLE_SPLIT_AEPS`], as the pieces along the contact line light the receiver's foot.
+const CONTACT_SPLIT_AEPS: f32 = 4.0;
 
 /// One recursive call of the triple refinement: `(i, j, k, vis_ij, vis_jk)`.
 type TripleTask = (PatchGeom, PatchGeom, FarGeom, f32, f32);
