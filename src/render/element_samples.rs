@@ -1,6 +1,6 @@
 //! What the samples of one pixel sum for each element they see: their points and normals,
 //! the element's detail links and sampled emitters over them, and whether they gather their
-//! diffuse light again. `view::pixel_terms` fills them and turns them into terms.
+//! diffuse light again. `pixel::Pixel` fills them and turns them into terms.
 
 use glam::Vec3;
 

@@ -8,6 +8,7 @@ mod glossy_point;
 pub mod image;
 mod lights;
 mod mesh;
+mod pixel;
 mod shadows;
 mod surface;
 mod terms;
