@@ -110,8 +110,11 @@ fn area_reflectance(i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, m: &Material) -
     PI * f * m.specular.r * glossy_lobe(j.normal, wi, wr, m.exponent, m.theta_bound)
 }
 
+/// The BRDF's lobe read at patch centres, as section 2.3's `π F S` reads it. The solver's own
+/// links (`link_triple`, with its energy cap and lobe means) are checked for the same properties
+/// by `linked_area_reflectances_conserve_energy_and_the_centre_lobe_is_reciprocal`.
 #[test]
-fn area_reflectance_conserves_energy_and_is_reciprocal() {
+fn the_lobe_at_patch_centres_conserves_energy_and_is_reciprocal() {
     let (el, m) = glossy_box_elements(3);
     let (fine, _) = glossy_box_elements(4);
     let albedo_bound = m.specular.r * trirad::brdf::max_glossy_albedo(m.exponent, m.theta_bound);

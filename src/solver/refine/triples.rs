@@ -447,3 +447,105 @@ impl FarGeom {
         self.patch().map(|p| p.key)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brdf::{glossy_albedo, max_glossy_albedo};
+    use crate::geometry::cluster::ClusterTree;
+    use crate::geometry::Tracer;
+    use crate::rgb::Rgb;
+    use crate::scene::{Camera, Material, MaterialId, Polygon, Scene};
+    use crate::solver::SolverParams;
+
+    /// A closed box of black glossy walls (ρs 0.7, α 25), the half-width-1 cube about the origin.
+    fn glossy_box() -> Scene {
+        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let faces = [
+            [v(-1., -1., -1.), v(-1., -1., 1.), v(1., -1., 1.), v(1., -1., -1.)],
+            [v(-1., 1., -1.), v(1., 1., -1.), v(1., 1., 1.), v(-1., 1., 1.)],
+            [v(-1., -1., -1.), v(1., -1., -1.), v(1., 1., -1.), v(-1., 1., -1.)],
+            [v(-1., -1., 1.), v(-1., 1., 1.), v(1., 1., 1.), v(1., -1., 1.)],
+            [v(-1., -1., -1.), v(-1., 1., -1.), v(-1., 1., 1.), v(-1., -1., 1.)],
+            [v(1., -1., -1.), v(1., -1., 1.), v(1., 1., 1.), v(1., 1., -1.)],
+        ];
+        let polygons =
+            faces.iter().filter_map(|c| Polygon::new(c, MaterialId(0), Rgb::BLACK, String::new())).collect();
+        let mut m = Material::lambertian("glossy", Rgb::BLACK);
+        m.specular = Rgb::splat(0.7);
+        m.exponent = 25.0;
+        Scene::new(polygons, vec![m], Camera::look_at(Vec3::ZERO, -Vec3::Z, Vec3::Y, 1.0))
+    }
+
+    fn elements(ctx: &RefineContext<'_>, depth: u32) -> Vec<PatchGeom> {
+        let mut out: Vec<PatchGeom> = ctx.inputs.iter().map(|info| info.root).collect();
+        for _ in 0..depth {
+            out = out.iter().flat_map(|e| e.children()).collect();
+        }
+        out
+    }
+
+    /// The area reflectances `link_triple` records, summed over the sources of one receiver,
+    /// are the lobe's directional albedo (energy, the paper's property 1: `Σ_i R_kji ≤ 1`), for
+    /// the centre lobe and for the lobe mean alike; and for the centre lobe
+    /// `A_k F_kj R_kji = A_i F_ij R_ijk` (reciprocity, property 2). The lobe mean is not
+    /// reciprocal and is not asked to be: it averages the lobe over the receiver's directions
+    /// from points of `j`, not over the source's too (on quarter-face elements at α 12.5 the two
+    /// sides differ by a tenth at the median, at worst by nine tenths).
+    #[test]
+    fn linked_area_reflectances_conserve_energy_and_the_centre_lobe_is_reciprocal() {
+        let scene = glossy_box();
+        let tracer = Tracer::new(&scene);
+        let tree = ClusterTree::new(&scene);
+        let params = SolverParams::default();
+        let ctx = RefineContext::new(&scene, &tree, &tracer, &params);
+        let (coarse, fine) = (elements(&ctx, 2), elements(&ctx, 4));
+        let (alpha, theta_bound) = (ctx.inputs[0].alpha, ctx.inputs[0].theta_bound);
+        let link = |i: &PatchGeom, j: &PatchGeom, k: &PatchGeom, (a, share): (f32, f32)| {
+            let mut out = Vec::new();
+            ctx.link_triple(i, j, FarGeom::Patch(*k), 1.0, (a, share), &mut out);
+            out.first().map_or(0.0, |l| l.r.r)
+        };
+        let (mut sums, mut pairs) = (0, 0);
+        // The centre lobe, and a lobe mean over each source (band limited to half the exponent,
+        // with a share that reads every point): the midpoint rule over 1,280 sources within 5%,
+        // the mean's sampling within 12%.
+        for (lobe, within) in [((alpha, 0.0), 0.05), ((alpha / 2.0, 1e9), 0.12)] {
+            let bound = 0.7 * max_glossy_albedo(lobe.0, theta_bound);
+            for (b, j) in coarse.iter().enumerate().step_by(3) {
+                // The midpoint rule holds for patches small against their distances: reflectors
+                // away from the box's edges, receivers off their face and up to 70° from normal.
+                let in_face = (j.center - j.normal * j.normal.dot(j.center)).abs().max_element();
+                if in_face > 0.5 {
+                    continue;
+                }
+                for (c, k) in coarse.iter().enumerate().step_by(5) {
+                    let theta_r = j.normal.dot((k.center - j.center).normalize()).acos();
+                    if k.key.input == j.key.input || b == c || theta_r > 70f32.to_radians() {
+                        continue;
+                    }
+                    let sum: f32 =
+                        fine.iter().filter(|i| i.key.input != j.key.input).map(|i| link(i, j, k, lobe)).sum();
+                    let albedo = 0.7 * glossy_albedo(theta_r, lobe.0, theta_bound);
+                    assert!(sum <= 1.0 && sum <= (1.0 + within) * bound, "Σ_i R_kji = {sum}, bound {bound}");
+                    assert!((sum - albedo).abs() <= within * albedo, "Σ_i R_kji = {sum}, albedo {albedo}");
+                    sums += 1;
+                    if lobe.1 > 0.0 {
+                        continue;
+                    }
+                    for i in coarse.iter().step_by(7).filter(|i| i.key.input != j.key.input && i.key != k.key)
+                    {
+                        let lhs = k.area * patch_form_factor(k, j).0 * link(i, j, k, lobe);
+                        let rhs = i.area * patch_form_factor(i, j).0 * link(k, j, i, lobe);
+                        let scale = lhs.max(rhs);
+                        if scale > 1e-6 {
+                            assert!((lhs - rhs).abs() <= 0.02 * scale + 1e-7, "reciprocity {lhs} vs {rhs}");
+                            pairs += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(sums >= 100 && pairs >= 200, "{sums} sums and {pairs} pairs checked");
+    }
+}
