@@ -1,6 +1,8 @@
 //! An unbiased Monte Carlo path tracer of the same scene model and BRDF as the solver: the
 //! yardstick that tests and benchmarks measure the hierarchical renderer against. It is never
-//! used to make the service's images.
+//! used to make the service's images. It is one file of some 600 lines on purpose: a reader
+//! checking the yardstick should find the whole estimator, and nothing of the solver's, in one
+//! place.
 //!
 //! # Model
 //! Exactly the scene conventions of `docs/CONTRACTS.md` ("Scene conventions"): every

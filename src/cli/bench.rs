@@ -6,7 +6,8 @@ use trirad::pipeline::RenderSettings;
 use trirad::scene::{samples, Scene};
 use trirad::solver::Quality;
 
-use crate::{load_scene, parse_size, print_warnings, scene_warnings, BenchArgs, Measurement};
+use super::render::{print_warnings, scene_warnings};
+use crate::{load_scene, parse_size, BenchArgs, Measurement};
 
 pub fn bench(args: &BenchArgs) -> Result<(), String> {
     match args.what {
