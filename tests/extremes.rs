@@ -768,13 +768,26 @@ fn same_seed_is_bit_identical_and_another_seed_is_close() {
     assert!((ratio - 1.0).abs() < 0.03, "another seed: mean ratio {ratio}");
 }
 
+/// Read before the image raises undershoot to zero: each pixel's summed terms are finite and
+/// negative by at most a rounding's worth of the image's mean (the per-point corrections of an
+/// element's radiance subtract what the element's mean holds).
 #[test]
-fn cornell_box_radiance_is_never_negative() {
-    let out = render(&cornell(), &settings(64, Quality::Draft));
+fn cornell_box_pixel_sums_are_never_negative_before_the_clamp() {
+    use trirad::render::{render_transport, View};
+    let scene = cornell();
+    let tracer = trirad::geometry::Tracer::new(&scene);
+    let params = Quality::Draft.params();
+    let (h, _) = trirad::solver::solve(&scene, &tracer, &params, &Silent).expect("solve");
+    let view = View::build(&scene, &tracer, &h, &scene.camera, &params, &Silent).expect("view");
+    let transport = render_transport(&scene, &tracer, &h, &view, (64, 64), &params, &Silent).expect("terms");
+    let sums = transport.pixel_sums(&h);
+    let mean = sums.iter().map(|p| p.mean()).sum::<f32>() / sums.len() as f32;
     // `>=` is false for a NaN: a pixel that is not a number fails too.
-    let bad: Vec<&Rgb> =
-        out.image.pixels.iter().filter(|p| !(p.r >= 0.0 && p.g >= 0.0 && p.b >= 0.0)).collect();
-    assert!(bad.is_empty(), "{} pixels negative or not a number, e.g. {:?}", bad.len(), bad.first());
+    let floor = -1e-4 * mean;
+    let bad: Vec<&Rgb> = sums.iter().filter(|p| !(p.r >= floor && p.g >= floor && p.b >= floor)).collect();
+    assert!(bad.is_empty(), "{} pixel sums under {floor} or not a number, e.g. {:?}", bad.len(), bad.first());
+    let lowest = sums.iter().map(|p| p.min_channel()).fold(f32::INFINITY, f32::min);
+    eprintln!("lowest pixel sum {lowest:e}, mean {mean}");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -42,18 +42,24 @@ pub struct ViewTransport {
 impl ViewTransport {
     /// The image under the hierarchy's current solution.
     pub fn image(&self, h: &Hierarchy) -> Image {
+        // The per-point correction of an element's radiance can undershoot in a deep shadow by
+        // a rounding's worth.
+        let pixels = self.pixel_sums(h).into_iter().map(Rgb::non_negative).collect();
+        Image { width: self.width, height: self.height, pixels }
+    }
+
+    /// Each pixel's summed terms under the hierarchy's current solution, before the image
+    /// raises a rounding's undershoot to zero: what tests of the sums' sign read.
+    pub fn pixel_sums(&self, h: &Hierarchy) -> Vec<Rgb> {
         let clusters = h.cluster_intensities(&self.cluster_sources);
-        let pixels = (0..self.start.len() - 1)
+        (0..self.start.len() - 1)
             .into_par_iter()
             .with_min_len(256)
             .map(|p| {
                 let (s, e) = (self.start[p] as usize, self.start[p + 1] as usize);
-                // The per-point correction of an element's radiance can undershoot in a deep
-                // shadow by a rounding's worth.
-                self.terms[s..e].iter().map(|t| t.value(h, &clusters)).sum::<Rgb>().non_negative()
+                self.terms[s..e].iter().map(|t| t.value(h, &clusters)).sum::<Rgb>()
             })
-            .collect();
-        Image { width: self.width, height: self.height, pixels }
+            .collect()
     }
 
     /// Bytes held.
