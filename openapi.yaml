@@ -629,6 +629,14 @@ components:
               properties:
                 zenith: {$ref: '#/components/schemas/Rgb'}
                 horizon: {$ref: '#/components/schemas/Rgb'}
+        importance:
+          description: >-
+            `view` refines for this render's camera: what it cannot see, by the eye, through a
+            glossy reflector or by one diffuse bounce, stays coarse. The hierarchy is then cached
+            for that camera and image shape; `off` refines for any camera.
+          type: string
+          enum: ['off', view]
+          default: 'off'
         exposure:
           description: Exposure of image.png in stops (radiance times 2^exposure before the clamp); image.exr stays linear.
           type: number
@@ -704,6 +712,10 @@ components:
         iterations: {type: integer}
         residual: {type: number}
         degenerate_dropped: {type: integer}
+        importance:
+          type: string
+          enum: ['off', view]
+          description: Whether refinement weighed receivers by this render's camera (RenderRequest.importance).
         timings_s:
           type: object
           required: [load, refine, gather, image, total]

@@ -330,6 +330,9 @@ struct RenderArgs {
     /// indirect light (0: through their links).
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=16))]
     ray_links: Option<u32>,
+    /// Weigh refinement by what the camera sees (view) or refine the whole scene alike (off)
+    #[arg(long)]
+    importance: Option<trirad::solver::ImportanceMode>,
     /// Seed of the jittered sampling.
     #[arg(long)]
     seed: Option<u64>,

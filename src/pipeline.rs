@@ -11,7 +11,11 @@ use crate::geometry::Tracer;
 use crate::render::{render_mesh, render_transport, Image, View, ViewTransport};
 use crate::rgb::Rgb;
 use crate::scene::{Camera, Scene, Sky};
-use crate::solver::{common_scale, solve, Hierarchy, Phase, Progress, SolveError, SolveReport, SolverParams};
+use crate::solver::importance::ViewImportance;
+use crate::solver::{
+    common_scale, solve_for_view, Hierarchy, ImportanceMode, Phase, Progress, SolveError, SolveReport,
+    SolverParams,
+};
 
 /// What to render.
 #[derive(Clone, Debug)]
@@ -119,6 +123,10 @@ pub struct Stats {
     pub peak_mb: f64,
     /// Sentences for the user.
     pub warnings: Vec<String>,
+    /// `view` when refinement weighed receivers by this render's camera, `off` when the
+    /// hierarchy serves any camera.
+    #[serde(default)]
+    pub importance: ImportanceMode,
 }
 
 /// A finished render.
@@ -180,14 +188,33 @@ pub struct Solved {
     pub report: SolveReport,
 }
 
-/// Refine and gather (`scene` already has its light overrides applied).
+/// Refine and gather (`scene` already has its light overrides applied), for any camera: the
+/// parameters' `importance` is not read (see [`solve_for_render`]).
 pub fn solve_scene(
     scene: &Scene,
     tracer: &Tracer,
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<Solved, RenderError> {
-    let (hierarchy, report) = solve(scene, tracer, params, progress)?;
+    let (hierarchy, report) = solve_for_view(scene, tracer, params, None, progress)?;
+    Ok(Solved { hierarchy, report })
+}
+
+/// Refine and gather for one render (`scene` already has its light overrides applied): with
+/// importance on, refined for the render's camera and image shape.
+pub fn solve_for_render(
+    scene: &Scene,
+    tracer: &Tracer,
+    settings: &RenderSettings,
+    progress: &dyn Progress,
+) -> Result<Solved, RenderError> {
+    let params = &settings.params;
+    let importance = (params.importance == ImportanceMode::View).then(|| {
+        let camera = settings.camera.as_ref().unwrap_or(&scene.camera);
+        let aspect = settings.width as f32 / settings.height.max(1) as f32;
+        ViewImportance::trace(scene, tracer, (camera, aspect), params.seed)
+    });
+    let (hierarchy, report) = solve_for_view(scene, tracer, params, importance.as_ref(), progress)?;
     Ok(Solved { hierarchy, report })
 }
 
@@ -330,6 +357,7 @@ pub fn view_scene_keeping(
         iterations: solved.report.iterations,
         residual: solved.report.residual,
         degenerate_dropped: scene.degenerate_dropped,
+        importance: settings.params.importance,
         timings_s: Timings {
             load: 0.0,
             refine: solved.report.refine_s + eye_refine_s,
@@ -375,7 +403,7 @@ pub fn render_scene(
     let mut scene = scene.clone();
     let unmatched = apply_lights(&mut scene, settings);
     let tracer = Tracer::new(&scene);
-    let solved = solve_scene(&scene, &tracer, &settings.params, progress)?;
+    let solved = solve_for_render(&scene, &tracer, settings, progress)?;
     let mut out = view_scene(&scene, &tracer, &solved, settings, progress)?;
     out.stats.warnings.extend(unmatched.iter().map(|name| unmatched_light(name)));
     out.stats.timings_s.total = t0.elapsed().as_secs_f64();

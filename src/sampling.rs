@@ -42,9 +42,11 @@ pub mod salt {
     pub const EXPOSURE: u64 = 0xE4905ED;
     /// The visibility between a patch and the eye (after the names).
     pub const EYE_VISIBILITY: u64 = 0xE7E;
+    /// The eye paths that weigh refinement by view importance.
+    pub const IMPORTANCE: u64 = 0x1A907;
 
     /// Every salt, for the test that they differ.
-    pub const ALL: [u64; 13] = [
+    pub const ALL: [u64; 14] = [
         PIXEL,
         PATCH_LIGHTS,
         AREA_IRRADIANCE,
@@ -58,6 +60,7 @@ pub mod salt {
         END_VISIBILITY,
         EXPOSURE,
         EYE_VISIBILITY,
+        IMPORTANCE,
     ];
 }
 

@@ -1234,3 +1234,45 @@ fn each_api_key_sees_only_its_own_scenes_and_renders_and_the_samples() {
     let r = c.delete(format!("{base}/v1/scenes/{scene}")).bearer_auth(KEY_A).send().unwrap();
     assert_eq!(r.status(), StatusCode::NO_CONTENT);
 }
+
+/// With importance on, a hierarchy is refined for its render's camera and image shape: a new
+/// light on the same camera reuses it, a new camera or importance off solves afresh, and the
+/// statistics say which importance refined the hierarchy.
+#[test]
+fn a_hierarchy_refined_for_a_camera_is_reused_for_that_camera_only() {
+    // A server of its own: the shared one's view-reuse count is another test's assertion.
+    let (c, base) = (client(), &start(Config { workers: 1, ..Config::default() }));
+    let render = |extra: Value| {
+        let mut body = json!({"scene": "cornell", "width": 32, "height": 32, "quality": "draft",
+                              "solver": {"seed": 4243}, "importance": "view"});
+        if let (Some(b), Value::Object(e)) = (body.as_object_mut(), extra) {
+            b.extend(e);
+        }
+        let id = submit_ok(&c, base, &body);
+        let v = wait(&c, base, &id, Duration::from_secs(30));
+        assert_eq!(v["status"], "done", "{v}");
+        v
+    };
+    let first = render(json!({}));
+    assert_eq!(
+        (first["stats"]["cache"].as_str(), first["stats"]["importance"].as_str()),
+        (Some("miss"), Some("view"))
+    );
+    let relit = render(json!({"lights": {"light": [5.0, 5.0, 5.0]}}));
+    assert_eq!(relit["stats"]["cache"], "hit", "{relit}");
+    let scene = load_slice(samples::get("cornell").unwrap()).unwrap();
+    let pos = scene.camera.position + scene.camera.right() * 0.3;
+    let target = pos + scene.camera.forward;
+    let moved = render(json!({"camera": {"position": pos.to_array(), "target": target.to_array()}}));
+    assert_eq!(moved["stats"]["cache"], "miss", "{moved}");
+    let off = render(json!({"importance": "off"}));
+    assert_eq!(
+        (off["stats"]["cache"].as_str(), off["stats"]["importance"].as_str()),
+        (Some("miss"), Some("off"))
+    );
+    assert_problem(
+        submit(&c, base, &json!({"scene": "cornell", "importance": "sometimes"})),
+        StatusCode::BAD_REQUEST,
+        "sometimes",
+    );
+}

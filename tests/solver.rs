@@ -633,3 +633,23 @@ fn a_half_hidden_pair_of_squares_is_seen_half_with_little_spread_over_seeds() {
     assert!((mean - 0.5).abs() < 0.02, "mean {mean}");
     assert!(spread < 0.055, "standard deviation over seeds {spread}");
 }
+
+/// View importance: a close-up of one slab of the cube-and-slabs room refines what the camera
+/// can see, by the eye or one bounce, to the same bounds, and the rest coarser. Its image stays
+/// within 2% of the image refined for every camera, from at most two thirds of the triples.
+#[test]
+fn a_close_up_refined_for_its_camera_needs_fewer_triples_for_the_same_image() {
+    let scene = load_slice(samples::get("cube-slabs").expect("sample")).expect("import");
+    let camera = Camera::look_at(Vec3::new(-0.5, 1.1, 0.7), Vec3::new(-1.7, 0.45, -0.6), Vec3::Y, 0.45);
+    let mut settings =
+        RenderSettings { width: 64, height: 64, camera: Some(camera), ..RenderSettings::default() };
+    settings.params = Quality::Normal.params();
+    let everywhere = render_scene(&scene, &settings, &Silent).expect("render");
+    settings.params.importance = trirad::solver::ImportanceMode::View;
+    let viewed = render_scene(&scene, &settings, &Silent).expect("render");
+    let (all, seen) = (everywhere.stats.triples, viewed.stats.triples);
+    let d = trirad::render::relative_rmse(&viewed.image, &everywhere.image);
+    eprintln!("triples {all} -> {seen}, image {d:.4} apart");
+    assert!(seen * 3 <= all * 2, "triples {all} -> {seen}");
+    assert!(d < 0.02, "the close-up refined for its camera is {d} from the one refined for any");
+}

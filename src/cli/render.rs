@@ -79,6 +79,9 @@ pub fn solver_params(a: &RenderArgs) -> trirad::solver::SolverParams {
     if let Some(v) = a.final_gather {
         params.final_gather = v;
     }
+    if let Some(v) = a.importance {
+        params.importance = v;
+    }
     if let Some(v) = a.gather_bounces {
         params.gather_bounces = v;
     }

@@ -12,7 +12,7 @@ use super::metrics::Metrics;
 use crate::pipeline::{KeptView, RenderError, Solved};
 use crate::rgb::Rgb;
 use crate::scene::Camera;
-use crate::solver::SolverParams;
+use crate::solver::{ImportanceMode, SolverParams};
 
 /// What a hierarchy depends on: the scene's identity and content, and every solver parameter
 /// that changes refinement or gathering (not the view's sampling).
@@ -21,11 +21,19 @@ pub struct CacheKey {
     scene: String,
     content_hash: u64,
     params: [u64; 10],
+    /// With view importance, the camera and image shape the hierarchy was refined for.
+    view: Option<Vec<u32>>,
 }
 
 impl CacheKey {
-    /// The key of a solve of scene `scene` (with content hash `content_hash`) under `p`.
-    pub fn new(scene: &str, content_hash: u64, p: &SolverParams) -> CacheKey {
+    /// The key of a solve of scene `scene` (with content hash `content_hash`) under `p`; with
+    /// `p.importance` on, for `camera` and an image of width over height `aspect`.
+    pub fn new(
+        scene: &str,
+        content_hash: u64,
+        p: &SolverParams,
+        (camera, aspect): (&Camera, f32),
+    ) -> CacheKey {
         let params = [
             p.feps.to_bits() as u64,
             p.seps.to_bits() as u64,
@@ -38,7 +46,14 @@ impl CacheKey {
             p.max_triples as u64,
             p.ceps.to_bits() as u64,
         ];
-        CacheKey { scene: scene.to_string(), content_hash, params }
+        let view = (p.importance == ImportanceMode::View).then(|| {
+            let mut v = vec![aspect.to_bits(), camera.yfov.to_bits()];
+            for x in [camera.position, camera.forward, camera.up] {
+                v.extend(x.to_array().map(f32::to_bits));
+            }
+            v
+        });
+        CacheKey { scene: scene.to_string(), content_hash, params, view }
     }
 }
 

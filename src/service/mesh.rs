@@ -18,7 +18,7 @@ use super::job::{Job, JobOutput, Source};
 use super::records::{save_render, Images};
 use super::workers::{cache_key, time_limit_message, WorkerContext};
 use super::ApiError;
-use crate::pipeline::{mesh_picture, solve_scene, RenderError};
+use crate::pipeline::{mesh_picture, solve_for_render, RenderError};
 use crate::render::Image;
 use crate::rgb::Rgb;
 use crate::solver::{Progress, SolveError};
@@ -115,7 +115,7 @@ fn draw(job: &Job, ctx: &WorkerContext) -> Result<Vec<u8>, RenderError> {
     let emission: Vec<Rgb> = scene.polygons.iter().map(|p| p.emission).collect();
     let cached = ctx
         .cache
-        .get_or_solve(key, || Ok((solve_scene(&scene, tracer, params, &progress)?, emission)))
+        .get_or_solve(key, || Ok((solve_for_render(&scene, tracer, settings, &progress)?, emission)))
         .map_err(|e| (*e).clone())?;
     let kept = view_key.filter(|k| cached.generation == k.generation()).and_then(|k| ctx.cache.view(k));
     let image = decode_exr(&out.exr)?;

@@ -13,7 +13,7 @@ use super::{ApiError, Limits};
 use crate::pipeline::{validate, RenderSettings, MAX_EXPOSURE};
 use crate::rgb::Rgb;
 use crate::scene::{Camera, Scene, Sky};
-use crate::solver::Quality;
+use crate::solver::{ImportanceMode, Quality};
 
 /// Largest emitted radiance component (`Rgb` in `openapi.yaml`).
 const MAX_RADIANCE: f64 = 1e38;
@@ -46,6 +46,10 @@ pub struct RenderRequest {
     sky: Option<SkySpec>,
     #[serde(default, deserialize_with = "present")]
     exposure: Option<f64>,
+    /// `view`: refine for this render's camera (its hierarchy is cached for that camera and
+    /// image shape); `off` (the default): for any camera.
+    #[serde(default, deserialize_with = "present")]
+    importance: Option<ImportanceMode>,
 }
 
 /// A sky: one radiance, or a zenith and a horizon radiance.
@@ -226,6 +230,9 @@ impl RenderRequest {
                 }
                 params.seed = seed;
             }
+        }
+        if let Some(m) = self.importance {
+            params.importance = m;
         }
         let mut lights = BTreeMap::new();
         for (name, c) in &self.lights {

@@ -20,7 +20,7 @@ use super::records::{self, Images};
 use super::scenes::{lights_hash, SceneEntry};
 use super::store::Store;
 use crate::pipeline::{
-    apply_lights, relight, solve_scene, view_scene_keeping, RenderError, RenderSettings, Stats,
+    apply_lights, relight, solve_for_render, view_scene_keeping, RenderError, RenderSettings, Stats,
 };
 use crate::scene::Scene;
 use crate::solver::{Phase, Progress, SolveError};
@@ -205,7 +205,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     let cached = loop {
         let res = ctx.cache.get_or_solve(key.clone(), || {
             miss = true;
-            let solved = solve_scene(&scene, tracer, &settings.params, progress)?;
+            let solved = solve_for_render(&scene, tracer, settings, progress)?;
             ctx.metrics.observe_solve(solved.report.refine_s + solved.report.gather_s);
             Ok((solved, emission.clone()))
         });
@@ -266,5 +266,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
 /// The cache key of a render of `entry` under `settings`, `lit` the scene with the render's
 /// lights applied.
 pub fn cache_key(entry: &SceneEntry, lit: &Scene, settings: &RenderSettings) -> CacheKey {
-    CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(lit), &settings.params)
+    let camera = settings.camera.as_ref().unwrap_or(&lit.camera);
+    let aspect = settings.width as f32 / settings.height.max(1) as f32;
+    CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(lit), &settings.params, (camera, aspect))
 }

@@ -17,6 +17,7 @@ mod expand;
 mod gather;
 mod gather_cluster;
 mod hierarchy;
+pub mod importance;
 mod interactions;
 pub mod links;
 mod params;
@@ -28,7 +29,7 @@ pub use estimate::{canonical_split, Side, Weights};
 pub use expand::DETAIL_SPREAD;
 pub use hierarchy::{DLink, Hierarchy, Member, Node, Patch, Target};
 pub use links::{ClusterLink, DiffuseLink, End, PriorRadiance, TripleLink};
-pub use params::{Quality, SolverParams};
+pub use params::{ImportanceMode, Quality, SolverParams};
 pub use refine::RefineContext;
 pub use weights::radiance_weights;
 
@@ -111,6 +112,7 @@ use crate::geometry::cluster::ClusterTree;
 
 use crate::geometry::Tracer;
 use crate::scene::Scene;
+use importance::ViewImportance;
 
 /// What a solve did, for the statistics.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -132,6 +134,18 @@ pub fn refine(
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<Hierarchy, SolveError> {
+    refine_for_view(scene, tracer, params, None, progress)
+}
+
+/// [`refine`] with each link's and triple's error weighed by its receiver's `importance` for
+/// one camera (`None`: every receiver counts whole, as [`refine`]).
+pub fn refine_for_view(
+    scene: &Scene,
+    tracer: &Tracer,
+    params: &SolverParams,
+    importance: Option<&ViewImportance>,
+    progress: &dyn Progress,
+) -> Result<Hierarchy, SolveError> {
     params.validate()?;
     // Refinement sees every emitter at unit radiance: the mesh then depends on the geometry,
     // the materials and which polygons emit, not on how brightly or in what colour, so a
@@ -140,7 +154,9 @@ pub fn refine(
     let unit = unit_emission(scene);
     let tree = Arc::new(ClusterTree::new(scene));
     if params.refine_passes < 2 {
-        let ctx = RefineContext::new(&unit, &tree, tracer, params).with_progress(progress);
+        let ctx = RefineContext::new(&unit, &tree, tracer, params)
+            .with_importance(importance)
+            .with_progress(progress);
         let refined = ctx.refine_all(progress)?;
         return Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined);
     }
@@ -148,6 +164,7 @@ pub fn refine(
     // (at the second's tolerances it took half the refinement time and made more triples).
     let ctx = RefineContext::new(&unit, &tree, tracer, params)
         .with_triple_tolerance(params.first_pass_tolerance)
+        .with_importance(importance)
         .with_progress(progress);
     let refined = ctx.refine_all(progress)?;
     // Second pass: solve the first hierarchy and refine again weighing each source by its
@@ -162,6 +179,7 @@ pub fn refine(
     let ctx = RefineContext::new(&unit, &tree, tracer, params)
         .with_prior(&prior)
         .sharing_pair_values_with(&ctx)
+        .with_importance(importance)
         .with_progress(progress);
     let refined = ctx.refine_all(progress)?;
     Hierarchy::assemble(scene, tree.clone(), tracer, params, ctx.aeps_abs, &refined)
@@ -213,8 +231,19 @@ pub fn solve(
     params: &SolverParams,
     progress: &dyn Progress,
 ) -> Result<(Hierarchy, SolveReport), SolveError> {
+    solve_for_view(scene, tracer, params, None, progress)
+}
+
+/// [`solve`] refined for one camera's `importance` (see [`refine_for_view`]).
+pub fn solve_for_view(
+    scene: &Scene,
+    tracer: &Tracer,
+    params: &SolverParams,
+    importance: Option<&ViewImportance>,
+    progress: &dyn Progress,
+) -> Result<(Hierarchy, SolveReport), SolveError> {
     let t0 = Instant::now();
-    let mut h = refine(scene, tracer, params, progress)?;
+    let mut h = refine_for_view(scene, tracer, params, importance, progress)?;
     let refine_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let it = h.iterate(params.max_iterations, params.tolerance, progress)?;

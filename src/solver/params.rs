@@ -74,6 +74,32 @@ pub struct SolverParams {
     /// [`SolveError::Limit`] instead of exhausting the machine.
     #[serde(default = "default_max_memory_mb")]
     pub max_memory_mb: usize,
+    /// Whether refinement weighs each receiver by its importance for the render's camera
+    /// (`solver::importance`): `off` refines the whole scene alike.
+    #[serde(default)]
+    pub importance: ImportanceMode,
+}
+
+/// Whether refinement weighs receivers by view importance.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImportanceMode {
+    /// Every receiver counts whole: the hierarchy serves any camera.
+    #[default]
+    Off,
+    /// Receivers count by what the render's camera can see of them.
+    View,
+}
+
+impl std::str::FromStr for ImportanceMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<ImportanceMode, String> {
+        match s {
+            "off" => Ok(ImportanceMode::Off),
+            "view" => Ok(ImportanceMode::View),
+            _ => Err(format!("importance must be view or off, got {s:?}")),
+        }
+    }
 }
 
 /// The presets of the CLI and the service.
@@ -128,6 +154,7 @@ impl Quality {
             max_elements: 2_000_000,
             max_triples: 20_000_000,
             max_memory_mb: default_max_memory_mb(),
+            importance: ImportanceMode::Off,
         };
         match self {
             Quality::Draft => SolverParams {

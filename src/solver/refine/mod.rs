@@ -17,6 +17,7 @@ use super::estimate::{
     Side, TripleTolerances, Weights,
 };
 use super::gather_cluster::Carrier;
+use super::importance::ViewImportance;
 use super::links::{ClusterLink, DiffuseLink, NearLink, PriorRadiance, Refined, TripleLink};
 use super::weights::radiance_weights;
 use super::{Phase, Progress, SolveError, SolverParams};
@@ -63,6 +64,8 @@ pub struct RefineContext<'a> {
     pub weights: Weights,
     /// A first solution whose radiances weigh the sources instead of the ambient estimate.
     prior: Option<&'a PriorRadiance>,
+    /// Each receiver's importance for one camera (`None`: every receiver counts whole).
+    importance: Option<&'a ViewImportance>,
     inputs: Vec<InputInfo>,
     links: AtomicUsize,
     over_limit: AtomicBool,
@@ -140,6 +143,7 @@ impl<'a> RefineContext<'a> {
             params: params.clone(),
             weights,
             prior: None,
+            importance: None,
             inputs,
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
@@ -188,6 +192,18 @@ impl<'a> RefineContext<'a> {
     pub fn sharing_pair_values_with(mut self, earlier: &RefineContext<'_>) -> RefineContext<'a> {
         self.memo = earlier.memo.clone();
         self
+    }
+
+    /// Weigh each link's and triple's error by its receiver's view importance.
+    pub fn with_importance(mut self, importance: Option<&'a ViewImportance>) -> RefineContext<'a> {
+        self.importance = importance;
+        self
+    }
+
+    /// How much an error in the radiance of receiver `key` can show in the image: 1 without a
+    /// view importance.
+    pub(super) fn receiver_importance(&self, key: PatchKey) -> f32 {
+        self.importance.map_or(1.0, |v| v.weight(key))
     }
 
     /// Weigh each source by its radiance in `first`, a solution of the same scene (the
@@ -432,7 +448,7 @@ impl<'a> RefineContext<'a> {
         let ff = patch_form_factor(j, i).0;
         let fd = pair_disk_form_factor(i, j).max(ff);
         let df = if straddles { fd.max(STRADDLING_FORM_FACTOR_ERROR) } else { form_factor_error(fd, vis) };
-        let err = w * df + scale * fd * SPREAD_WEIGHT * spread;
+        let err = (w * df + scale * fd * SPREAD_WEIGHT * spread) * self.receiver_importance(j.key);
         let side =
             if err < self.params.feps { Side::None } else { canonical_split(i, Some(j), self.aeps_abs) };
         match side {

@@ -125,6 +125,10 @@ impl RefineContext<'_> {
                 .fold(LEAST_REACH, f32::max),
             FarGeom::Eye(_) => 1.0,
         };
+        let reach = match k {
+            FarGeom::Patch(pk) => reach * self.receiver_importance(pk.key),
+            FarGeom::Eye(_) => reach,
+        };
         let (mut eg, es, ec) =
             (est.geometric * w * reach, est.reflection * w * reach, est.secant * w * reach);
         // A source straddling the reflector's plane (or the reflector the source's) is only
