@@ -315,7 +315,7 @@ impl Walk<'_, '_> {
             // Nothing below meshes a polygon, and the receivers' rays carry the light.
             return Vec::new();
         }
-        let scale = b.rho_d / ctx.weights.reference;
+        let scale = b.rho_d / ctx.weights.reference * ctx.end_importance(r);
         // Below Aeps, what a link could carry counts in proportion to the receiver's share of an
         // Aeps element (the power a coarse element would misplace), and the clusters of a pair
         // that could carry more than FINE_TOLERANCE Feps so are split further.

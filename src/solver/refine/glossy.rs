@@ -282,8 +282,12 @@ impl GlossyWalk<'_, '_> {
         let Some(est) = lobe_bounds(&j, (a.center, a.radius), (kc, kr), (fd_ji, df), lobe) else {
             return Vec::new();
         };
+        let seen = match k {
+            Toward::End(e) => ctx.end_importance(e),
+            Toward::Eye(_) => 1.0,
+        };
         let importance = b.map_or(1.0, |b| b.rho);
-        let w = importance / ctx.weights.reference * a.weight;
+        let w = importance / ctx.weights.reference * a.weight * seen;
         let reach = match b {
             Some(_) => (j.area / (PI * gap_k.max(0.0).powi(2))).min(1.0),
             None => 1.0,

@@ -18,7 +18,7 @@ use super::estimate::{
 };
 use super::gather_cluster::Carrier;
 use super::importance::ViewImportance;
-use super::links::{ClusterLink, DiffuseLink, NearLink, PriorRadiance, Refined, TripleLink};
+use super::links::{ClusterLink, DiffuseLink, End, NearLink, PriorRadiance, Refined, TripleLink};
 use super::weights::radiance_weights;
 use super::{Phase, Progress, SolveError, SolverParams};
 use crate::geometry::cluster::ClusterTree;
@@ -66,6 +66,8 @@ pub struct RefineContext<'a> {
     prior: Option<&'a PriorRadiance>,
     /// Each receiver's importance for one camera (`None`: every receiver counts whole).
     importance: Option<&'a ViewImportance>,
+    /// Each cluster's importance: the largest of its members' (empty without importance).
+    cluster_importance: Vec<f32>,
     inputs: Vec<InputInfo>,
     links: AtomicUsize,
     over_limit: AtomicBool,
@@ -144,6 +146,7 @@ impl<'a> RefineContext<'a> {
             weights,
             prior: None,
             importance: None,
+            cluster_importance: Vec::new(),
             inputs,
             links: AtomicUsize::new(0),
             over_limit: AtomicBool::new(false),
@@ -197,6 +200,21 @@ impl<'a> RefineContext<'a> {
     /// Weigh each link's and triple's error by its receiver's view importance.
     pub fn with_importance(mut self, importance: Option<&'a ViewImportance>) -> RefineContext<'a> {
         self.importance = importance;
+        self.cluster_importance = match importance {
+            Some(v) => {
+                let tree = self.tree;
+                let member: Vec<f32> = tree.order.iter().map(|&p| v.weight(PatchKey::root(p))).collect();
+                tree.nodes
+                    .iter()
+                    .map(|c| {
+                        member[c.first as usize..(c.first + c.count) as usize]
+                            .iter()
+                            .fold(0.0, |a, &b| f32::max(a, b))
+                    })
+                    .collect()
+            }
+            None => Vec::new(),
+        };
         self
     }
 
@@ -204,6 +222,15 @@ impl<'a> RefineContext<'a> {
     /// view importance.
     pub(super) fn receiver_importance(&self, key: PatchKey) -> f32 {
         self.importance.map_or(1.0, |v| v.weight(key))
+    }
+
+    /// [`RefineContext::receiver_importance`] of a receiving end, a cluster's being its
+    /// members' largest.
+    pub(super) fn end_importance(&self, e: End) -> f32 {
+        match e {
+            End::Patch(key) => self.receiver_importance(key),
+            End::Cluster(c) => self.cluster_importance.get(c as usize).copied().unwrap_or(1.0),
+        }
     }
 
     /// Weigh each source by its radiance in `first`, a solution of the same scene (the
