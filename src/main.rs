@@ -274,18 +274,55 @@ struct LightArgs {
     /// EXR output stays linear.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     exposure: f32,
+    /// A camera replacing the scene's: PX,PY,PZ:TX,TY,TZ[:YFOV_DEG], a position and a target in
+    /// the file's coordinates (up is +y), and the vertical field of view in degrees (else the
+    /// scene camera's)
+    #[arg(long, allow_hyphen_values = true)]
+    camera: Option<String>,
 }
 
 impl LightArgs {
-    /// `settings` with these lights, sky and exposure.
-    fn apply(&self, settings: RenderSettings) -> Result<RenderSettings, String> {
+    /// `settings` with these lights, sky, exposure and camera (over `scene`).
+    fn apply(&self, settings: RenderSettings, scene: &Scene) -> Result<RenderSettings, String> {
         Ok(RenderSettings {
             lights: self.lights.iter().map(|s| parse_light(s)).collect::<Result<_, _>>()?,
             sky: self.sky.as_deref().map(trirad::scene::Sky::parse).transpose()?,
             exposure: self.exposure,
+            camera: self.camera.as_deref().map(|c| parse_camera(c, scene)).transpose()?,
             ..settings
         })
     }
+}
+
+/// `--camera PX,PY,PZ:TX,TY,TZ[:YFOV_DEG]` over `scene`.
+fn parse_camera(s: &str, scene: &Scene) -> Result<trirad::scene::Camera, String> {
+    let bad = |why: &str| format!("--camera {s:?}: {why} (expected PX,PY,PZ:TX,TY,TZ[:YFOV_DEG])");
+    let point = |p: &str| -> Result<glam::DVec3, String> {
+        let v: Vec<f64> = p
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad("not numbers"))?;
+        match v[..] {
+            [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e12) => Ok(glam::DVec3::new(x, y, z)),
+            [_, _, _] => Err(bad("a coordinate out of range")),
+            _ => Err(bad("a point has three coordinates")),
+        }
+    };
+    let parts: Vec<&str> = s.split(':').collect();
+    let (position, target, yfov) = match parts[..] {
+        [p, t] => (point(p)?, point(t)?, scene.camera.yfov),
+        [p, t, f] => {
+            let deg: f32 = f.trim().parse().map_err(|_| bad("the field of view is not a number"))?;
+            if !(0.01..=179.9).contains(&deg) {
+                return Err(bad("the field of view must be in 0.01..=179.9 degrees"));
+            }
+            (point(p)?, point(t)?, deg.to_radians())
+        }
+        _ => return Err(bad("two or three parts")),
+    };
+    trirad::scene::Camera::look_at_in_file((position, target, glam::DVec3::Y), yfov, scene.origin)
+        .map_err(|e| format!("--camera {s:?}: {e}"))
 }
 
 #[derive(clap::Args)]

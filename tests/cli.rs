@@ -224,3 +224,49 @@ fn progress_off_a_terminal_is_lines_that_never_go_back_within_a_phase_and_end_wi
         assert!(n <= 12, "{n} lines for {label}: one at its start, one per tenth, one at the end: {stderr}");
     }
 }
+
+/// `--camera` replaces the scene's camera in `render` and in `reference` alike (the two images
+/// of a close-up agree, and differ from the scene camera's), and a camera that names no view is
+/// refused, naming the flag.
+#[test]
+fn a_camera_from_the_command_line_is_the_one_both_renderers_use() {
+    let dir = Scratch::new("camera");
+    let camera = "--camera=-0.5,1.1,0.7:-1.7,0.45,-0.6:26";
+    let run = |args: &[&str], out: &str| {
+        let path = dir.path().join(out);
+        let o = Command::new(env!("CARGO_BIN_EXE_trirad"))
+            .args(args)
+            .arg("--out")
+            .arg(&path)
+            .output()
+            .expect("runs");
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        path
+    };
+    let size = ["--width", "32", "--height", "32"];
+    let ours =
+        run(&[&["render", "cube-slabs", "--quality", "normal", camera][..], &size].concat(), "ours.exr");
+    let theirs = run(&[&["reference", "cube-slabs", "--spp", "1024", camera][..], &size].concat(), "ref.exr");
+    let default = run(&[&["render", "cube-slabs", "--quality", "draft"][..], &size].concat(), "default.exr");
+    let compare = |a: &Path, b: &Path| -> f64 {
+        let o =
+            Command::new(env!("CARGO_BIN_EXE_trirad")).arg("compare").args([a, b]).output().expect("runs");
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("compare prints JSON");
+        v["rel_rmse"].as_f64().expect("rel_rmse")
+    };
+    let (same, other) = (compare(&ours, &theirs), compare(&default, &theirs));
+    eprintln!("close-up against its reference {same}, the scene camera's against it {other}");
+    assert!(
+        same < 0.2 && other > 2.5 * same,
+        "close-up against its reference {same}, the scene camera's {other}"
+    );
+    for bad in ["1,1,1:1,1,1", "1,1:2,2,2", "0,0,0:0,0,-1:0", "0,0,0:0,1e300,0"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_trirad"))
+            .args(["render", "cube-slabs", &format!("--camera={bad}"), "--out"])
+            .arg(dir.path().join("bad.png"))
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && stderr.contains("--camera"), "{bad}: {stderr}");
+    }
+}

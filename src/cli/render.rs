@@ -107,7 +107,7 @@ pub fn render(a: RenderArgs) -> Result<(), String> {
         mesh: a.mesh.is_some(),
         ..RenderSettings::default()
     };
-    let settings = a.light.apply(settings)?;
+    let settings = a.light.apply(settings, &scene)?;
     let progress = StderrProgress::new(a.progress);
     let rendered = render_scene(&scene, &settings, &progress);
     progress.finish(rendered.is_ok());
@@ -137,7 +137,10 @@ pub fn reference(a: ReferenceArgs) -> Result<(), String> {
         return Err("--width and --height must be in 1..=8192".into());
     }
     let mut scene = load_scene(&a.scene)?;
-    let settings = a.light.apply(RenderSettings::default())?;
+    let settings = a.light.apply(RenderSettings::default(), &scene)?;
+    if let Some(camera) = &settings.camera {
+        scene.camera = camera.clone();
+    }
     trirad::pipeline::validate(&settings).map_err(|e| e.to_string())?;
     let unmatched = trirad::pipeline::apply_lights(&mut scene, &settings);
     print_warnings(&scene_warnings(&scene, &unmatched), a.quiet);

@@ -12,7 +12,7 @@ pub mod texture;
 
 use std::collections::BTreeMap;
 
-use glam::{Vec2, Vec3};
+use glam::{DVec3, Vec2, Vec3};
 use serde::Serialize;
 
 use crate::rgb::Rgb;
@@ -212,12 +212,42 @@ pub struct Camera {
     pub yfov: f32,
 }
 
+/// Why a look-at names no camera.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CameraError {
+    #[error("camera: target must differ from position")]
+    TargetIsPosition,
+    #[error("camera: up must be non-zero and not parallel to the view direction")]
+    BadUp,
+}
+
 impl Camera {
     /// A camera at `position` looking at `target`, with `up` as a hint.
     pub fn look_at(position: Vec3, target: Vec3, up: Vec3, yfov: f32) -> Camera {
         let forward = (target - position).normalize_or(Vec3::NEG_Z);
         let right = forward.cross(up).normalize_or(Vec3::X);
         Camera { position, forward, up: right.cross(forward), yfov }
+    }
+
+    /// A look-at given in the file's coordinates (f64), for a scene whose coordinates are the
+    /// file's less `origin` (see `Scene::origin`): the camera in the scene's own. Refused when
+    /// the target is the position (in f32 too) or `up` is zero or along the view.
+    pub fn look_at_in_file(
+        (position, target, up): (DVec3, DVec3, DVec3),
+        yfov: f32,
+        origin: DVec3,
+    ) -> Result<Camera, CameraError> {
+        let (position, target) = (position - origin, target - origin);
+        let forward = target - position;
+        if forward.length() <= 1e-6 * position.length().max(1.0)
+            || (target.as_vec3() - position.as_vec3()).length() == 0.0
+        {
+            return Err(CameraError::TargetIsPosition);
+        }
+        if up.length() == 0.0 || forward.cross(up).length() <= 1e-6 * forward.length() * up.length() {
+            return Err(CameraError::BadUp);
+        }
+        Ok(Camera::look_at(position.as_vec3(), target.as_vec3(), up.normalize().as_vec3(), yfov))
     }
 
     /// Unit right vector.

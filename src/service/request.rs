@@ -6,7 +6,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use serde::Deserialize;
 
 use super::{ApiError, Limits};
@@ -290,26 +290,14 @@ fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, Api
         }
         Ok(DVec3::from_array(v))
     };
-    // In the scene's own coordinates, where the renderer's f32 camera lives.
-    let position = vec("position", c.position)? - origin;
-    let target = vec("target", c.target)? - origin;
+    let position = vec("position", c.position)?;
+    let target = vec("target", c.target)?;
     let up = vec("up", c.up.unwrap_or([0.0, 1.0, 0.0]))?;
-    let forward = target - position;
-    // Both in f32 too: the renderer's direction must not vanish in rounding.
-    if forward.length() <= 1e-6 * position.length().max(1.0)
-        || (target.as_vec3() - position.as_vec3()).length() == 0.0
-    {
-        return Err(ApiError::Unprocessable("camera: target must differ from position".into()));
-    }
-    if forward.cross(up).length() <= 1e-6 * forward.length() * up.length() || up.length() == 0.0 {
-        return Err(ApiError::Unprocessable(
-            "camera: up must be non-zero and not parallel to the view direction".into(),
-        ));
-    }
     let yfov = match c.yfov_deg {
         None => default.yfov,
         Some(d) => bounded("camera.yfov_deg", d, 0.01, 179.9)?.to_radians(),
     };
-    let to32 = |v: DVec3| -> Vec3 { v.as_vec3() };
-    Ok(Camera::look_at(to32(position), to32(target), to32(up.normalize()), yfov))
+    // In the scene's own coordinates, where the renderer's f32 camera lives.
+    Camera::look_at_in_file((position, target, up), yfov, origin)
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))
 }
