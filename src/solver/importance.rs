@@ -4,10 +4,11 @@
 //! cannot see stays coarse.
 //!
 //! The importance of a patch is the largest throughput of an eye path that meets it: 1 where the
-//! eye sees it directly, `ρs`-weighted through glossy reflectors (what a mirror shows counts as
-//! seen), `ρd` times that one diffuse bounce further. It is a bound on how much of an error in
-//! the patch's radiance one pixel can show, in `[0, 1]`, and it does not depend on the image's
-//! size. Paths are traced from the camera before any refinement, so both passes use it; a patch
+//! eye sees it directly, weighted by the sampled lobe through glossy reflectors (what a mirror
+//! shows counts as seen), and one diffuse bounce further `ρd F`, `F` the form factor from the
+//! point the eye saw to the patch (estimated by that point's bounce rays). It is an estimate of
+//! how much of an error in the patch's radiance one pixel can show, in `[0, 1]`, and it does not
+//! depend on the image's size. Paths are traced from the camera before any refinement, so both passes use it; a patch
 //! no path meets (behind the camera, seen only after two diffuse bounces) has importance 0, and
 //! its links are accepted as soon as they are made. Where the paths are too sparse to tell a
 //! patch from its parent (fewer than [`SURE_HITS`] expected in it) it inherits the parent's.
