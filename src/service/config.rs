@@ -1,6 +1,6 @@
 //! The service's configuration: the listen address, the worker pool, the cache and the limits
 //! on what one client may ask for. `trirad serve` fills it from flags and `TRIRAD_*` variables
-//! (README, "The service"); tests build it directly.
+//! (docs/SERVICE.md, "Limits and memory"); tests build it directly.
 
 use std::path::PathBuf;
 use std::time::Duration;
