@@ -304,7 +304,9 @@ fn parse_camera(s: &str, scene: &Scene) -> Result<trirad::scene::Camera, String>
             .collect::<Result<_, _>>()
             .map_err(|_| bad("not numbers"))?;
         match v[..] {
-            [x, y, z] if v.iter().all(|c| c.is_finite() && c.abs() <= 1e12) => Ok(glam::DVec3::new(x, y, z)),
+            [x, y, z] if v.iter().all(|c| c.abs() <= trirad::scene::MAX_CAMERA_COORDINATE) => {
+                Ok(glam::DVec3::new(x, y, z))
+            }
             [_, _, _] => Err(bad("a coordinate out of range")),
             _ => Err(bad("a point has three coordinates")),
         }

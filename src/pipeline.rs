@@ -53,6 +53,14 @@ impl Default for RenderSettings {
     }
 }
 
+impl RenderSettings {
+    /// The camera the render sees `scene` through (its own unless replaced) and the image's
+    /// width over height.
+    pub fn eye<'a>(&'a self, scene: &'a Scene) -> (&'a Camera, f32) {
+        (self.camera.as_ref().unwrap_or(&scene.camera), self.width as f32 / self.height.max(1) as f32)
+    }
+}
+
 /// Largest exposure, in stops either way.
 pub const MAX_EXPOSURE: f32 = 40.0;
 
@@ -209,11 +217,8 @@ pub fn solve_for_render(
     progress: &dyn Progress,
 ) -> Result<Solved, RenderError> {
     let params = &settings.params;
-    let importance = (params.importance == ImportanceMode::View).then(|| {
-        let camera = settings.camera.as_ref().unwrap_or(&scene.camera);
-        let aspect = settings.width as f32 / settings.height.max(1) as f32;
-        ViewImportance::trace(scene, tracer, (camera, aspect), params.seed)
-    });
+    let importance = (params.importance == ImportanceMode::View)
+        .then(|| ViewImportance::trace(scene, tracer, settings.eye(scene), params.seed));
     let (hierarchy, report) = solve_for_view(scene, tracer, params, importance.as_ref(), progress)?;
     Ok(Solved { hierarchy, report })
 }
@@ -316,7 +321,7 @@ pub fn view_scene_keeping(
 ) -> Result<(RenderOutput, KeptView), RenderError> {
     let t0 = Instant::now();
     progress.report(Phase::Image, 0.0);
-    let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let camera = settings.eye(scene).0.clone();
     let h = &solved.hierarchy;
     let view = View::build(scene, tracer, h, &camera, &settings.params, progress)?;
     let eye_refine_s = t0.elapsed().as_secs_f64();

@@ -212,6 +212,9 @@ pub struct Camera {
     pub yfov: f32,
 }
 
+/// Largest magnitude of a camera coordinate a request or `--camera` may give.
+pub const MAX_CAMERA_COORDINATE: f64 = 1e12;
+
 /// Why a look-at names no camera.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CameraError {
@@ -450,4 +453,22 @@ pub enum SceneError {
     /// Nothing to render.
     #[error("the scene has no surface geometry (no triangle primitives in the default scene)")]
     Empty,
+}
+
+/// The six inward-facing quads of the box `lo..hi` (floor, ceiling, back, front, left, right),
+/// for the library's own tests.
+#[cfg(test)]
+pub(crate) fn box_corners(lo: Vec3, hi: Vec3) -> [[Vec3; 4]; 6] {
+    let v = |x: bool, y: bool, z: bool| {
+        Vec3::new(if x { hi.x } else { lo.x }, if y { hi.y } else { lo.y }, if z { hi.z } else { lo.z })
+    };
+    let (f, t) = (false, true);
+    [
+        [v(f, f, f), v(f, f, t), v(t, f, t), v(t, f, f)],
+        [v(f, t, f), v(t, t, f), v(t, t, t), v(f, t, t)],
+        [v(f, f, f), v(t, f, f), v(t, t, f), v(f, t, f)],
+        [v(f, f, t), v(f, t, t), v(t, t, t), v(t, f, t)],
+        [v(f, f, f), v(f, t, f), v(f, t, t), v(f, f, t)],
+        [v(t, f, f), v(t, f, t), v(t, t, t), v(t, t, f)],
+    ]
 }

@@ -47,14 +47,19 @@ impl CacheKey {
             p.ceps.to_bits() as u64,
         ];
         let view = (p.importance == ImportanceMode::View).then(|| {
-            let mut v = vec![aspect.to_bits(), camera.yfov.to_bits()];
-            for x in [camera.position, camera.forward, camera.up] {
-                v.extend(x.to_array().map(f32::to_bits));
-            }
+            let mut v = vec![aspect.to_bits()];
+            v.extend(camera_bits(camera));
             v
         });
         CacheKey { scene: scene.to_string(), content_hash, params, view }
     }
+}
+
+/// A camera's field of view, position and orientation, bit for bit.
+fn camera_bits(camera: &Camera) -> impl Iterator<Item = u32> + '_ {
+    std::iter::once(camera.yfov.to_bits()).chain(
+        [camera.position, camera.forward, camera.up].into_iter().flat_map(|v| v.to_array().map(f32::to_bits)),
+    )
 }
 
 /// What a kept view depends on: the very hierarchy it was computed over (its generation: a
@@ -71,18 +76,8 @@ pub struct ViewKey {
 impl ViewKey {
     /// The key of the view of `camera` at `width` x `height` over the hierarchy `generation`.
     pub fn new(generation: u64, camera: &Camera, width: u32, height: u32, p: &SolverParams) -> ViewKey {
-        let mut view = vec![
-            width,
-            height,
-            p.spp_side,
-            p.shadow_side,
-            p.final_gather,
-            p.gather_bounces,
-            camera.yfov.to_bits(),
-        ];
-        for v in [camera.position, camera.forward, camera.up] {
-            view.extend(v.to_array().map(f32::to_bits));
-        }
+        let mut view = vec![width, height, p.spp_side, p.shadow_side, p.final_gather, p.gather_bounces];
+        view.extend(camera_bits(camera));
         ViewKey { generation, view }
     }
 

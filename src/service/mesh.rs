@@ -108,7 +108,7 @@ fn draw(job: &Job, ctx: &WorkerContext) -> Result<Vec<u8>, RenderError> {
     let (key, view_key, camera) = match &out.made_from {
         Some(m) => (m.key.clone(), Some(&m.view_key), m.camera.clone()),
         None => {
-            let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+            let camera = settings.eye(&scene).0.clone();
             (cache_key(entry, &scene, settings), None, camera)
         }
     };

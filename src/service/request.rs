@@ -12,13 +12,11 @@ use serde::Deserialize;
 use super::{ApiError, Limits};
 use crate::pipeline::{validate, RenderSettings, MAX_EXPOSURE};
 use crate::rgb::Rgb;
-use crate::scene::{Camera, Scene, Sky};
+use crate::scene::{Camera, Scene, Sky, MAX_CAMERA_COORDINATE};
 use crate::solver::{ImportanceMode, Quality};
 
 /// Largest emitted radiance component (`Rgb` in `openapi.yaml`).
 const MAX_RADIANCE: f64 = 1e38;
-/// Largest camera coordinate magnitude (`Vec3`).
-const MAX_COORDINATE: f64 = 1e12;
 /// Bounds of `feps` and `seps`.
 const EPS_RANGE: (f64, f64) = (1e-30, 1e30);
 /// Largest seed (2^53 - 1: every client's JSON numbers hold it exactly).
@@ -286,7 +284,7 @@ impl RenderRequest {
 fn camera(c: &CameraSpec, default: &Camera, origin: DVec3) -> Result<Camera, ApiError> {
     let vec = |what: &str, v: [f64; 3]| -> Result<DVec3, ApiError> {
         for x in v {
-            bounded(&format!("camera.{what} coordinates"), x, -MAX_COORDINATE, MAX_COORDINATE)?;
+            bounded(&format!("camera.{what} coordinates"), x, -MAX_CAMERA_COORDINATE, MAX_CAMERA_COORDINATE)?;
         }
         Ok(DVec3::from_array(v))
     };

@@ -227,7 +227,7 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
     settings.mesh = false;
     // A view already computed over this very hierarchy (its generation), camera and size is
     // re-weighed under the (possibly re-lit) solution: no rays, no shading.
-    let camera = settings.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let camera = settings.eye(&scene).0.clone();
     let view_key =
         ViewKey::new(cached.generation, &camera, settings.width, settings.height, &settings.params);
     let mut out = match ctx.cache.view(&view_key) {
@@ -266,7 +266,5 @@ fn render(job: &Job, ctx: &WorkerContext, progress: &JobProgress) -> Result<(Sta
 /// The cache key of a render of `entry` under `settings`, `lit` the scene with the render's
 /// lights applied.
 pub fn cache_key(entry: &SceneEntry, lit: &Scene, settings: &RenderSettings) -> CacheKey {
-    let camera = settings.camera.as_ref().unwrap_or(&lit.camera);
-    let aspect = settings.width as f32 / settings.height.max(1) as f32;
-    CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(lit), &settings.params, (camera, aspect))
+    CacheKey::new(&entry.id, entry.content_hash ^ lights_hash(lit), &settings.params, settings.eye(lit))
 }

@@ -82,7 +82,9 @@ impl ViewImportance {
         if !hit.front {
             return;
         }
-        self.record(scene, hit.polygon, hit.point, weight);
+        for key in keys(scene, hit.polygon, hit.point) {
+            self.merge(key, weight, 1);
+        }
         let poly = &scene.polygons[hit.polygon as usize];
         let m = scene.material_of(poly);
         let n = poly.normal;
@@ -92,19 +94,19 @@ impl ViewImportance {
             // Each ray stands for its share of the point's form factors: summed over the rays
             // that meet a patch, `ρd F` from this point to it.
             let rays = BOUNCE_SIDE * BOUNCE_SIDE;
-            let mut met: HashMap<PatchKey, f32> = HashMap::new();
+            let mut met: HashMap<PatchKey, (f32, u32)> = HashMap::new();
             for b in 0..rays {
                 let d = cosine_direction(n, (b % BOUNCE_SIDE, b / BOUNCE_SIDE), BOUNCE_SIDE, rng);
                 if let Some(h) = tracer.intersect(x, d, 0.0).filter(|h| h.front) {
-                    for key in self.keys(scene, h.polygon, h.point) {
-                        *met.entry(key).or_insert(0.0) += weight * rho_d / rays as f32;
-                        self.hits.entry(key).or_insert((0.0, 0)).1 += 1;
+                    for key in keys(scene, h.polygon, h.point) {
+                        let e = met.entry(key).or_insert((0.0, 0));
+                        e.0 += weight * rho_d / rays as f32;
+                        e.1 += 1;
                     }
                 }
             }
-            for (key, w) in met {
-                let e = self.hits.entry(key).or_insert((0.0, 0));
-                e.0 = e.0.max(w.min(1.0));
+            for (key, (w, n)) in met {
+                self.merge(key, w.min(1.0), n);
             }
         }
         let rho_s = m.specular.max_channel();
@@ -121,30 +123,11 @@ impl ViewImportance {
         }
     }
 
-    /// A path of throughput `weight` met polygon `input` at `point`.
-    fn record(&mut self, scene: &Scene, input: u32, point: Vec3, weight: f32) {
-        for key in self.keys(scene, input, point) {
-            let e = self.hits.entry(key).or_insert((0.0, 0));
-            e.0 = e.0.max(weight);
-            e.1 += 1;
-        }
-    }
-
-    /// The patches of polygon `input` down to [`DEPTH`] that hold `point`.
-    fn keys(&self, scene: &Scene, input: u32, point: Vec3) -> impl Iterator<Item = PatchKey> {
-        let poly = &scene.polygons[input as usize];
-        let tri = poly.is_triangle();
-        let mut uv = polygon_uv(poly, point);
-        let mut key = PatchKey::root(input);
-        (0..=DEPTH).map(move |depth| {
-            let here = key;
-            if depth < DEPTH {
-                let (c, local) = locate_child(tri, uv);
-                key = key.child(c);
-                uv = local;
-            }
-            here
-        })
+    /// `count` hits on patch `key` by paths of throughput up to `weight`.
+    fn merge(&mut self, key: PatchKey, weight: f32, count: u32) {
+        let e = self.hits.entry(key).or_insert((0.0, 0));
+        e.0 = e.0.max(weight);
+        e.1 += count;
     }
 
     /// The importance of patch `key`, in `[0, 1]`; a patch finer than [`DEPTH`] has its
@@ -166,16 +149,23 @@ impl ViewImportance {
             }
         }
     }
+}
 
-    /// Patches (of every depth down to [`DEPTH`]) that some path met.
-    pub fn len(&self) -> usize {
-        self.hits.len()
-    }
-
-    /// True when no path met anything.
-    pub fn is_empty(&self) -> bool {
-        self.hits.is_empty()
-    }
+/// The patches of polygon `input` down to [`DEPTH`] that hold `point`.
+fn keys(scene: &Scene, input: u32, point: Vec3) -> impl Iterator<Item = PatchKey> {
+    let poly = &scene.polygons[input as usize];
+    let tri = poly.is_triangle();
+    let mut uv = polygon_uv(poly, point);
+    let mut key = PatchKey::root(input);
+    (0..=DEPTH).map(move |depth| {
+        let here = key;
+        if depth < DEPTH {
+            let (c, local) = locate_child(tri, uv);
+            key = key.child(c);
+            uv = local;
+        }
+        here
+    })
 }
 
 #[cfg(test)]
@@ -190,15 +180,7 @@ mod tests {
     fn room() -> Scene {
         let v = Vec3::new;
         let quad = |c: [Vec3; 4], e: f32| Polygon::new(&c, MaterialId(0), Rgb::splat(e), String::new());
-        let (a, b) = (-2.0, 2.0);
-        let faces = [
-            [v(a, a, a), v(a, a, b), v(b, a, b), v(b, a, a)],
-            [v(a, b, a), v(b, b, a), v(b, b, b), v(a, b, b)],
-            [v(a, a, a), v(b, a, a), v(b, b, a), v(a, b, a)],
-            [v(a, a, b), v(a, b, b), v(b, b, b), v(b, a, b)],
-            [v(a, a, a), v(a, b, a), v(a, b, b), v(a, a, b)],
-            [v(b, a, a), v(b, a, b), v(b, b, b), v(b, b, a)],
-        ];
+        let faces = crate::scene::box_corners(Vec3::splat(-2.0), Vec3::splat(2.0));
         let mut polygons: Vec<Polygon> = faces.iter().filter_map(|c| quad(*c, 0.0)).collect();
         polygons
             .extend(quad([v(-0.3, 1.9, -0.3), v(0.3, 1.9, -0.3), v(0.3, 1.9, 0.3), v(-0.3, 1.9, 0.3)], 1.0));
@@ -213,7 +195,7 @@ mod tests {
         let tracer = Tracer::new(&scene);
         let imp = ViewImportance::trace(&scene, &tracer, (&scene.camera, 1.0), 7);
         // The back wall (z = -2, polygon 2) in the middle of the view, four levels down.
-        let at = |p: Vec3, depth: usize| imp.keys(&scene, 2, p).nth(depth).unwrap_or(PatchKey::root(2));
+        let at = |p: Vec3, depth: usize| keys(&scene, 2, p).nth(depth).unwrap_or(PatchKey::root(2));
         assert_eq!(imp.weight(PatchKey::root(2)), 1.0);
         assert_eq!(imp.weight(at(Vec3::new(0.1, 0.1, -2.0), 4)), 1.0);
         // Its corner, outside the field of view, is met by bounces only.

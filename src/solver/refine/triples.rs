@@ -464,17 +464,10 @@ mod tests {
 
     /// A closed box of black glossy walls (ρs 0.7, α 25), the half-width-1 cube about the origin.
     fn glossy_box() -> Scene {
-        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
-        let faces = [
-            [v(-1., -1., -1.), v(-1., -1., 1.), v(1., -1., 1.), v(1., -1., -1.)],
-            [v(-1., 1., -1.), v(1., 1., -1.), v(1., 1., 1.), v(-1., 1., 1.)],
-            [v(-1., -1., -1.), v(1., -1., -1.), v(1., 1., -1.), v(-1., 1., -1.)],
-            [v(-1., -1., 1.), v(-1., 1., 1.), v(1., 1., 1.), v(1., -1., 1.)],
-            [v(-1., -1., -1.), v(-1., 1., -1.), v(-1., 1., 1.), v(-1., -1., 1.)],
-            [v(1., -1., -1.), v(1., -1., 1.), v(1., 1., 1.), v(1., 1., -1.)],
-        ];
-        let polygons =
-            faces.iter().filter_map(|c| Polygon::new(c, MaterialId(0), Rgb::BLACK, String::new())).collect();
+        let polygons = crate::scene::box_corners(Vec3::splat(-1.0), Vec3::splat(1.0))
+            .iter()
+            .filter_map(|c| Polygon::new(c, MaterialId(0), Rgb::BLACK, String::new()))
+            .collect();
         let mut m = Material::lambertian("glossy", Rgb::BLACK);
         m.specular = Rgb::splat(0.7);
         m.exponent = 25.0;
